@@ -1,0 +1,208 @@
+"""``python -m pipeline <command>``: the stage commands. They do I/O, progress and errors only.
+
+Commands: ``sheet``, ``protocols``, ``simulate``, ``sample``, ``decode``, ``eval``,
+``bench``, ``demo-summary``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from pipeline.errors import InputError
+
+
+def _cmd_sheet(args: argparse.Namespace) -> int:
+    from pipeline.capture.printing import write_sheet
+
+    pdf, png = write_sheet(args.paper, args.layout, args.out)
+    print(f"wrote {pdf} and {png} — print at 100 % (actual size)")
+    return 0
+
+
+def _cmd_protocols(args: argparse.Namespace) -> int:
+    from pipeline.capture.protocols import write_protocols
+
+    for path in write_protocols(args.out):
+        print(f"wrote {path}")
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from pipeline.simulate.capture import simulate_capture
+
+    try:
+        path = simulate_capture(
+            args.out,
+            kind=args.kind,
+            medium=args.medium,
+            seed=args.seed,
+            illuminant=args.illuminant,
+            camera=args.camera,
+            paper=args.paper,
+            tilt_max_deg=args.tilt_max,
+            colorchecker=not args.no_colorchecker,
+            truth_px_per_mm=args.truth_px_per_mm,
+        )
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
+def _cmd_sample(args: argparse.Namespace) -> int:
+    from pipeline.params import load_params
+    from pipeline.progress import progress
+    from pipeline.simulate.capture import simulate_capture
+
+    params = load_params("sample")
+    out = Path(args.out)
+    if out.exists():
+        shutil.rmtree(out)
+    for k, medium in enumerate(progress(params["media"], desc="sample", unit="capture")):
+        simulate_capture(
+            out,
+            kind="shape",
+            medium=medium,
+            seed=int(params["seed"]) + k,
+            illuminant=params["illuminant"],
+            camera=params["camera"],
+            tilt_max_deg=float(params["tilt_max_deg"]),
+            truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
+        )
+    print(f"sample session in {out}")
+    return 0
+
+
+def _cmd_decode(args: argparse.Namespace) -> int:
+    from pipeline.decode.stage import run_decode
+    from pipeline.params import load_params
+
+    inputs: list[Path] = []
+    for item in args.inputs:
+        path = Path(item)
+        if path.is_dir():
+            inputs += sorted(
+                p
+                for p in path.iterdir()
+                if p.is_file() and not p.name.startswith(".") and ".truth" not in p.name
+            )
+        else:
+            inputs.append(path)
+    return run_decode(inputs, Path(args.out), load_params("decode"), no_sheet=args.no_sheet)
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.decode_eval import evaluate_decode
+
+    try:
+        result = evaluate_decode(args.truth, args.decoded)
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(result, indent=2, sort_keys=True))
+    else:
+        for key, value in result.items():
+            if key != "captures":
+                print(f"{key:32s} {value}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from pipeline.bench import BENCHMARKS
+
+    return BENCHMARKS[args.stage](repeats=args.repeats)
+
+
+def _cmd_demo_summary(args: argparse.Namespace) -> int:
+    decoded = Path("processed/decode")
+    print("\n== demo outputs")
+    print(f"sample session (simulated DNGs + truth): {Path('raw/sample').resolve()}")
+    for exr in sorted(decoded.glob("*.exr")):
+        print(f"decoded: {exr}  (preview {exr.with_suffix('.preview.png')})")
+    print(f"contact sheet: {(decoded / 'contact_sheet.png').resolve()}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every command."""
+    from pipeline.capture.sheet import LAYOUTS, PAPERS_MM
+
+    parser = argparse.ArgumentParser(
+        prog="python -m pipeline", description="Exemplar library pipeline for data-driven painting."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("sheet", help="write the printable capture sheet (PDF + 300-dpi PNG)")
+    p.add_argument("--paper", choices=list(PAPERS_MM), default="a4")
+    p.add_argument("--layout", choices=list(LAYOUTS), default="shapes")
+    p.add_argument("--out", type=Path, default=Path("capture_protocols"))
+    p.set_defaults(func=_cmd_sheet)
+
+    p = sub.add_parser("protocols", help="write the capture protocol pages with pictures")
+    p.add_argument("--out", type=Path, default=Path("capture_protocols"))
+    p.set_defaults(func=_cmd_protocols)
+
+    p = sub.add_parser("simulate", help="simulate one photographed capture sheet (DNG + truth)")
+    p.add_argument("--kind", default="shape")
+    p.add_argument("--medium", default="dry_brush")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--illuminant", default="D65", help="colour-science illuminant, e.g. D65, A, FL2, FL11"
+    )
+    p.add_argument(
+        "--camera",
+        default="Nikon 5100 (NPL)",
+        help="a name in colour.MSDS_CAMERA_SENSITIVITIES (unique prefix accepted)",
+    )
+    p.add_argument("--paper", choices=list(PAPERS_MM), default="a4")
+    p.add_argument("--tilt-max", type=float, default=25.0, help="largest camera tilt, degrees")
+    p.add_argument("--no-colorchecker", action="store_true")
+    p.add_argument("--truth-px-per-mm", type=float, default=10.0)
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("sample", help="generate the sample session (params.yaml: sample)")
+    p.add_argument("--out", type=Path, default=Path("raw/sample"))
+    p.set_defaults(func=_cmd_sample)
+
+    p = sub.add_parser("decode", help="decode captures to rectified linear EXR")
+    p.add_argument("inputs", nargs="+", help="capture files or folders")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument(
+        "--no-sheet",
+        action="store_true",
+        help="no rectification (a ColorChecker photo, a flatbed scan)",
+    )
+    p.set_defaults(func=_cmd_decode)
+
+    p = sub.add_parser("eval", help="evaluate a stage against simulator truth")
+    p.add_argument("stage", choices=["decode"])
+    p.add_argument("--truth", type=Path, required=True)
+    p.add_argument("--decoded", type=Path, required=True)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_eval)
+
+    p = sub.add_parser("bench", help="benchmark a stage against a baseline in the same run")
+    p.add_argument("stage", choices=["decode"])
+    p.add_argument("--repeats", type=int, default=5)
+    p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("demo-summary", help=argparse.SUPPRESS)
+    p.set_defaults(func=_cmd_demo_summary)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run a command; user errors print one line and exit 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,56 @@
+"""Contact sheets: the pictures that show a stage's quality (house rule 7).
+
+A grid of labelled thumbnails, each carrying the stage's overlays; deterministic bytes.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def thumbnail(image: np.ndarray, size: int) -> np.ndarray:
+    """Shrink an 8-bit RGB image so its longer side is ``size`` px (never enlarges)."""
+    scale = min(1.0, size / max(image.shape[:2]))
+    if scale == 1.0:
+        return image
+    return cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+
+
+def contact_sheet(
+    tiles: list[tuple[np.ndarray, list[str]]], columns: int = 4, label_px: int = 18
+) -> np.ndarray:
+    """Lay out 8-bit RGB tiles in a grid with up to a few text lines under each.
+
+    Parameters
+    ----------
+    tiles
+        ``(image, lines)`` pairs; images may differ in size.
+    columns
+        Tiles per row.
+    label_px
+        Height of one text line.
+    """
+    columns = max(1, min(columns, len(tiles)))
+    n_lines = max(len(lines) for _, lines in tiles)
+    cell_w = max(t.shape[1] for t, _ in tiles) + 8
+    cell_h = max(t.shape[0] for t, _ in tiles) + 8 + n_lines * label_px
+    rows = -(-len(tiles) // columns)
+    sheet = np.full((rows * cell_h, columns * cell_w, 3), 255, np.uint8)
+    for k, (tile, lines) in enumerate(tiles):
+        r, c = divmod(k, columns)
+        y, x = r * cell_h + 4, c * cell_w + 4
+        rgb = tile if tile.ndim == 3 else np.repeat(tile[..., None], 3, axis=2)
+        sheet[y : y + rgb.shape[0], x : x + rgb.shape[1]] = rgb[..., :3]
+        for j, line in enumerate(lines):
+            cv2.putText(
+                sheet,
+                line,
+                (x, y + rgb.shape[0] + (j + 1) * label_px - 4),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.45,
+                (0, 0, 0),
+                1,
+                cv2.LINE_AA,
+            )
+    return sheet

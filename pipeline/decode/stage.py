@@ -1,0 +1,301 @@
+"""The ``decode`` stage: captures → rectified, white-balanced, colour-corrected linear EXR.
+
+Per capture (ARCHITECTURE.md §2): linear decode (:mod:`raw_input`), sheet location
+(:mod:`fiducials`), rectification to ``px_per_mm``, flat field and white balance from the
+sheet's white card, colour correction (a ColorChecker fit when one is visible, else the
+camera matrix), linear Rec.709/D65. Without a sheet (``--no-sheet``, or no marker visible)
+the image is kept as shot and calibrated from a ColorChecker, the as-shot white balance or
+the paper.
+
+Writes per capture ``<stem>.exr`` (with provenance attributes), ``<stem>.json`` (the same
+metadata) and ``<stem>.preview.png``; per run ``contact_sheet.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pipeline import __version__
+from pipeline.atomic import write_json_atomic
+from pipeline.capture.sheet import mm_to_px_matrix, rect_to_px_slices
+from pipeline.colorimetry.colour_science import colour
+from pipeline.colorimetry.correction import ColourCorrection, apply_correction, fit_correction
+from pipeline.colorimetry.spectra import (
+    XYZ_to_Lab_d65,
+    colorchecker_reference_Lab,
+    reflectances_colorchecker,
+    xyz_weights_d65,
+)
+from pipeline.contact_sheet import contact_sheet, thumbnail
+from pipeline.decode.calibration import (
+    XYZ_TO_REC709,
+    apply_to_image,
+    colorchecker_present,
+    dng_matrix_correction,
+    flat_field,
+    patch_mean,
+    white_balance_gains,
+)
+from pipeline.decode.colorchecker import find_colorchecker, sample_colorchecker
+from pipeline.decode.fiducials import SheetDetection, detection_image, locate_sheet
+from pipeline.decode.raw_input import LinearCapture, read_linear
+from pipeline.errors import ExposureError, InputError
+from pipeline.image_io import to_srgb8, write_exr, write_png
+from pipeline.progress import progress, report
+
+CC_NEUTRAL_FOR_WB = 19
+"""ColorChecker patch 20 ("neutral 8"), bright but never clipped: sets WB without a sheet."""
+
+
+@dataclass
+class DecodedCapture:
+    """A decoded capture: linear Rec.709 pixels and everything known about how."""
+
+    stem: str
+    image: np.ndarray
+    metadata: dict
+    overlays: list[tuple[np.ndarray, tuple[int, int, int]]] = field(default_factory=list)
+
+
+def _check_exposure(capture: LinearCapture) -> None:
+    sample = capture.rgb[::8, ::8]
+    if float(np.percentile(sample, 99.9)) < 0.002:
+        raise ExposureError(
+            capture.path,
+            "all-black frame (no signal above the black level)",
+            "retake it without the lens cap and with a longer exposure",
+        )
+    if float(np.mean(sample.min(axis=2) >= 0.999)) > 0.5:
+        raise ExposureError(
+            capture.path, "over half of the frame is clipped white", "retake it 2–3 stops darker"
+        )
+
+
+def _colorchecker_reference_XYZ() -> np.ndarray:
+    return reflectances_colorchecker() @ xyz_weights_d65()
+
+
+def _matrix_correction(capture: LinearCapture, gains: np.ndarray) -> tuple[ColourCorrection, str]:
+    """Colour correction without a chart: the camera matrix, else treat RGB as Rec.709."""
+    if capture.xyz_to_camera is not None:
+        return dng_matrix_correction(capture.xyz_to_camera, gains), "camera_matrix"
+    return ColourCorrection("linear_3x3", np.linalg.inv(XYZ_TO_REC709).T), "none"
+
+
+def _rectify(capture: LinearCapture, detection: SheetDetection, px_per_mm: float) -> np.ndarray:
+    sheet = detection.sheet
+    size = (round(sheet.width_mm * px_per_mm), round(sheet.height_mm * px_per_mm))
+    rect_to_capture = detection.H_mm_to_capture @ np.linalg.inv(mm_to_px_matrix(px_per_mm))
+    return cv2.warpPerspective(
+        capture.rgb,
+        rect_to_capture,
+        size,
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=(0, 0, 0),
+    )
+
+
+def _decode_sheet(
+    capture: LinearCapture, detection: SheetDetection, params: dict, meta: dict
+) -> tuple[np.ndarray, list]:
+    """Rectify, flat-field, white-balance and colour-correct a capture of the sheet."""
+    ppm = float(params["px_per_mm"])
+    sheet = detection.sheet
+    rect = _rectify(capture, detection, ppm)
+    field_ = flat_field(rect, sheet, ppm)
+    rect /= field_[..., None]
+    white = patch_mean(rect, sheet.white_patch, ppm)
+    if np.all(np.isfinite(white)) and white.max() < 0.98:
+        gains = white_balance_gains(white, params["white_reflectance"])
+        wb_source = "sheet_white"
+    else:
+        grey = patch_mean(rect, sheet.grey_patch, ppm)
+        gains = white_balance_gains(grey, params["grey_reflectance"])
+        wb_source = "sheet_grey"
+        meta["warnings"].append("white card clipped or hidden: white balance from the grey card")
+    rect *= gains.astype(np.float32)
+    cc_rgb = np.array([patch_mean(rect, r, ppm) for r in sheet.colorchecker_patches])
+    if colorchecker_present(cc_rgb):
+        correction = fit_correction(
+            cc_rgb, _colorchecker_reference_XYZ(), params["correction_model"]
+        )
+        cc_source = "colorchecker"
+    else:
+        correction, cc_source = _matrix_correction(capture, gains)
+    meta.update(
+        mode="sheet",
+        sheet=detection.to_json(),
+        px_per_mm=ppm,
+        flat_field_min=round(float(field_.min()), 6),
+        white_balance={"source": wb_source, "multipliers": np.round(gains, 9).tolist()},
+        colour_correction={"source": cc_source, **correction.to_json()},
+    )
+    overlays = [
+        (_rect_px(r, ppm), (255, 0, 255))
+        for r in (sheet.white_patch, sheet.grey_patch, *sheet.colorchecker_patches)
+    ]
+    return apply_to_image(correction, rect), overlays
+
+
+def _rect_px(rect_mm: tuple[float, float, float, float], ppm: float) -> np.ndarray:
+    rows, cols = rect_to_px_slices(rect_mm, ppm)
+    return np.array(
+        [
+            [cols.start, rows.start],
+            [cols.stop, rows.start],
+            [cols.stop, rows.stop],
+            [cols.start, rows.stop],
+        ],
+        dtype=np.float64,
+    )
+
+
+def _decode_unrectified(
+    capture: LinearCapture, params: dict, meta: dict
+) -> tuple[np.ndarray, list]:
+    """Calibrate a capture without the sheet: ColorChecker, else as-shot, else paper."""
+    rgb = capture.rgb
+    box = find_colorchecker(rgb)
+    overlays = []
+    if box is not None:
+        cc_raw = sample_colorchecker(rgb, box)
+        reference = _colorchecker_reference_XYZ()
+        gains = white_balance_gains(cc_raw[CC_NEUTRAL_FOR_WB], reference[CC_NEUTRAL_FOR_WB, 1])
+        correction = fit_correction(cc_raw * gains, reference, params["correction_model"])
+        wb_source, cc_source = "colorchecker", "colorchecker"
+        fitted_Lab = XYZ_to_Lab_d65(apply_correction(correction, cc_raw * gains))
+        delta_e = colour.delta_E(fitted_Lab, colorchecker_reference_Lab(), method="CIE 2000")
+        meta["colorchecker"] = {
+            "box_px": np.round(box, 3).tolist(),
+            "delta_e2000": np.round(delta_e, 4).tolist(),
+            "delta_e2000_mean": round(float(delta_e.mean()), 4),
+            "delta_e2000_max": round(float(delta_e.max()), 4),
+        }
+        overlays.append((box, (255, 0, 255)))
+    else:
+        if capture.as_shot_multipliers is not None:
+            gains, wb_source = np.asarray(capture.as_shot_multipliers), "as_shot"
+        else:
+            grey = rgb[::4, ::4].mean(axis=2)
+            bright = rgb[::4, ::4][grey >= np.percentile(grey, 98)]
+            gains, wb_source = white_balance_gains(bright.mean(axis=0), 1.0), "paper"
+        correction, cc_source = _matrix_correction(capture, gains)
+    meta.update(
+        mode="no_sheet",
+        white_balance={"source": wb_source, "multipliers": np.round(gains, 9).tolist()},
+        colour_correction={"source": cc_source, **correction.to_json()},
+    )
+    return apply_to_image(correction, rgb * gains.astype(np.float32)), overlays
+
+
+def decode_capture(path: Path, params: dict, no_sheet: bool = False) -> DecodedCapture:
+    """Decode one capture file (pure apart from reading ``path``).
+
+    Raises
+    ------
+    InputError
+        Unreadable file, black frame, or a sheet with too few markers — each message names
+        the file and the fix.
+    """
+    capture = read_linear(Path(path))
+    _check_exposure(capture)
+    meta: dict = {
+        "pipeline_version": __version__,
+        "source": Path(path).name,
+        "source_sha256": capture.source_sha256,
+        "source_kind": capture.source_kind,
+        "camera": {"make": capture.make, "model": capture.model},
+        "capture_size": [int(capture.rgb.shape[1]), int(capture.rgb.shape[0])],
+        "warnings": [],
+    }
+    detection = None if no_sheet else locate_sheet(capture.path, detection_image(capture.rgb))
+    if detection is None:
+        if not no_sheet:
+            meta["warnings"].append(
+                "no capture-sheet marker visible: decoded without rectification "
+                "(as with --no-sheet)"
+            )
+        image, overlays = _decode_unrectified(capture, params, meta)
+    else:
+        image, overlays = _decode_sheet(capture, detection, params, meta)
+    return DecodedCapture(stem=Path(path).stem, image=image, metadata=meta, overlays=overlays)
+
+
+def exr_attributes(meta: dict) -> dict[str, str | float]:
+    """EXR header attributes carrying a decode's provenance."""
+    sheet = meta.get("sheet", {})
+    return {
+        "exemplar:source_sha256": meta["source_sha256"],
+        "exemplar:source": meta["source"],
+        "exemplar:camera_make": meta["camera"]["make"],
+        "exemplar:camera_model": meta["camera"]["model"],
+        "exemplar:wb_multipliers": json.dumps(meta["white_balance"]["multipliers"]),
+        "exemplar:wb_source": meta["white_balance"]["source"],
+        "exemplar:ccm": json.dumps(meta["colour_correction"]),
+        "exemplar:homography_mm_to_capture": json.dumps(sheet.get("homography_mm_to_capture")),
+        "exemplar:px_per_mm": float(meta.get("px_per_mm", 0.0)),
+        "exemplar:mode": meta["mode"],
+        "exemplar:pipeline_version": meta["pipeline_version"],
+    }
+
+
+def write_decoded(decoded: DecodedCapture, out_dir: Path) -> np.ndarray:
+    """Write EXR, JSON and preview; return the preview (8-bit sRGB) with overlays."""
+    write_exr(out_dir / f"{decoded.stem}.exr", decoded.image, exr_attributes(decoded.metadata))
+    scale = min(1.0, 1200.0 / max(decoded.image.shape[:2]))
+    small = cv2.resize(decoded.image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    preview = to_srgb8(small)
+    write_png(out_dir / f"{decoded.stem}.preview.png", preview)
+    write_json_atomic(out_dir / f"{decoded.stem}.json", decoded.metadata)
+    annotated = np.ascontiguousarray(preview)
+    for quad, colour_bgr in decoded.overlays:
+        pts = np.round(quad * scale).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(annotated, [pts], True, colour_bgr, 1, cv2.LINE_AA)
+    return annotated
+
+
+def run_decode(inputs: list[Path], out_dir: Path, params: dict, no_sheet: bool = False) -> int:
+    """Decode every input; report each failure on one line; return the exit status.
+
+    Failures do not stop the others; nothing partial is written for a failed input.
+    Exit status 0 when all decoded, 2 when any failed.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    failed = 0
+    tiles = []
+    seen: dict[str, Path] = {}
+    for path in progress(inputs, desc="decode", unit="capture"):
+        try:
+            if path.stem in seen:
+                raise InputError(
+                    path,
+                    f"same file name as {seen[path.stem]}",
+                    "rename one of them; outputs are named after the file stem",
+                )
+            seen[path.stem] = path
+            decoded = decode_capture(path, params, no_sheet)
+        except InputError as exc:
+            report(f"error: {exc}")
+            failed += 1
+            continue
+        for message in decoded.metadata["warnings"]:
+            report(f"warning: {path}: {message}")
+        preview = write_decoded(decoded, out_dir)
+        wb = decoded.metadata["white_balance"]["source"]
+        cc = decoded.metadata["colour_correction"]["source"]
+        tiles.append((thumbnail(preview, 360), [decoded.stem, f"WB {wb}, colour {cc}"]))
+    if tiles:
+        write_png(out_dir / "contact_sheet.png", contact_sheet(tiles))
+    print(
+        f"decoded {len(inputs) - failed} of {len(inputs)} captures into {out_dir}"
+        + (f" (contact sheet: {out_dir / 'contact_sheet.png'})" if tiles else ""),
+        file=sys.stderr,
+    )
+    return 2 if failed else 0

@@ -1,0 +1,27 @@
+"""Exceptions a user can act on: each names the file, what is wrong and what to do."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class InputError(Exception):
+    """Bad input for a stage: the message names the file and the fix (house rule 4)."""
+
+    def __init__(self, path: Path | str, problem: str, fix: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        self.fix = fix
+        super().__init__(f"{self.path}: {problem}; {fix}")
+
+
+class UnreadableCaptureError(InputError):
+    """The file is empty, truncated or not an image/RAW format we can read."""
+
+
+class FiducialError(InputError):
+    """Some sheet markers were found, but too few (or inconsistent ones) to rectify."""
+
+
+class ExposureError(InputError):
+    """The capture holds no usable signal (all black, or clipped everywhere)."""

@@ -1,0 +1,92 @@
+"""Image I/O at the edge of the pipeline, through OpenImageIO (EXR, TIFF, PNG, JPEG).
+
+Writers are atomic and deterministic: no timestamps, attributes in sorted order.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+from pipeline.atomic import atomic_path
+
+
+def _write(path: Path, image: np.ndarray, spec: oiio.ImageSpec) -> None:
+    """Write pixels with a prepared spec to a temporary file, then rename it onto ``path``."""
+    with atomic_path(Path(path)) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
+            raise OSError(f"{path}: cannot write image ({oiio.geterror()})")
+        ok = out.write_image(image)
+        out.close()
+        if not ok:
+            raise OSError(f"{path}: cannot write image ({oiio.geterror()})")
+
+
+def write_exr(path: Path, image: np.ndarray, attributes: dict[str, str | float | int]) -> None:
+    """Write a linear float image as a half-float, ZIP-compressed EXR with attributes.
+
+    Parameters
+    ----------
+    path
+        Output ``.exr`` path (written to a temporary file and renamed).
+    image
+        ``(H, W, C)`` float array.
+    attributes
+        Header attributes, e.g. ``{"exemplar:source_sha256": "..."}``; EXR keeps them.
+    """
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    h, w, c = image.shape
+    spec = oiio.ImageSpec(w, h, c, oiio.HALF)
+    spec.attribute("compression", "zip")
+    spec.attribute("oiio:ColorSpace", "lin_rec709")
+    for key in sorted(attributes):
+        spec.attribute(key, attributes[key])
+    _write(path, image, spec)
+
+
+def read_image(path: Path) -> tuple[np.ndarray, dict[str, object]]:
+    """Read any OpenImageIO format as float32 ``(H, W, C)`` plus its header attributes."""
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise OSError(oiio.geterror() or "unreadable image")
+    try:
+        spec = inp.spec()
+        pixels = inp.read_image(oiio.FLOAT)
+        attributes = {a.name: a.value for a in spec.extra_attribs}
+        attributes["oiio:format"] = str(spec.format)
+    finally:
+        inp.close()
+    if pixels is None:
+        raise OSError(oiio.geterror() or "no pixels")
+    pixels = np.asarray(pixels, dtype=np.float32)
+    if pixels.ndim == 2:
+        pixels = pixels[..., None]
+    return pixels, attributes
+
+
+def srgb_encode(linear: np.ndarray) -> np.ndarray:
+    """The sRGB transfer curve (IEC 61966-2-1) of linear values in [0, 1]."""
+    x = np.clip(linear, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def srgb_decode(encoded: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`srgb_encode`."""
+    x = np.clip(encoded, 0.0, 1.0)
+    return np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4))
+
+
+def to_srgb8(linear_rgb: np.ndarray) -> np.ndarray:
+    """8-bit sRGB of a linear Rec.709 image."""
+    return np.round(srgb_encode(linear_rgb) * 255.0).astype(np.uint8)
+
+
+def write_png(path: Path, image: np.ndarray) -> None:
+    """Write an 8/16-bit grey or RGB(A) array (RGB order) as PNG, atomically."""
+    image = np.ascontiguousarray(image[..., None] if image.ndim == 2 else image)
+    c = image.shape[2]
+    fmt = {np.dtype(np.uint8): oiio.UINT8, np.dtype(np.uint16): oiio.UINT16}[image.dtype]
+    _write(path, image, oiio.ImageSpec(image.shape[1], image.shape[0], c, fmt))

@@ -1,0 +1,32 @@
+"""Progress bars for long work (house rule 7): one per stage, counting exemplars or captures."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterable, Iterator
+from typing import TypeVar
+
+from tqdm import tqdm
+
+T = TypeVar("T")
+
+
+def progress(items: Iterable[T], desc: str, unit: str) -> Iterator[T]:
+    """Iterate with a progress bar on stderr (plain, non-animated lines when not a TTY)."""
+    items = list(items)
+    return iter(
+        tqdm(
+            items,
+            desc=desc,
+            unit=unit,
+            file=sys.stderr,
+            dynamic_ncols=True,
+            mininterval=0.5,
+            disable=len(items) == 0,
+        )
+    )
+
+
+def report(message: str) -> None:
+    """Print one line to stderr without breaking an active progress bar."""
+    tqdm.write(message, file=sys.stderr)

@@ -1,0 +1,266 @@
+"""Simulate one photographed capture sheet: a DNG plus the truth recorded beside it.
+
+``simulate_capture`` renders a sheet with known exemplars, reference cards, test swatches
+and (optionally) a ColorChecker spectrally under a named illuminant, photographs it with a
+named camera from a random handheld pose, and writes::
+
+    <out>/<stem>.dng            the raw capture (rawpy/LibRaw decodes it)
+    <out>/<stem>.truth.json     spines, homography, illuminant, camera, patches with true Lab
+    <out>/<stem>.truth/         per-exemplar true masks and coverage (PNG, rectified px)
+
+Deterministic per seed (house rule 3). Kinds of sheet are registered in :data:`KINDS`;
+later kinds (decorative, smear, smudge, chart) add an entry.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pipeline import __version__
+from pipeline.atomic import atomic_path, write_json_atomic
+from pipeline.capture.sheet import Rect, SheetLayout, mm_to_px, sheet_layout
+from pipeline.colorimetry.spectra import (
+    camera_names,
+    camera_weights,
+    flat_reflectance,
+    illuminant_names,
+    reflectances_colorchecker,
+    reflectances_test_swatches,
+    resolve_name,
+    xyz_weights_d65,
+)
+from pipeline.geometry import apply_homography
+from pipeline.simulate.camera import (
+    CFA_PATTERN,
+    SENSORS,
+    camera_homography,
+    dng_colour_matrix,
+    expose_and_mosaic,
+    illumination_falloff,
+    project_scene,
+)
+from pipeline.simulate.dng import write_dng
+from pipeline.simulate.media import MEDIA, Medium, StrokeRaster, render_stroke
+from pipeline.simulate.scene import (
+    TABLE_REFLECTANCE,
+    render_scene,
+    sheet_surfaces,
+)
+from pipeline.simulate.strokes import StrokeGeometry, random_stroke
+
+SCENE_PX_PER_MM = 12.0
+"""Resolution of the rendered scene (finer than any simulated sensor samples the sheet)."""
+TRUTH_SPINE_SAMPLES = 64
+EXPOSURE = 0.85
+
+
+@dataclass(frozen=True)
+class SimulatedExemplar:
+    """One known exemplar on the sheet."""
+
+    exemplar_id: str
+    cell: int
+    cell_rect: Rect
+    geometry: StrokeGeometry
+    medium: Medium
+    seed: int
+
+
+def _shape_exemplars(
+    sheet: SheetLayout, medium: Medium, rng: np.random.Generator
+) -> list[SimulatedExemplar]:
+    """Single strokes, one per cell, varied curvature, pressure and thickness (§3.5.1)."""
+    exemplars = []
+    for k, cell in enumerate(sheet.cells):
+        geometry = random_stroke(rng, cell, medium.width_range_mm)
+        exemplars.append(
+            SimulatedExemplar(
+                f"cell{k + 1:02d}", k + 1, cell, geometry, medium, int(rng.integers(2**31))
+            )
+        )
+    return exemplars
+
+
+KINDS: dict[str, tuple[str, Callable[..., list[SimulatedExemplar]]]] = {
+    "shape": ("shapes", _shape_exemplars),
+}
+"""Kind of capture → (sheet layout, exemplar generator)."""
+
+
+def capture_stem(kind: str, medium: str, camera: str, illuminant: str, seed: int) -> str:
+    """File stem of a simulated capture, e.g. ``shape-dry_brush-nikon5100-D65-s3``."""
+    camera_slug = re.sub(r"[^a-z0-9]", "", camera.split("(")[0].lower())
+    illuminant_slug = re.sub(r"[^A-Za-z0-9.]", "", illuminant)
+    return f"{kind}-{medium}-{camera_slug}-{illuminant_slug}-s{seed}"
+
+
+def _mask_png(path: Path, values: np.ndarray) -> None:
+    """Write an 8-bit grey PNG atomically."""
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), np.round(np.clip(values, 0, 1) * 255).astype(np.uint8)):
+            raise OSError(f"{path}: could not write PNG")
+
+
+def simulate_capture(
+    out_dir: Path,
+    *,
+    kind: str = "shape",
+    medium: str = "dry_brush",
+    seed: int = 0,
+    illuminant: str = "D65",
+    camera: str = "Nikon 5100 (NPL)",
+    paper: str = "a4",
+    tilt_max_deg: float = 25.0,
+    colorchecker: bool = True,
+    truth_px_per_mm: float = 10.0,
+) -> Path:
+    """Render, photograph and write one simulated capture; return the DNG path.
+
+    Parameters
+    ----------
+    out_dir
+        Folder for the DNG, truth JSON and truth masks.
+    kind
+        A key of :data:`KINDS`.
+    medium
+        A key of :data:`pipeline.simulate.media.MEDIA`.
+    seed
+        Everything random (strokes, pose, noise, swatches) derives from it.
+    illuminant, camera
+        colour-science names (``SDS_ILLUMINANTS``, ``MSDS_CAMERA_SENSITIVITIES``); a unique
+        case-insensitive prefix is accepted.
+    paper
+        ``a4`` or ``letter``.
+    tilt_max_deg
+        Largest tilt of the camera off the sheet normal.
+    colorchecker
+        Lay a ColorChecker in the sheet's optional zone.
+    truth_px_per_mm
+        Resolution of the rectified truth (the decoder's ``px_per_mm``).
+    """
+    if kind not in KINDS:
+        raise ValueError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
+    if medium not in MEDIA:
+        raise ValueError(f"unknown medium {medium!r}; choose one of {', '.join(MEDIA)}")
+    illuminant = resolve_name(illuminant, illuminant_names(), "illuminant")
+    camera = resolve_name(camera, camera_names(), "camera")
+    layout_name, make_exemplars = KINDS[kind]
+    sheet = sheet_layout(paper, layout_name)
+    seeds = np.random.SeedSequence(seed).spawn(4)
+    rng_strokes, rng_pose, rng_noise, rng_sheet = (np.random.default_rng(s) for s in seeds)
+
+    exemplars = make_exemplars(sheet, MEDIA[medium], rng_strokes)
+    swatch_names, _ = reflectances_test_swatches()
+    swatch_indices = rng_sheet.choice(len(swatch_names), len(sheet.swatches), replace=False)
+    surfaces = sheet_surfaces(sheet, np.sort(swatch_indices), colorchecker)
+
+    scene_shape = (
+        round(sheet.height_mm * SCENE_PX_PER_MM),
+        round(sheet.width_mm * SCENE_PX_PER_MM),
+    )
+    texture = (
+        1.0
+        + 0.004
+        * cv2.GaussianBlur(rng_sheet.standard_normal(scene_shape).astype(np.float32), (0, 0), 1.5)
+        / 0.19
+    )
+    strokes: list[tuple[StrokeRaster, Rect, Medium]] = [
+        (
+            render_stroke(e.geometry, e.medium, e.seed, SCENE_PX_PER_MM, e.cell_rect),
+            e.cell_rect,
+            e.medium,
+        )
+        for e in exemplars
+    ]
+    weights = camera_weights(camera, illuminant)
+    scene = render_scene(sheet, surfaces, strokes, weights, SCENE_PX_PER_MM, texture)
+
+    sensor = SENSORS[camera]
+    H, pose = camera_homography(rng_pose, sheet, sensor, tilt_max_deg)
+    table_rgb = flat_reflectance(TABLE_REFLECTANCE) @ weights
+    image = project_scene(scene, SCENE_PX_PER_MM, H, sensor, table_rgb)
+    image *= illumination_falloff(rng_pose, sensor)[..., None]
+    mosaic = expose_and_mosaic(image, sensor, rng_noise, EXPOSURE)
+
+    cc = reflectances_colorchecker()
+    xyz_to_camera = dng_colour_matrix(cc @ camera_weights(camera, "D65"), cc @ xyz_weights_d65())
+    neutral = flat_reflectance(1.0) @ weights
+    as_shot = neutral / neutral.max() * (1.0 + rng_pose.normal(0.0, 0.02, 3))
+
+    out_dir = Path(out_dir)
+    stem = capture_stem(kind, medium, camera, illuminant, seed)
+    dng_path = out_dir / f"{stem}.dng"
+    write_dng(
+        dng_path,
+        mosaic,
+        cfa_pattern=CFA_PATTERN,
+        black_level=sensor.black_level,
+        white_level=sensor.white_level,
+        xyz_to_camera=xyz_to_camera,
+        as_shot_neutral=as_shot,
+        make="Simulated",
+        model=camera,
+    )
+
+    truth_dir = out_dir / f"{stem}.truth"
+    exemplar_truth = []
+    for e in exemplars:
+        raster = render_stroke(e.geometry, e.medium, e.seed, truth_px_per_mm, e.cell_rect)
+        _mask_png(truth_dir / f"{e.exemplar_id}.mask.png", raster.footprint >= 0.5)
+        _mask_png(truth_dir / f"{e.exemplar_id}.alpha.png", raster.coverage)
+        spine_mm, pressure = e.geometry.resampled(TRUTH_SPINE_SAMPLES)
+        exemplar_truth.append(
+            {
+                "id": e.exemplar_id,
+                "cell": e.cell,
+                "medium": e.medium.name,
+                "cell_rect_mm": list(e.cell_rect),
+                "origin_px": [
+                    round(e.cell_rect[0] * truth_px_per_mm),
+                    round(e.cell_rect[1] * truth_px_per_mm),
+                ],
+                "width_mm": round(e.geometry.width_mm, 6),
+                "spine_mm": np.round(spine_mm, 6).tolist(),
+                "spine_rect_px": np.round(mm_to_px(spine_mm, truth_px_per_mm), 6).tolist(),
+                "spine_capture_px": np.round(apply_homography(H, spine_mm), 6).tolist(),
+                "pressure": np.round(pressure, 6).tolist(),
+                "mask": f"{stem}.truth/{e.exemplar_id}.mask.png",
+                "alpha": f"{stem}.truth/{e.exemplar_id}.alpha.png",
+            }
+        )
+    truth = {
+        "pipeline_version": __version__,
+        "kind": kind,
+        "medium": medium,
+        "seed": seed,
+        "camera": camera,
+        "illuminant": illuminant,
+        "paper": paper,
+        "layout": layout_name,
+        "colorchecker": colorchecker,
+        "capture_size": [sensor.width, sensor.height],
+        "raw": {
+            "bits": sensor.bits,
+            "black_level": sensor.black_level,
+            "white_level": sensor.white_level,
+            "cfa": CFA_PATTERN,
+            "exposure": EXPOSURE,
+        },
+        "pose": {k: round(v, 6) for k, v in pose.items()},
+        "homography_mm_to_capture": np.round(H, 12).tolist(),
+        "truth_px_per_mm": truth_px_per_mm,
+        "fiducial_corners_capture_px": {
+            str(mid): np.round(apply_homography(H, corners), 6).tolist()
+            for mid, corners in sheet.marker_corners_mm().items()
+        },
+        "patches": [s.to_truth() for s in surfaces],
+        "exemplars": exemplar_truth,
+    }
+    write_json_atomic(out_dir / f"{stem}.truth.json", truth)
+    return dng_path

@@ -1,0 +1,147 @@
+"""The photographed sheet as a spectral scene, integrated to camera RGB.
+
+Every surface on the sheet has a reflectance spectrum (paper, ink, reference cards, test
+swatches, ColorChecker patches, paint layers). Camera RGB is linear in reflectance, so the
+scene is composed in camera space: ``rgb = reflectance @ W`` with
+``W = illuminant × camera sensitivities`` (:func:`pipeline.colorimetry.spectra.camera_weights`),
+and partial coverage mixes reflectances by area (ARCHITECTURE.md §2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.capture.sheet import (
+    GREY_REFLECTANCE,
+    NEUTRAL_RAMP,
+    WHITE_REFLECTANCE,
+    Rect,
+    SheetLayout,
+    rect_coverage,
+    render_ink,
+)
+from pipeline.colorimetry.spectra import (
+    WAVELENGTHS_NM,
+    flat_reflectance,
+    reflectance_to_Lab_d65,
+    reflectances_colorchecker,
+    reflectances_test_swatches,
+)
+from pipeline.simulate.media import DENSITY_LEVELS, Medium, StrokeRaster
+
+INK_REFLECTANCE = 0.04
+TABLE_REFLECTANCE = 0.12
+
+
+def paper_reflectance() -> np.ndarray:
+    """A bright, slightly warm drawing paper without optical brighteners."""
+    return 0.80 + 0.06 * (WAVELENGTHS_NM - 380.0) / 400.0
+
+
+@dataclass(frozen=True)
+class Surface:
+    """A flat patch on the sheet with a known spectrum (and so a known D65 Lab)."""
+
+    name: str
+    role: str
+    rect_mm: Rect
+    reflectance: np.ndarray
+
+    def to_truth(self) -> dict:
+        """The truth record of the patch."""
+        return {
+            "name": self.name,
+            "role": self.role,
+            "rect_mm": [round(v, 6) for v in self.rect_mm],
+            "lab_d65": np.round(reflectance_to_Lab_d65(self.reflectance), 6).tolist(),
+            "reflectance": np.round(self.reflectance, 6).tolist(),
+        }
+
+
+def sheet_surfaces(
+    sheet: SheetLayout, swatch_indices: np.ndarray, colorchecker: bool
+) -> list[Surface]:
+    """The reference cards, neutral ramp, test swatches and (optional) ColorChecker.
+
+    Roles: ``white_ref`` and ``grey_ref`` (may set white balance), ``neutral_test`` (never
+    used to set white balance), ``colorchecker`` (may fit colour correction) and
+    ``test_swatch`` (never used for any fitting).
+    """
+    surfaces = [
+        Surface("white", "white_ref", sheet.white_patch, flat_reflectance(WHITE_REFLECTANCE)),
+        Surface("grey18", "grey_ref", sheet.grey_patch, flat_reflectance(GREY_REFLECTANCE)),
+    ]
+    surfaces += [
+        Surface(f"ramp{k}", "neutral_test", rect, flat_reflectance(value))
+        for k, (rect, value) in enumerate(zip(sheet.neutral_ramp, NEUTRAL_RAMP, strict=True))
+    ]
+    names, spectra = reflectances_test_swatches()
+    surfaces += [
+        Surface(names[i], "test_swatch", rect, spectra[i])
+        for rect, i in zip(sheet.swatches, swatch_indices, strict=True)
+    ]
+    if colorchecker:
+        surfaces += [
+            Surface(f"cc{k + 1:02d}", "colorchecker", rect, spectrum)
+            for k, (rect, spectrum) in enumerate(
+                zip(sheet.colorchecker_patches, reflectances_colorchecker(), strict=True)
+            )
+        ]
+    return surfaces
+
+
+def render_scene(
+    sheet: SheetLayout,
+    surfaces: list[Surface],
+    strokes: list[tuple[StrokeRaster, Rect, Medium]],
+    weights: np.ndarray,
+    px_per_mm: float,
+    paper_texture: np.ndarray,
+) -> np.ndarray:
+    """Camera RGB of the sheet under the capture light, noise-free, at ``px_per_mm``.
+
+    Parameters
+    ----------
+    sheet
+        Layout of the printed sheet.
+    surfaces
+        Flat patches laid on it.
+    strokes
+        Rendered strokes with the mm window each was rendered into, and their medium.
+    weights
+        ``(n_wavelengths, 3)`` reflectance → camera RGB.
+    px_per_mm
+        Scene resolution.
+    paper_texture
+        ``(H, W)`` multiplicative achromatic paper texture (≈ 1).
+
+    Returns
+    -------
+    ``(H, W, 3)`` float32
+    """
+    paper = paper_reflectance()
+    rgb_paper = (paper @ weights).astype(np.float32)
+    scene = paper_texture[..., None] * rgb_paper[None, None, :]
+    shape = scene.shape[:2]
+    for surface in surfaces:
+        window, cover = rect_coverage(surface.rect_mm, px_per_mm, shape)
+        rgb = (surface.reflectance @ weights).astype(np.float32)
+        scene[window] += cover[..., None] * (rgb - scene[window])
+    ink = render_ink(sheet, px_per_mm)
+    rgb_ink = (flat_reflectance(INK_REFLECTANCE) @ weights).astype(np.float32)
+    scene += ink[..., None] * (rgb_ink - scene)
+    for raster, window_mm, medium in strokes:
+        lut = (medium.layer_reflectance(paper) @ weights).astype(np.float32)
+        r0, c0 = round(window_mm[1] * px_per_mm), round(window_mm[0] * px_per_mm)
+        h, w = raster.coverage.shape
+        layer = np.stack(
+            [np.interp(raster.density, DENSITY_LEVELS, lut[:, k]) for k in range(3)], axis=-1
+        )
+        if medium.glaze:
+            # A glaze filters what lies beneath it, paper texture included.
+            layer *= scene[r0 : r0 + h, c0 : c0 + w] / rgb_paper
+        alpha = raster.coverage[..., None]
+        scene[r0 : r0 + h, c0 : c0 + w] += alpha * (layer - scene[r0 : r0 + h, c0 : c0 + w])
+    return scene

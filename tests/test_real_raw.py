@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -13,8 +14,11 @@ from tests.conftest import SHARED_DATA, run_pipeline
 REAL_DNG = SHARED_DATA / "real_raw" / "colorchart_canon550d.dng"
 
 
-@pytest.mark.skipif(not REAL_DNG.is_file(), reason="shared data not present")
 def test_real_dng_colorchecker_calibration(tmp_path):
+    if not REAL_DNG.is_file():
+        if os.environ.get("CI"):
+            pytest.fail(f"{REAL_DNG} missing: CI must have ../shared/data beside the clone")
+        pytest.skip("../shared/data not beside this checkout")
     result = run_pipeline("decode", REAL_DNG, "--out", tmp_path, "--no-sheet")
     assert result.returncode == 0, result.stderr
     meta = json.loads((tmp_path / "colorchart_canon550d.json").read_text())

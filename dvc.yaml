@@ -23,3 +23,33 @@ stages:
       - decode
     outs:
       - processed/decode
+  mask:
+    foreach: ${libraries}
+    do:
+      cmd: >-
+        python -m pipeline mask processed/decode/${item.captures}-*.exr
+        --matte ${item.matte} --out processed/mask/${key}
+      deps:
+        - processed/decode
+        - pipeline/masking
+        - pipeline/capture/sheet.py
+      params:
+        - mask
+        - libraries.${key}
+      outs:
+        - processed/mask/${key}
+  vectorize:
+    foreach: ${libraries}
+    do:
+      cmd: >-
+        python -m pipeline vectorize processed/mask/${key}
+        --annotations raw/annotations/${key} --out processed/vectorize/${key}
+      deps:
+        - processed/mask/${key}
+        - raw/annotations/${key}
+        - pipeline/vectorize
+        - pipeline/annotation
+      params:
+        - vectorize
+      outs:
+        - processed/vectorize/${key}

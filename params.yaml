@@ -5,6 +5,16 @@ sample:
   illuminant: D65
   tilt_max_deg: 20.0
   media: [dry_brush, watercolour, charcoal]
+  # Decorative pattern sheets (ink: a main branch with leaves and curls, §4.4).
+  decorative_sheets: 1
+
+# Sample libraries: which decoded captures (file-name prefix) each is built from, and its
+# matte (opaque paint or charcoal; glaze for watercolour). dvc.yaml loops over these.
+libraries:
+  dry_brush: {captures: shape-dry_brush, matte: opaque}
+  watercolour: {captures: shape-watercolour, matte: glaze}
+  charcoal: {captures: shape-charcoal, matte: opaque}
+  decorative: {captures: decorative-ink, matte: opaque}
 
 decode:
   px_per_mm: 10.0
@@ -13,3 +23,45 @@ decode:
   grey_reflectance: 0.18
   # Colour correction fitted on a visible ColorChecker: root_polynomial_2 | linear_3x3.
   correction_model: root_polynomial_2
+
+mask:
+  # Exemplars are cut from each sheet cell shrunk by this inset (avoids the printed outline).
+  cell_inset_mm: 1.0
+  # Radius that closes the paper between dry-brush bristle marks into one stroke region.
+  closing_mm: 0.5
+  # Binary mask = alpha above this (after closing and hole filling).
+  mask_threshold: 0.4
+  # Regions smaller or thinner than this are specks, digits, labels or printed marks.
+  min_area_mm2: 25.0
+  min_half_width_mm: 1.0
+  # Paper kept around each exemplar's mask.
+  margin_mm: 2.0
+
+vectorize:
+  # §4.4.2 edge weight w = |v| (1 + k (w_f (1 - f^p) + w_c (1 - c)) + w_d (1 - DT/DT_max)).
+  w_f: 10.0
+  w_c: 3.0
+  p: 4.0
+  # Centring term (ARCHITECTURE.md §5): keeps the path in the middle of a brush stroke.
+  w_d: 10.0
+  # The spine is solved in the mask closed by this radius (wide bristle gaps of real strokes).
+  region_closing_px: 10
+  # Graph = that region grown by this many px.
+  band_px: 3
+  # Edge tangent flow (Kang et al. 2007): kernel half size and passes.
+  etf_radius_px: 5
+  etf_iterations: 3
+  # Beyond this misfit (px) the quartic is replaced by the smoothed Dijkstra path.
+  max_fit_residual_px: 5.0
+  # Spine samples every spacing_px, 30 to 100 of them (§3.5.1).
+  sample_spacing_px: 6.0
+  samples_min: 30
+  samples_max: 100
+  # Outline = mask contour grown by this margin (§3.5.1 keeps boundary effects).
+  outline_margin_px: 2
+  # A clicked end point may lie this far off the stroke; farther is an error.
+  snap_tolerance_px: 20
+  # Pieces smaller than this (px) do not count when checking a mask is one piece.
+  min_piece_px: 200
+  # Finest MBA lattice spacing for uv.
+  mba_finest_px: 2.0

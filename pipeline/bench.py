@@ -70,4 +70,69 @@ def bench_decode(repeats: int = 5) -> int:
     return 0
 
 
-BENCHMARKS: dict[str, Callable[..., int]] = {"decode": bench_decode}
+def _bench_exemplar(seed: int = 5):
+    """A 512 × 512 exemplar at 10 px/mm: a wide dry-brush stroke, lightness and mask."""
+    import numpy as np
+
+    from pipeline.simulate.media import MEDIA, render_stroke
+    from pipeline.simulate.strokes import random_stroke
+
+    cell = (0.0, 0.0, 51.2, 51.2)
+    geometry = random_stroke(np.random.default_rng(seed), cell, (7.0, 9.0))
+    raster = render_stroke(geometry, MEDIA["dry_brush"], seed, 10.0, cell)
+    lightness_L = 100.0 - 80.0 * raster.coverage
+    return lightness_L, raster.coverage, raster.paint_region(10.0), geometry
+
+
+def bench_vectorize(repeats: int = 5) -> int:
+    """Spine solve (ours vs the explicit scipy graph) and the whole vectorize step."""
+    import numpy as np
+
+    from pipeline.vectorize.etf import edge_tangent_flow
+    from pipeline.vectorize.graph_baseline import band_graph
+    from pipeline.vectorize.spine import SpineWeights, dijkstra_etf, spine_graph
+    from pipeline.vectorize.stage import vectorize_exemplar
+
+    params = load_params("vectorize")
+    weights = SpineWeights(params["w_f"], params["w_c"], params["p"], params["w_d"])
+    lightness_L, alpha, mask, geometry = _bench_exemplar()
+    start, end = geometry.spine_mm[0] * 10 - 0.5, geometry.spine_mm[-1] * 10 - 0.5
+    tangent, _ = edge_tangent_flow(lightness_L / 100.0)
+
+    def ours() -> None:
+        dijkstra_etf(spine_graph(mask, tangent), start=start, end=end, weights=weights)
+
+    def baseline() -> None:
+        from scipy.sparse.csgraph import dijkstra
+
+        from pipeline.vectorize.spine import fit_quartic, snap_to_band
+
+        graph = spine_graph(mask, tangent)
+        w = mask.shape[1]
+        (sx, sy), (ex, ey) = snap_to_band(graph.band, start), snap_to_band(graph.band, end)
+        _, pred = dijkstra(
+            band_graph(graph, weights), indices=sy * w + sx, return_predecessors=True
+        )
+        nodes = [ey * w + ex]
+        while nodes[-1] != sy * w + sx:
+            nodes.append(int(pred[nodes[-1]]))
+        path = np.array([[n % w, n // w] for n in nodes[::-1]], float)
+        fit_quartic(path)
+
+    def whole() -> None:
+        vectorize_exemplar(lightness_L, alpha, mask, None, params)
+
+    ours(), baseline(), whole()  # warm-up (numba compiles or loads its cache)
+    t_ours, t_base = _median_seconds(ours, repeats), _median_seconds(baseline, repeats)
+    t_whole = _median_seconds(whole, repeats)
+    t_etf = _median_seconds(lambda: edge_tangent_flow(lightness_L / 100.0), repeats)
+    print(f"vectorize bench: 512 x 512 exemplar, {int(mask.sum())} stroke px, median of {repeats}")
+    print(f"  spine solve, ours (band + numba Dijkstra + quartic): {t_ours:.3f} s (goal <= 0.3)")
+    print(f"  spine solve, baseline (numpy CSR graph + scipy):     {t_base:.3f} s")
+    print(f"  ratio baseline / ours:                               {t_base / t_ours:.1f}x")
+    print(f"  edge tangent flow alone:                             {t_etf:.3f} s")
+    print(f"  whole vectorize step per exemplar:                   {t_whole:.3f} s (goal <= 1.0)")
+    return 0
+
+
+BENCHMARKS: dict[str, Callable[..., int]] = {"decode": bench_decode, "vectorize": bench_vectorize}

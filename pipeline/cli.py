@@ -74,6 +74,18 @@ def _cmd_sample(args: argparse.Namespace) -> int:
             tilt_max_deg=float(params["tilt_max_deg"]),
             truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
         )
+    sheets = [("decorative", "ink")] * int(params.get("decorative_sheets", 0))
+    for j, (kind, medium) in enumerate(progress(sheets, desc="sample", unit="capture")):
+        simulate_capture(
+            out,
+            kind=kind,
+            medium=medium,
+            seed=int(params["seed"]) + len(params["media"]) + j,
+            illuminant=params["illuminant"],
+            camera=params["camera"],
+            tilt_max_deg=float(params["tilt_max_deg"]),
+            truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
+        )
     print(f"sample session in {out}")
     return 0
 
@@ -94,6 +106,37 @@ def _cmd_decode(args: argparse.Namespace) -> int:
         else:
             inputs.append(path)
     return run_decode(inputs, Path(args.out), load_params("decode"), no_sheet=args.no_sheet)
+
+
+def _inputs(items: list[str], suffix: str) -> list[Path]:
+    """Files named on the command line, folders expanded to their ``*suffix`` files."""
+    paths: list[Path] = []
+    for item in items:
+        path = Path(item)
+        paths += sorted(path.glob(f"*{suffix}")) if path.is_dir() else [path]
+    return paths
+
+
+def _cmd_mask(args: argparse.Namespace) -> int:
+    from pipeline.masking.stage import run_mask
+    from pipeline.params import load_params
+
+    return run_mask(
+        _inputs(args.inputs, ".exr"),
+        Path(args.out),
+        load_params("mask"),
+        matte=args.matte,
+        px_per_mm=args.px_per_mm,
+    )
+
+
+def _cmd_vectorize(args: argparse.Namespace) -> int:
+    from pipeline.params import load_params
+    from pipeline.vectorize.stage import run_vectorize
+
+    return run_vectorize(
+        Path(args.mask_dir), Path(args.out), load_params("vectorize"), args.annotations
+    )
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
@@ -126,6 +169,12 @@ def _cmd_demo_summary(args: argparse.Namespace) -> int:
     for exr in sorted(decoded.glob("*.exr")):
         print(f"decoded: {exr}  (preview {exr.with_suffix('.preview.png')})")
     print(f"contact sheet: {(decoded / 'contact_sheet.png').resolve()}")
+    for stage in ("mask", "vectorize"):
+        for sheet in sorted(Path("processed", stage).glob("*/contact_sheet.png")):
+            count = len(list(sheet.parent.glob("*/")))
+            print(
+                f"{stage} {sheet.parent.name}: {count} exemplars, contact sheet {sheet.resolve()}"
+            )
     return 0
 
 
@@ -181,6 +230,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_decode)
 
+    p = sub.add_parser("mask", help="alpha mattes and masks, one folder per exemplar")
+    p.add_argument("inputs", nargs="+", help="decoded captures (.exr) or folders of them")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument(
+        "--matte",
+        choices=["opaque", "glaze"],
+        default="opaque",
+        help="opaque paint or charcoal (default), or a transparent glaze (watercolour)",
+    )
+    p.add_argument("--px-per-mm", type=float, help="resolution of captures that declare none")
+    p.set_defaults(func=_cmd_mask)
+
+    p = sub.add_parser("vectorize", help="spines, outlines, ribs and uv per exemplar")
+    p.add_argument("mask_dir", help="output folder of the mask stage")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument(
+        "--annotations", type=Path, help="raw/annotations/<library>: annotations override"
+    )
+    p.set_defaults(func=_cmd_vectorize)
+
     p = sub.add_parser("eval", help="evaluate a stage against simulator truth")
     p.add_argument("stage", choices=["decode"])
     p.add_argument("--truth", type=Path, required=True)
@@ -189,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("bench", help="benchmark a stage against a baseline in the same run")
-    p.add_argument("stage", choices=["decode"])
+    p.add_argument("stage", choices=["decode", "vectorize"])
     p.add_argument("--repeats", type=int, default=5)
     p.set_defaults(func=_cmd_bench)
 

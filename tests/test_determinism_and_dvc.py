@@ -59,9 +59,11 @@ def test_dvc_repro_in_a_fresh_clone(tmp_path):
         if source.is_file():
             (clone / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(source, clone / name)
-    # One medium keeps the test short; the stage is the same.
+    # One medium (one library) keeps the test short; the stages are the same.
     params = yaml.safe_load((clone / "params.yaml").read_text())
     params["sample"]["media"] = ["charcoal"]
+    params["sample"]["decorative_sheets"] = 0
+    params["libraries"] = {"charcoal": params["libraries"]["charcoal"]}
     (clone / "params.yaml").write_text(yaml.safe_dump(params))
     _git("init", "-q", cwd=clone)
     _git("-c", "user.name=t", "-c", "user.email=t@t", "add", "-A", cwd=clone)
@@ -78,6 +80,9 @@ def test_dvc_repro_in_a_fresh_clone(tmp_path):
     assert first.returncode == 0, first.stdout + first.stderr
     assert "Running stage 'sample'" in first.stdout and "Running stage 'decode'" in first.stdout
     assert sorted(p.suffix for p in (clone / "processed" / "decode").glob("*.exr")) == [".exr"]
+    assert "Running stage 'vectorize@charcoal'" in first.stdout
+    vectors = list((clone / "processed" / "vectorize" / "charcoal").glob("*/vector.json"))
+    assert len(vectors) == 16
     second = subprocess.run(
         [*dvc, "repro"], cwd=clone, env=env, capture_output=True, text=True, timeout=600
     )

@@ -81,6 +81,8 @@ class LinearCapture:
     model: str
     as_shot_multipliers: np.ndarray | None
     xyz_to_camera: np.ndarray | None
+    px_per_mm: float | None = None
+    """Resolution the file declares (a flatbed scan's dpi), if any."""
 
 
 def sha256_file(path: Path) -> str:
@@ -225,7 +227,25 @@ def _read_image(path: Path) -> LinearCapture:
         model=str(attributes.get("Model", "")),
         as_shot_multipliers=None,
         xyz_to_camera=np.linalg.inv(SRGB_TO_XYZ / D65_WHITE_XYZ[1]),
+        px_per_mm=declared_px_per_mm(attributes),
     )
+
+
+def declared_px_per_mm(attributes: dict[str, object]) -> float | None:
+    """The resolution an image header declares (``XResolution`` + ``ResolutionUnit``), in px/mm.
+
+    Scanners write it; cameras write a meaningless 72 or 300 dpi, so it is ignored when
+    the header carries exposure data (a photograph) or declares less than 100 dpi.
+    """
+    if any("ExposureTime" in key or "FNumber" in key for key in attributes):
+        return None
+    unit = str(attributes.get("ResolutionUnit", "")).lower()
+    try:
+        value = float(attributes.get("XResolution", 0.0))  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+    dpi = {"in": value, "inch": value, "cm": value * 2.54}.get(unit, 0.0)
+    return dpi / 25.4 if dpi >= 100.0 else None
 
 
 def read_linear(path: Path) -> LinearCapture:

@@ -192,7 +192,19 @@ def _decode_unrectified(
         white_balance={"source": wb_source, "multipliers": np.round(gains, 9).tolist()},
         colour_correction={"source": cc_source, **correction.to_json()},
     )
-    return apply_to_image(correction, rgb * gains.astype(np.float32)), overlays
+    image = apply_to_image(correction, rgb * gains.astype(np.float32))
+    if capture.px_per_mm is None:
+        meta["warnings"].append(
+            "the file declares no scan resolution: the mask stage needs --px-per-mm"
+        )
+        return image, overlays
+    # A scan with a declared resolution is resampled to the sheet resolution, so exemplars
+    # from scans and from photographed sheets share one px/mm.
+    scale = float(params["px_per_mm"]) / capture.px_per_mm
+    size = (round(image.shape[1] * scale), round(image.shape[0] * scale))
+    image = cv2.resize(image, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+    meta.update(px_per_mm=float(params["px_per_mm"]), scan_px_per_mm=round(capture.px_per_mm, 6))
+    return image, [(quad * scale, colour_bgr) for quad, colour_bgr in overlays]
 
 
 def decode_capture(path: Path, params: dict, no_sheet: bool = False) -> DecodedCapture:

@@ -45,8 +45,9 @@ from pipeline.simulate.camera import (
     illumination_falloff,
     project_scene,
 )
+from pipeline.simulate.decorative import decorative_stroke
 from pipeline.simulate.dng import write_dng
-from pipeline.simulate.media import MEDIA, Medium, StrokeRaster, render_stroke
+from pipeline.simulate.media import MEDIA, Medium, StrokeRaster, combine, render_stroke
 from pipeline.simulate.scene import (
     TABLE_REFLECTANCE,
     render_scene,
@@ -70,6 +71,16 @@ class SimulatedExemplar:
     geometry: StrokeGeometry
     medium: Medium
     seed: int
+    extras: tuple[StrokeGeometry, ...] = ()
+    """Side elements drawn with the stroke (decorative leaves and curls), not spine truth."""
+
+    def render(self, px_per_mm: float) -> StrokeRaster:
+        """The exemplar rendered into its cell at ``px_per_mm``."""
+        rasters = [
+            render_stroke(g, self.medium, self.seed + k, px_per_mm, self.cell_rect)
+            for k, g in enumerate((self.geometry, *self.extras))
+        ]
+        return combine(rasters)
 
 
 def _shape_exemplars(
@@ -87,8 +98,24 @@ def _shape_exemplars(
     return exemplars
 
 
+def _decorative_exemplars(
+    sheet: SheetLayout, medium: Medium, rng: np.random.Generator
+) -> list[SimulatedExemplar]:
+    """Decorative patterns, one per cell: a main branch with leaves and curls (§4.4)."""
+    exemplars = []
+    for k, cell in enumerate(sheet.cells):
+        main, extras = decorative_stroke(rng, cell, medium.width_range_mm)
+        exemplars.append(
+            SimulatedExemplar(
+                f"cell{k + 1:02d}", k + 1, cell, main, medium, int(rng.integers(2**31)), extras
+            )
+        )
+    return exemplars
+
+
 KINDS: dict[str, tuple[str, Callable[..., list[SimulatedExemplar]]]] = {
     "shape": ("shapes", _shape_exemplars),
+    "decorative": ("shapes", _decorative_exemplars),
 }
 """Kind of capture → (sheet layout, exemplar generator)."""
 
@@ -171,12 +198,7 @@ def simulate_capture(
         / 0.19
     )
     strokes: list[tuple[StrokeRaster, Rect, Medium]] = [
-        (
-            render_stroke(e.geometry, e.medium, e.seed, SCENE_PX_PER_MM, e.cell_rect),
-            e.cell_rect,
-            e.medium,
-        )
-        for e in exemplars
+        (e.render(SCENE_PX_PER_MM), e.cell_rect, e.medium) for e in exemplars
     ]
     weights = camera_weights(camera, illuminant)
     scene = render_scene(sheet, surfaces, strokes, weights, SCENE_PX_PER_MM, texture)
@@ -211,8 +233,8 @@ def simulate_capture(
     truth_dir = out_dir / f"{stem}.truth"
     exemplar_truth = []
     for e in exemplars:
-        raster = render_stroke(e.geometry, e.medium, e.seed, truth_px_per_mm, e.cell_rect)
-        _mask_png(truth_dir / f"{e.exemplar_id}.mask.png", raster.footprint >= 0.5)
+        raster = e.render(truth_px_per_mm)
+        _mask_png(truth_dir / f"{e.exemplar_id}.mask.png", raster.paint_region(truth_px_per_mm))
         _mask_png(truth_dir / f"{e.exemplar_id}.alpha.png", raster.coverage)
         spine_mm, pressure = e.geometry.resampled(TRUTH_SPINE_SAMPLES)
         exemplar_truth.append(

@@ -5,7 +5,8 @@ Three single-stroke media (ARCHITECTURE.md §2; dissertation §3.5.1 captures re
 - ``dry_brush``: opaque paint, bristle streaks that break up as the brush runs dry, broken
   edges;
 - ``watercolour``: a transparent glaze with pigment pooling at the edges (edge darkening);
-- ``charcoal``: opaque dust caught by the peaks of the paper grain.
+- ``charcoal``: opaque dust caught by the peaks of the paper grain;
+- ``ink``: solid black with crisp edges, for decorative patterns (§4.4).
 
 :func:`render_stroke` gives per-pixel *coverage* (area fraction of paint, 0–1), *density*
 (pigment amount of a glaze) and the *footprint* (where the tool touched the paper); every
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
@@ -24,6 +26,9 @@ from scipy.spatial import cKDTree
 from pipeline.capture.sheet import Rect
 from pipeline.colorimetry.spectra import WAVELENGTHS_NM
 from pipeline.simulate.strokes import SPINE_STEP_MM, StrokeGeometry
+
+BRISTLE_GAP_MM = 1.0
+"""Widest paper gap between two marks of one stroke that still counts as inside the stroke."""
 
 DENSITY_LEVELS = np.linspace(0.0, 2.5, 64)
 """Glaze densities at which a medium's reflectance is tabulated."""
@@ -54,7 +59,11 @@ class Medium:
             # An ultramarine-like absorption band: Beer–Lambert through the glaze, twice.
             k = 0.15 + 1.6 * np.exp(-0.5 * ((lam - 590.0) / 55.0) ** 2)
             return paper[None, :] * np.exp(-2.0 * k[None, :] * DENSITY_LEVELS[:, None])
-        base = {"dry_brush": 0.045 + 0.02 * (lam - 380.0) / 400.0, "charcoal": 0.07 + 0 * lam}
+        base = {
+            "dry_brush": 0.045 + 0.02 * (lam - 380.0) / 400.0,
+            "charcoal": 0.07 + 0 * lam,
+            "ink": 0.035 + 0 * lam,
+        }
         return np.repeat(base[self.name][None, :], len(DENSITY_LEVELS), axis=0)
 
 
@@ -62,6 +71,8 @@ MEDIA: dict[str, Medium] = {
     "dry_brush": Medium("dry_brush", (4.0, 8.0), glaze=False),
     "watercolour": Medium("watercolour", (3.5, 7.0), glaze=True),
     "charcoal": Medium("charcoal", (2.5, 5.0), glaze=False),
+    # Decorative patterns (§4.4): solid ink, crisp edges.
+    "ink": Medium("ink", (2.4, 3.6), glaze=False),
 }
 
 
@@ -72,6 +83,19 @@ class StrokeRaster:
     coverage: np.ndarray
     density: np.ndarray
     footprint: np.ndarray
+
+    def paint_region(self, px_per_mm: float, gap_mm: float = BRISTLE_GAP_MM) -> np.ndarray:
+        """The true stroke region: where paint lies, gaps between marks up to ``gap_mm`` closed.
+
+        The footprint alone is not observable: a dry brush touches paper it leaves bare. The
+        region a person outlines is the painted pixels (coverage ≥ 0.5) with the paper
+        between neighbouring bristle marks counted in, inside the footprint.
+        """
+        painted = (self.coverage >= 0.5).astype(np.uint8)
+        radius = max(1, round(0.5 * gap_mm * px_per_mm))
+        disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1,) * 2)
+        closed = cv2.morphologyEx(painted, cv2.MORPH_CLOSE, disk, borderType=cv2.BORDER_CONSTANT)
+        return ndimage.binary_fill_holes(closed > 0) & (self.footprint >= 0.5)
 
 
 def _noise(
@@ -141,7 +165,7 @@ def render_stroke(
         )
 
     edge_noise = _noise(rng, (n_s, 2), (2.0 / SPINE_STEP_MM, 0))
-    roughness = {"dry_brush": 0.06, "watercolour": 0.05, "charcoal": 0.09}[medium.name]
+    roughness = {"dry_brush": 0.06, "watercolour": 0.05, "charcoal": 0.09, "ink": 0.02}[medium.name]
     wobble = edge_noise[idx, (side > 0).astype(int)]
     edge_mm = half * (1.0 + roughness * wobble) - dist
     footprint = np.clip(edge_mm * px_per_mm + 0.5, 0.0, 1.0)
@@ -152,6 +176,8 @@ def render_stroke(
         fine = _noise(rng, (n_s, 160), (0.6 / SPINE_STEP_MM, 1.8))
         dryness = -1.6 + 2.2 * t**2.2 + 1.2 * np.clip(np.abs(v) - 0.75, 0, None)
         coverage = footprint * _sigmoid((sv(streaks) + 0.35 * sv(fine) - dryness) / 0.12)
+    elif medium.name == "ink":
+        coverage = footprint
     elif medium.name == "watercolour":
         pooling = _noise(rng, (n_s, 160), (4.0 / SPINE_STEP_MM, 12.0))
         edge_dark = 0.7 * np.exp(-np.clip(1.0 - np.abs(v), 0, None) / 0.07)
@@ -181,4 +207,13 @@ def render_stroke(
 
     return StrokeRaster(
         coverage=place(coverage, 0.0), density=place(density, 1.0), footprint=place(footprint, 0.0)
+    )
+
+
+def combine(rasters: list[StrokeRaster]) -> StrokeRaster:
+    """Several strokes of one exemplar (a branch and its leaves) as one raster (union)."""
+    return StrokeRaster(
+        coverage=np.maximum.reduce([r.coverage for r in rasters]),
+        density=np.maximum.reduce([r.density for r in rasters]),
+        footprint=np.maximum.reduce([r.footprint for r in rasters]),
     )

@@ -1,0 +1,335 @@
+"""The ``vectorize`` stage: spine, outline, ribs and uv per exemplar (§4.4.2, §3.5.1).
+
+Reads ``<mask dir>/<exemplar_id>/`` (``lightness.png``, ``alpha.png``, ``mask.png``), an
+optional annotation ``<annotations>/<exemplar_id>.json``, and writes
+``<out>/<exemplar_id>/``:
+
+- ``vector.json``: ``spine`` (the samples ``[x, y]``), ``samples`` (``x``, ``l``, ``r``
+  per sample), ``ribs``, ``outline``, ``u`` per sample, width, end points and where they
+  came from, the solver and its fit — all in the exemplar's px;
+- ``uv.exr``: float channels R = u, G = v, B = 1 inside the stroke region (0 outside,
+  where u and v are 0);
+- ``contact.png``: spine (red), ribs (yellow left, magenta right) and outline (green)
+  over the exemplar.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from pipeline import __version__
+from pipeline.annotation.model import Annotation, AnnotationError, load_annotation
+from pipeline.annotation.proposal import propose_endpoints
+from pipeline.atomic import atomic_dir, write_json_atomic
+from pipeline.contact_sheet import contact_sheet, thumbnail
+from pipeline.errors import InputError
+from pipeline.image_io import write_exr, write_png
+from pipeline.progress import progress, report
+from pipeline.vectorize.etf import edge_tangent_flow
+from pipeline.vectorize.ribs import greedy_ribs, outline_polygon
+from pipeline.vectorize.spine import (
+    SpineResult,
+    SpineWeights,
+    arc_length,
+    resample_spine,
+    solve_spine,
+    spine_graph,
+)
+from pipeline.vectorize.uv import uv_from_ribs
+
+
+class VectorizeError(InputError):
+    """An exemplar that cannot be vectorised as given (mask or annotation)."""
+
+
+@dataclass
+class Vectorized:
+    """The vector representation of one exemplar (exemplar px)."""
+
+    spine: SpineResult
+    samples: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    outline: np.ndarray
+    uv: np.ndarray
+    region: np.ndarray
+    endpoints: tuple[np.ndarray, np.ndarray]
+    endpoint_source: str
+
+
+def apply_mask_edits(mask: np.ndarray, annotation: Annotation | None) -> np.ndarray:
+    """The mask with the annotator's brush strokes (add / erase) painted in."""
+    if annotation is None or not annotation.mask_edits:
+        return mask
+    canvas = mask.astype(np.uint8).copy()
+    for edit in annotation.mask_edits:
+        pts = np.round(np.array(edit.points)).astype(np.int32).reshape(-1, 1, 2)
+        value = 1 if edit.op == "add" else 0
+        thickness = max(1, round(2 * edit.radius_px))
+        cv2.polylines(canvas, [pts], False, value, thickness)
+        for x, y in pts[:, 0]:
+            cv2.circle(canvas, (int(x), int(y)), max(1, round(edit.radius_px)), value, -1)
+    return canvas > 0
+
+
+def closed_region(region: np.ndarray, radius_px: int) -> np.ndarray:
+    """The region with gaps narrower than ``2 radius_px`` closed and holes filled."""
+    if radius_px <= 0:
+        return region
+    pad = radius_px + 1
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1,) * 2)
+    closed = cv2.morphologyEx(np.pad(region.astype(np.uint8), pad), cv2.MORPH_CLOSE, disk)
+    return ndimage.binary_fill_holes(closed[pad:-pad, pad:-pad] > 0)
+
+
+def _check_point(name: str, point: np.ndarray, region: np.ndarray, tolerance: float, where: str):
+    h, w = region.shape
+    x, y = point
+    if not (0 <= x < w and 0 <= y < h):
+        raise VectorizeError(
+            where,
+            f"the {name} point ({x:.1f}, {y:.1f}) lies outside the {w}×{h} exemplar",
+            "click it on the stroke in the annotation UI",
+        )
+    distance = ndimage.distance_transform_edt(~region)
+    if distance[int(y), int(x)] > tolerance:
+        raise VectorizeError(
+            where,
+            f"the {name} point ({x:.1f}, {y:.1f}) is {distance[int(y), int(x)]:.0f} px off "
+            "the stroke",
+            "click it on the stroke in the annotation UI",
+        )
+
+
+def stroke_region(mask: np.ndarray, min_piece_px: int, where: str) -> np.ndarray:
+    """The mask as one piece (tiny specks ignored), or a clear error."""
+    if not mask.any():
+        raise VectorizeError(where, "the mask is empty", "re-run mask or paint it in the UI")
+    labels, _ = ndimage.label(mask)
+    sizes = np.bincount(labels.ravel())[1:]
+    big = np.nonzero(sizes >= min_piece_px)[0]
+    if len(big) == 0:
+        raise VectorizeError(where, "the mask holds only specks", "paint the stroke in the UI")
+    if len(big) > 1:
+        raise VectorizeError(
+            where,
+            f"the mask is in {len(big)} pieces (sizes {', '.join(str(s) for s in sizes[big])} px)",
+            "join them with the mask brush in the annotation UI, or reject the exemplar",
+        )
+    return labels == big[0] + 1
+
+
+def vectorize_exemplar(
+    lightness_L: np.ndarray,
+    alpha: np.ndarray,
+    mask: np.ndarray,
+    annotation: Annotation | None,
+    params: dict,
+    where: str = "<exemplar>",
+) -> Vectorized:
+    """Spine, samples, ribs, outline and uv of one exemplar (pure function).
+
+    Raises
+    ------
+    VectorizeError
+        Empty mask, a mask in several pieces, end points outside the image, off the
+        stroke or equal.
+    """
+    region = stroke_region(apply_mask_edits(mask, annotation), int(params["min_piece_px"]), where)
+    # The spine is solved in the region with wide bristle gaps closed too (real dry-brush
+    # strokes leave gaps wider than the mask stage closes); the outline stays the mask's.
+    solid = closed_region(region, int(params["region_closing_px"]))
+    tolerance = float(params["snap_tolerance_px"])
+    tangent, _ = edge_tangent_flow(
+        lightness_L / 100.0, int(params["etf_radius_px"]), int(params["etf_iterations"])
+    )
+    if annotation is not None and annotation.mode == "spine" and annotation.spine:
+        polyline = np.array(annotation.spine)
+        for k, name in ((0, "first spine"), (-1, "last spine")):
+            _check_point(name, polyline[k], solid, tolerance, where)
+        spine = solve_spine("hand_drawn", polyline)
+        start, end, source = polyline[0], polyline[-1], "annotation"
+    else:
+        if annotation is not None and annotation.start and annotation.end:
+            start, end = np.array(annotation.start), np.array(annotation.end)
+            source = "annotation"
+        else:
+            try:
+                start, end = propose_endpoints(solid, alpha)
+            except ValueError as exc:
+                raise VectorizeError(where, str(exc), "check the mask") from exc
+            source = "proposal"
+        _check_point("start", start, solid, tolerance, where)
+        _check_point("end", end, solid, tolerance, where)
+        if np.linalg.norm(end - start) < 2.0:
+            raise VectorizeError(
+                where, "the start and end points are the same", "click two different ends"
+            )
+        graph = spine_graph(solid, tangent, int(params["band_px"]))
+        weights = SpineWeights(
+            float(params["w_f"]), float(params["w_c"]), float(params["p"]), float(params["w_d"])
+        )
+        try:
+            spine = solve_spine(
+                "dijkstra_etf",
+                graph,
+                start=start,
+                end=end,
+                weights=weights,
+                max_fit_residual_px=float(params["max_fit_residual_px"]),
+            )
+        except ValueError as exc:
+            raise VectorizeError(where, str(exc), "fix the mask or the end points") from exc
+    samples = resample_spine(
+        spine.curve,
+        float(params["sample_spacing_px"]),
+        int(params["samples_min"]),
+        int(params["samples_max"]),
+    )
+    outline = outline_polygon(region, int(params["outline_margin_px"]))
+    left = greedy_ribs(samples, outline, +1.0)
+    right = greedy_ribs(samples, outline, -1.0)
+    margin = int(params["outline_margin_px"])
+    inside = cv2.fillPoly(
+        np.zeros(region.shape, np.uint8), [np.round(outline).astype(np.int32)], 1
+    ).astype(bool) | cv2.dilate(region.astype(np.uint8), np.ones((2 * margin + 1,) * 2)).astype(
+        bool
+    )
+    uv = uv_from_ribs(samples, left, right, inside, float(params["mba_finest_px"]))
+    return Vectorized(spine, samples, left, right, outline, uv, inside, (start, end), source)
+
+
+def _r(points: np.ndarray) -> list:
+    return np.round(np.asarray(points, np.float64), 3).tolist()
+
+
+def vector_record(exemplar_id: str, v: Vectorized, params: dict) -> dict:
+    """The ``vector.json`` object."""
+    s = arc_length(v.samples)
+    return {
+        "id": exemplar_id,
+        "pipeline_version": __version__,
+        "spine": _r(v.samples),
+        "samples": [
+            {"x": _r(x), "l": _r(lp), "r": _r(rp)}
+            for x, lp, rp in zip(v.samples, v.left, v.right, strict=True)
+        ],
+        "u": np.round(s / max(s[-1], 1e-9), 6).tolist(),
+        "width_px": np.round(
+            np.linalg.norm(v.left - v.samples, axis=1)
+            + np.linalg.norm(v.right - v.samples, axis=1),
+            3,
+        ).tolist(),
+        "ribs": {
+            "left": [[*_r(x), *_r(lp)] for x, lp in zip(v.samples, v.left, strict=True)],
+            "right": [[*_r(x), *_r(r)] for x, r in zip(v.samples, v.right, strict=True)],
+        },
+        "outline": _r(v.outline),
+        "spine_dense": _r(v.spine.curve[:: max(1, len(v.spine.curve) // 200)]),
+        "length_px": round(float(s[-1]), 3),
+        "endpoints": {
+            "start": _r(v.endpoints[0]),
+            "end": _r(v.endpoints[1]),
+            "source": v.endpoint_source,
+        },
+        "solver": {
+            "method": v.spine.method,
+            "fit": v.spine.fit,
+            "fit_residual_px": round(v.spine.fit_residual_px, 4),
+            "path_cost": None if v.spine.path_cost is None else round(v.spine.path_cost, 4),
+        },
+        "uv_coverage": round(float(np.isfinite(v.uv[..., 0]).mean()), 6),
+        "params": {k: params[k] for k in sorted(params)},
+    }
+
+
+def overlay(lightness_L: np.ndarray, v: Vectorized) -> np.ndarray:
+    """8-bit picture: outline (green), ribs (yellow / magenta), spine (red) over the exemplar."""
+    grey = np.round(np.clip(lightness_L / 100.0, 0, 1) * 255).astype(np.uint8)
+    image = np.ascontiguousarray(np.dstack([grey] * 3))
+    cv2.polylines(image, [np.round(v.outline).astype(np.int32)], True, (40, 190, 40), 1)
+    for x, lp, rp in zip(v.samples, v.left, v.right, strict=True):
+        cv2.line(
+            image, tuple(np.round(x).astype(int)), tuple(np.round(lp).astype(int)), (230, 200, 0), 1
+        )
+        cv2.line(
+            image, tuple(np.round(x).astype(int)), tuple(np.round(rp).astype(int)), (220, 0, 220), 1
+        )
+    cv2.polylines(image, [np.round(v.samples).astype(np.int32)], False, (230, 20, 20), 2)
+    for point, colour in ((v.endpoints[0], (0, 160, 0)), (v.endpoints[1], (0, 0, 200))):
+        cv2.circle(image, tuple(np.round(point).astype(int)), 4, colour, -1)
+    return image
+
+
+def _read_exemplar(folder: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def grey(name: str) -> np.ndarray:
+        image = cv2.imread(str(folder / name), cv2.IMREAD_UNCHANGED)
+        if image is None:
+            raise VectorizeError(folder / name, "missing or unreadable", "re-run the mask stage")
+        return image.astype(np.float32) / (65535.0 if image.dtype == np.uint16 else 255.0)
+
+    return grey("lightness.png") * 100.0, grey("alpha.png"), grey("mask.png") > 0.5
+
+
+def write_vectorized(out_dir: Path, exemplar_id: str, lightness_L, v: Vectorized, params) -> None:
+    """Write ``vector.json``, ``uv.exr`` and ``contact.png`` of one exemplar atomically."""
+    with atomic_dir(Path(out_dir) / exemplar_id) as tmp:
+        write_json_atomic(tmp / "vector.json", vector_record(exemplar_id, v, params))
+        valid = np.isfinite(v.uv[..., 0])
+        uv = np.where(valid[..., None], v.uv, 0.0)
+        write_exr(
+            tmp / "uv.exr",
+            np.dstack([uv, valid.astype(np.float32)]),
+            {"exemplar:id": exemplar_id, "exemplar:channels": "R=u G=v B=inside"},
+        )
+        write_png(tmp / "contact.png", overlay(lightness_L, v))
+
+
+def run_vectorize(
+    mask_dir: Path, out_dir: Path, params: dict, annotations_dir: Path | None = None
+) -> int:
+    """Vectorise every exemplar of a mask folder; one line per failure; exit status."""
+    folders = sorted(p.parent for p in Path(mask_dir).glob("*/exemplar.json"))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    failed, skipped, tiles = 0, 0, []
+    for folder in progress(folders, desc="vectorize", unit="exemplar"):
+        exemplar_id = folder.name
+        try:
+            annotation = None
+            if annotations_dir is not None:
+                path = Path(annotations_dir) / f"{exemplar_id}.json"
+                if path.is_file():
+                    annotation = load_annotation(path)
+            if annotation is not None and annotation.status == "rejected":
+                skipped += 1
+                report(f"note: {exemplar_id}: rejected by {annotation.annotator or 'annotator'}")
+                continue
+            lightness_L, alpha, mask = _read_exemplar(folder)
+            v = vectorize_exemplar(lightness_L, alpha, mask, annotation, params, str(folder))
+        except (VectorizeError, AnnotationError) as exc:
+            report(f"error: {exc}")
+            failed += 1
+            continue
+        write_vectorized(out_dir, exemplar_id, lightness_L, v, params)
+        tiles.append((thumbnail(overlay(lightness_L, v), 240), [exemplar_id[-24:]]))
+    if tiles:
+        write_png(out_dir / "contact_sheet.png", contact_sheet(tiles, columns=6))
+    print(
+        f"vectorized {len(tiles)} of {len(folders)} exemplars into {out_dir}"
+        + (f" ({skipped} rejected)" if skipped else "")
+        + (f"; {failed} failed" if failed else ""),
+        file=sys.stderr,
+    )
+    return 2 if failed else 0
+
+
+def read_vector(folder: Path) -> dict:
+    """A written ``vector.json``."""
+    return json.loads((Path(folder) / "vector.json").read_text())

@@ -34,7 +34,9 @@ def _bar(h=120, w=300, x0=30, x1=270, y0=40, y1=80) -> np.ndarray:
 def _streaky(mask: np.ndarray, seed: int = 0) -> np.ndarray:
     """Lightness with horizontal bristle streaks inside the mask."""
     rng = np.random.default_rng(seed)
-    streaks = cv2.GaussianBlur(rng.standard_normal(mask.shape).astype(np.float32), (0, 0), 20, sigmaY=1)
+    streaks = cv2.GaussianBlur(
+        rng.standard_normal(mask.shape).astype(np.float32), (0, 0), 20, sigmaY=1
+    )
     return np.where(mask, 30.0 + 100.0 * streaks, 100.0).astype(np.float32)
 
 

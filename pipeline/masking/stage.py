@@ -24,9 +24,10 @@ import numpy as np
 
 from pipeline import __version__
 from pipeline.atomic import atomic_dir, write_json_atomic
-from pipeline.capture.sheet import rect_to_px_slices, render_ink, sheet_layout
+from pipeline.capture.sheet import mm_to_px, rect_to_px_slices, render_ink, sheet_layout
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
+from pipeline.geometry import apply_homography
 from pipeline.image_io import read_image, write_exr, write_png
 from pipeline.masking.matte import (
     MATTE_KINDS,
@@ -73,6 +74,11 @@ def _px(params: dict, key: str, ppm: float) -> int:
     return max(0, round(float(params[key]) * ppm))
 
 
+def _touches(bbox: tuple[int, int, int, int], rows: slice, cols: slice) -> bool:
+    x0, y0, x1, y1 = bbox
+    return x0 <= cols.start or y0 <= rows.start or x1 >= cols.stop or y1 >= rows.stop
+
+
 def _valid_area(meta: dict, shape: tuple[int, int], ppm: float, inset_mm: float):
     """Where exemplars may lie (the sheet's cells), the printed ink, and the cell windows."""
     if meta.get("mode") != "sheet":
@@ -85,7 +91,23 @@ def _valid_area(meta: dict, shape: tuple[int, int], ppm: float, inset_mm: float)
         valid[window] = True
         windows.append(window)
     printed = render_ink(sheet, ppm)[: shape[0], : shape[1]] > 0.02
-    return valid, printed, windows
+    return valid & in_frame(meta, shape, ppm), printed, windows
+
+
+def in_frame(meta: dict, shape: tuple[int, int], ppm: float, inset_mm: float = 2.0) -> np.ndarray:
+    """Rectified pixels that the photograph actually saw (a tilted shot may cut a corner).
+
+    The capture frame is mapped through the inverse of the decode's homography and shrunk
+    by ``inset_mm`` (the frame edge is dark from vignetting and resampling).
+    """
+    H = np.array(meta["sheet"]["homography_mm_to_capture"], np.float64)
+    w, h = meta["capture_size"]
+    corners = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float64)
+    mm = apply_homography(np.linalg.inv(H), corners)
+    px = np.round(mm_to_px(mm, ppm)).astype(np.int32)
+    frame = cv2.fillPoly(np.zeros(shape, np.uint8), [px.reshape(-1, 1, 2)], 1)
+    inset = max(1, round(inset_mm * ppm))
+    return cv2.erode(frame, np.ones((2 * inset + 1,) * 2, np.uint8)) > 0
 
 
 def mask_capture(
@@ -152,6 +174,7 @@ def mask_capture(
         )
 
     centroids = np.array([r.centroid for r in regions])
+    notes = []
     groups: list[tuple[int, int | None, list[int]]] = []
     if windows:
         for k, (rows, cols) in enumerate(windows):
@@ -160,6 +183,12 @@ def mask_capture(
                 for i, (cx, cy) in enumerate(centroids)
                 if rows.start <= cy < rows.stop and cols.start <= cx < cols.stop
             ]
+            # A region along the cell's edge beside one inside it is not paint but light
+            # falling off at the frame or the table showing; the inside one is the stroke.
+            inner = [i for i in members if not _touches(regions[i].bbox, rows, cols)]
+            if inner and len(inner) < len(members):
+                notes.append(f"{stem}: cell {k + 1:02d}: dark region along its edge ignored")
+                members = inner
             if members:
                 groups.append((k + 1, k + 1, members))
     else:
@@ -171,7 +200,6 @@ def mask_capture(
             groups.append((n + 1, None if cell is None else cell + 1, [int(i)]))
 
     margin = _px(params, "margin_mm", ppm)
-    notes = []
     if windows and len(groups) < len(windows):
         empty = sorted(set(range(1, len(windows) + 1)) - {g[0] for g in groups})
         notes.append(f"{stem}: empty cells {', '.join(f'{c:02d}' for c in empty)} (skipped)")

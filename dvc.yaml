@@ -52,4 +52,42 @@ stages:
       params:
         - vectorize
       outs:
+        # Kept between runs: unchanged exemplars are skipped by content hash, so editing
+        # one annotation rebuilds only that exemplar.
+        - processed/vectorize/${key}:
+            persist: true
+  precompute:
+    foreach: ${libraries}
+    do:
+      cmd: >-
+        python -m pipeline precompute processed/mask/${key} processed/vectorize/${key}
+        --library ${key} --out processed/precompute/${key}
+      deps:
+        - processed/mask/${key}
         - processed/vectorize/${key}
+        - pipeline/precompute
+      params:
+        - precompute
+        - libraries.${key}.sdf
+      outs:
+        # Kept between runs: unchanged exemplars are skipped by content hash.
+        - processed/precompute/${key}:
+            persist: true
+  release:
+    foreach: ${libraries}
+    do:
+      cmd: python -m pipeline release --name ${key} --version ${item.version}
+      deps:
+        - processed/mask/${key}
+        - processed/vectorize/${key}
+        - processed/precompute/${key}
+        - pipeline/release
+        - pipeline/library
+      params:
+        - libraries.${key}
+        - decode
+        - mask
+        - vectorize
+        - precompute
+      outs:
+        - processed/libraries/${key}/${item.version}

@@ -10,11 +10,12 @@ sample:
 
 # Sample libraries: which decoded captures (file-name prefix) each is built from, and its
 # matte (opaque paint or charcoal; glaze for watercolour). dvc.yaml loops over these.
+# kind and version go into the release; sdf switches the signed distance field on (§4.4.1).
 libraries:
-  dry_brush: {captures: shape-dry_brush, matte: opaque}
-  watercolour: {captures: shape-watercolour, matte: glaze}
-  charcoal: {captures: shape-charcoal, matte: opaque}
-  decorative: {captures: decorative-ink, matte: opaque}
+  dry_brush: {captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.1.0, sdf: false}
+  watercolour: {captures: shape-watercolour, matte: glaze, kind: shape, version: 0.1.0, sdf: false}
+  charcoal: {captures: shape-charcoal, matte: opaque, kind: shape, version: 0.1.0, sdf: false}
+  decorative: {captures: decorative-ink, matte: opaque, kind: decorative, version: 0.1.0, sdf: true}
 
 decode:
   px_per_mm: 10.0
@@ -31,6 +32,8 @@ mask:
   closing_mm: 0.5
   # Binary mask = alpha above this (after closing and hole filling).
   mask_threshold: 0.4
+  # Holes up to this size are filled (pores of a dry brush); larger ones (a curl) stay open.
+  max_hole_mm2: 4.0
   # Regions smaller or thinner than this are specks, digits, labels or printed marks.
   min_area_mm2: 25.0
   min_half_width_mm: 1.0
@@ -51,8 +54,8 @@ vectorize:
   # Edge tangent flow (Kang et al. 2007): kernel half size and passes.
   etf_radius_px: 5
   etf_iterations: 3
-  # Beyond this misfit (px) the quartic is replaced by the smoothed Dijkstra path.
-  max_fit_residual_px: 5.0
+  # Beyond this misfit (px) the quartic gives way to degrees 5-8, then to the smoothed path.
+  max_fit_residual_px: 3.0
   # Spine samples every spacing_px, 30 to 100 of them (§3.5.1).
   sample_spacing_px: 6.0
   samples_min: 30
@@ -60,8 +63,13 @@ vectorize:
   # Outline = mask contour grown by this margin (§3.5.1 keeps boundary effects).
   outline_margin_px: 2
   # A clicked end point may lie this far off the stroke; farther is an error.
-  snap_tolerance_px: 20
+  snap_tolerance_px: 30
   # Pieces smaller than this (px) do not count when checking a mask is one piece.
   min_piece_px: 200
   # Finest MBA lattice spacing for uv.
   mba_finest_px: 2.0
+
+precompute:
+  # Gaussian pyramid levels and half size of the oriented neighbourhoods (§4.4.3).
+  levels: 3
+  neighbourhood_radius: 2

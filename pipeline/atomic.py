@@ -70,3 +70,40 @@ def atomic_dir(path: Path) -> Iterator[Path]:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
         shutil.rmtree(old, ignore_errors=True)
+
+
+def npz_bytes(arrays: dict[str, Any]) -> bytes:
+    """A ``.npz`` archive with deterministic bytes (numpy's own writer stamps the time).
+
+    Members are stored uncompressed in sorted order with a fixed date; each is a plain
+    ``.npy`` (no pickles), so ``numpy.load(..., allow_pickle=False)`` reads it.
+    """
+    import io
+    import zipfile
+
+    import numpy as np
+
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_STORED) as archive:
+        for name in sorted(arrays):
+            array = np.ascontiguousarray(arrays[name])
+            if array.dtype == object:
+                raise TypeError(f"{name}: object arrays would need pickles")
+            member = io.BytesIO()
+            np.lib.format.write_array(member, array, allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.external_attr = 0o644 << 16
+            archive.writestr(info, member.getvalue())
+    return buffer.getvalue()
+
+
+def write_npz_atomic(path: Path, arrays: dict[str, Any]) -> None:
+    """Write :func:`npz_bytes` of ``arrays`` to ``path`` atomically."""
+    write_bytes_atomic(path, npz_bytes(arrays))
+
+
+def sha256_bytes(data: bytes) -> str:
+    """Hex sha256 of bytes."""
+    import hashlib
+
+    return hashlib.sha256(data).hexdigest()

@@ -105,7 +105,7 @@ def bench_vectorize(repeats: int = 5) -> int:
     def baseline() -> None:
         from scipy.sparse.csgraph import dijkstra
 
-        from pipeline.vectorize.spine import fit_quartic, snap_to_band
+        from pipeline.vectorize.spine import fit_polynomial, snap_to_band
 
         graph = spine_graph(mask, tangent)
         w = mask.shape[1]
@@ -117,7 +117,7 @@ def bench_vectorize(repeats: int = 5) -> int:
         while nodes[-1] != sy * w + sx:
             nodes.append(int(pred[nodes[-1]]))
         path = np.array([[n % w, n // w] for n in nodes[::-1]], float)
-        fit_quartic(path)
+        fit_polynomial(path)
 
     def whole() -> None:
         vectorize_exemplar(lightness_L, alpha, mask, None, params)
@@ -135,4 +135,117 @@ def bench_vectorize(repeats: int = 5) -> int:
     return 0
 
 
-BENCHMARKS: dict[str, Callable[..., int]] = {"decode": bench_decode, "vectorize": bench_vectorize}
+def _folder_bytes(folder: Path) -> int:
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+
+
+def bench_library(repeats: int = 5) -> int:
+    """Library load, size, precompute speed and the whole sample build from RAW."""
+    import shutil
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from pipeline.library import load
+    from pipeline.precompute.fields import oriented_neighbourhoods
+    from pipeline.precompute.stage import precompute_exemplar
+    from pipeline.vectorize.stage import vectorize_exemplar
+
+    releases = sorted(Path("processed/libraries").glob("*/*/library.json"))
+    if not releases:
+        print("no released libraries in processed/libraries: run ./run demo first")
+        return 2
+    largest = max((p.parent for p in releases), key=_folder_bytes)
+    n = len(load(largest).exemplars)
+
+    def eager() -> None:
+        # Baseline: read every array of every exemplar up front.
+        for f in sorted((largest / "exemplars").glob("*.npz")):
+            with np.load(f) as npz:
+                [npz[k] for k in npz.files]
+
+    def lazy() -> None:
+        assert load(largest).exemplars[0].features.shape[1] == 32
+
+    eager(), lazy()
+    t_lazy, t_eager = _median_seconds(lazy, repeats), _median_seconds(eager, repeats)
+    print(f"library bench: largest sample library {largest} ({n} exemplars), median of {repeats}")
+    print(f"  load (verify every checksum, arrays lazily): {t_lazy:.3f} s (goal <= 0.5)")
+    print(f"  baseline, read every array eagerly:           {t_eager:.3f} s")
+    print(f"  size on disk: {_folder_bytes(largest) / n / 1e6:.2f} MB per exemplar")
+
+    params = load_params("vectorize")
+    lightness_L, alpha, mask, _ = _bench_exemplar()
+    v = vectorize_exemplar(lightness_L, alpha, mask, None, params)
+    vector = {
+        "spine": v.samples.tolist(),
+        "u": np.linspace(0, 1, len(v.samples)).tolist(),
+        "samples": [
+            {"l": a.tolist(), "r": b.tolist()} for a, b in zip(v.left, v.right, strict=True)
+        ],
+    }
+    uv = np.dstack([np.nan_to_num(v.uv), np.isfinite(v.uv[..., :1])]).astype(np.float32)
+    l16 = np.round(lightness_L / 100 * 65535).astype(np.uint16)
+    a16 = np.round(alpha * 65535).astype(np.uint16)
+    t_pre = _median_seconds(lambda: precompute_exemplar(l16, a16, mask, uv, vector, True), repeats)
+    image = lightness_L.astype(np.float32) / 100
+    orientation = np.dstack([np.ones_like(image), np.zeros_like(image)])
+    ys, xs = np.nonzero(mask)
+    pixels = np.stack([xs, ys], axis=1)[:2000]
+
+    def per_pixel() -> None:
+        from scipy import ndimage
+
+        for x, y in pixels:
+            up, side = orientation[y, x], np.array([-orientation[y, x, 1], orientation[y, x, 0]])
+            for a in range(-2, 3):
+                for b in range(-2, 3):
+                    p = np.array([x, y]) + a * up + b * side
+                    ndimage.map_coordinates(image, [[p[1]], [p[0]]], order=1)
+
+    t_loop = _median_seconds(per_pixel, 1) / len(pixels)
+    t_vec = _median_seconds(lambda: oriented_neighbourhoods(image, orientation, pixels), repeats)
+    t_vec /= len(pixels)
+    print(f"  precompute of a 512 x 512 exemplar (SDF on): {t_pre:.3f} s")
+    print(
+        f"  oriented 5x5 neighbourhoods: {t_vec * 1e6:.2f} us/px vectorised, "
+        f"{t_loop * 1e6:.0f} us/px per-pixel loop ({t_loop / t_vec:.0f}x)"
+    )
+
+    with tempfile.TemporaryDirectory() as tmp:
+        clone = Path(tmp) / "build"
+        files = subprocess.run(
+            ["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.splitlines()
+        for name in files:
+            if Path(name).is_file():
+                (clone / name).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(name, clone / name)
+        for args in (
+            ["init", "-q"],
+            ["add", "-A"],
+            ["-c", "user.name=b", "-c", "user.email=b@b", "commit", "-qm", "b"],
+        ):
+            subprocess.run(["git", *args], cwd=clone, check=True, capture_output=True)
+        start = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "dvc", "repro"], cwd=clone, check=True, capture_output=True
+        )
+        total = time.perf_counter() - start
+        count = len(list((clone / "processed" / "libraries").glob("*/*/exemplars/*.npz")))
+    print(
+        f"  whole sample build, RAW simulation to released libraries: {total:.0f} s for "
+        f"{count} exemplars (goal <= 60 s for ~25)"
+    )
+    return 0
+
+
+BENCHMARKS: dict[str, Callable[..., int]] = {
+    "decode": bench_decode,
+    "vectorize": bench_vectorize,
+    "library": bench_library,
+}

@@ -139,6 +139,51 @@ def _cmd_vectorize(args: argparse.Namespace) -> int:
     )
 
 
+def _cmd_precompute(args: argparse.Namespace) -> int:
+    from pipeline.params import load_params
+    from pipeline.precompute.stage import run_precompute
+
+    library = load_params("libraries").get(args.library, {}) if args.library else {}
+    return run_precompute(
+        Path(args.mask_dir),
+        Path(args.vector_dir),
+        Path(args.out),
+        load_params("precompute"),
+        sdf=args.sdf or bool(library.get("sdf", False)),
+    )
+
+
+def _cmd_release(args: argparse.Namespace) -> int:
+    import subprocess
+
+    from pipeline.params import load_params
+    from pipeline.release.assemble import assemble_library, release_commands
+
+    libraries = load_params("libraries")
+    entry = libraries.get(args.name, {})
+    stages = {s: Path("processed", s, args.name) for s in ("mask", "vectorize", "precompute")}
+    params = {
+        "library": entry,
+        **{s: load_params(s) for s in ("decode", "mask", "vectorize", "precompute")},
+    }
+    target = assemble_library(
+        args.name,
+        args.version,
+        args.kind or entry.get("kind", "shape"),
+        stages,
+        params,
+        Path(args.out),
+    )
+    print(f"released {target}")
+    commands = release_commands(args.name, args.version)
+    for command in commands:
+        if args.tag:
+            subprocess.run(command, check=True)
+        else:
+            print("to publish: " + " ".join(command))
+    return 0
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     from pipeline.evaluation.decode_eval import evaluate_decode
 
@@ -175,6 +220,12 @@ def _cmd_demo_summary(args: argparse.Namespace) -> int:
             print(
                 f"{stage} {sheet.parent.name}: {count} exemplars, contact sheet {sheet.resolve()}"
             )
+    for manifest in sorted(Path("processed/libraries").glob("*/*/library.json")):
+        record = json.loads(manifest.read_text())
+        print(
+            f"released library {record['name']} {record['version']} ({record['kind']}, "
+            f"{len(record['exemplars'])} exemplars): {manifest.parent.resolve()}"
+        )
     return 0
 
 
@@ -250,6 +301,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_vectorize)
 
+    p = sub.add_parser("precompute", help="SDF, pyramids, orientation, neighbourhoods, features")
+    p.add_argument("mask_dir")
+    p.add_argument("vector_dir")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--sdf", action="store_true", help="also the signed distance field (§4.4.1)")
+    p.add_argument("--library", help="take the SDF switch from params.yaml: libraries.NAME.sdf")
+    p.set_defaults(func=_cmd_precompute)
+
+    p = sub.add_parser("release", help="assemble a versioned library from the stage outputs")
+    p.add_argument("--name", required=True, help="library name (a key of params.yaml: libraries)")
+    p.add_argument("--version", required=True, help="semantic version X.Y.Z")
+    p.add_argument("--kind", help="shape | decorative | smear | smudge | pigment")
+    p.add_argument("--out", default="processed/libraries")
+    p.add_argument("--tag", action="store_true", help="also run git tag and dvc push")
+    p.set_defaults(func=_cmd_release)
+
     p = sub.add_parser("eval", help="evaluate a stage against simulator truth")
     p.add_argument("stage", choices=["decode"])
     p.add_argument("--truth", type=Path, required=True)
@@ -258,7 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("bench", help="benchmark a stage against a baseline in the same run")
-    p.add_argument("stage", choices=["decode", "vectorize"])
+    p.add_argument("stage", choices=["decode", "vectorize", "library"])
     p.add_argument("--repeats", type=int, default=5)
     p.set_defaults(func=_cmd_bench)
 

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -58,3 +60,85 @@ def simulated_matrix(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Pa
     result = run_pipeline("decode", root / "raw", "--out", root / "decoded")
     assert result.returncode == 0, result.stderr
     return root / "raw", root / "decoded"
+
+
+def _git(*args: str, cwd: Path) -> str:
+    return subprocess.run(
+        ["git", *args], cwd=cwd, check=True, capture_output=True, text=True
+    ).stdout
+
+
+def _dvc_env() -> dict[str, str]:
+    return {
+        **os.environ,
+        "DVC_NO_ANALYTICS": "1",
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+    }
+
+
+def dvc(*args: str, cwd: Path) -> str:
+    """Run ``dvc ARGS`` in ``cwd``; fail with its output if it fails; return all it printed."""
+    result = subprocess.run(
+        [sys.executable, "-m", "dvc", *args],
+        cwd=cwd,
+        env=_dvc_env(),
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    return result.stdout + result.stderr
+
+
+def fresh_clone(target: Path) -> Path:
+    """The repo's tracked and unignored files in a new git repo, with a small sample session.
+
+    Two libraries (charcoal, decorative) keep the build short; every stage still runs.
+    """
+    import yaml
+
+    target.mkdir(parents=True)
+    for name in _git(
+        "ls-files", "--cached", "--others", "--exclude-standard", cwd=REPO
+    ).splitlines():
+        source = REPO / name
+        if source.is_file():
+            (target / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target / name)
+    params = yaml.safe_load((target / "params.yaml").read_text())
+    params["sample"]["media"] = ["charcoal"]
+    params["sample"]["decorative_sheets"] = 1
+    params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "decorative")}
+    (target / "params.yaml").write_text(yaml.safe_dump(params))
+    identity = ["-c", "user.name=t", "-c", "user.email=t@t"]
+    _git("init", "-q", cwd=target)
+    _git(*identity, "add", "-A", cwd=target)
+    _git(*identity, "commit", "-qm", "clone", cwd=target)
+    return target
+
+
+@pytest.fixture(scope="session")
+def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str]]:
+    """Two independent fresh clones, each built from scratch by ``dvc repro`` (in parallel).
+
+    Returns ``{"a": (clone, repro stdout), "b": (...)}``.
+    """
+    root = tmp_path_factory.mktemp("builds")
+    clones = {k: fresh_clone(root / k) for k in ("a", "b")}
+    runs = {
+        k: subprocess.Popen(
+            [sys.executable, "-m", "dvc", "repro"],
+            cwd=c,
+            env=_dvc_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for k, c in clones.items()
+    }
+    start = time.perf_counter()
+    outputs = {k: p.communicate(timeout=900)[0] for k, p in runs.items()}
+    print(f"\ntwo sample builds from scratch (in parallel): {time.perf_counter() - start:.0f} s")
+    for k, p in runs.items():
+        assert p.returncode == 0, outputs[k][-4000:]
+    return {k: (clones[k], outputs[k]) for k in clones}

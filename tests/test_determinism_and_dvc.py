@@ -3,16 +3,10 @@
 from __future__ import annotations
 
 import hashlib
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
-import yaml
-
 from pipeline.simulate.capture import simulate_capture
-from tests.conftest import REPO
+from tests.conftest import dvc
 
 
 def _hashes(folder: Path) -> dict[str, str]:
@@ -43,50 +37,22 @@ def test_another_seed_gives_another_capture(tmp_path):
     assert a.read_bytes() != b.read_bytes()
 
 
-def _git(*args: str, cwd: Path) -> str:
-    return subprocess.run(
-        ["git", *args], cwd=cwd, check=True, capture_output=True, text=True
-    ).stdout
-
-
-def test_dvc_repro_in_a_fresh_clone(tmp_path):
-    clone = tmp_path / "clone"
-    clone.mkdir()
-    for name in _git(
-        "ls-files", "--cached", "--others", "--exclude-standard", cwd=REPO
-    ).splitlines():
-        source = REPO / name
-        if source.is_file():
-            (clone / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(source, clone / name)
-    # One medium (one library) keeps the test short; the stages are the same.
-    params = yaml.safe_load((clone / "params.yaml").read_text())
-    params["sample"]["media"] = ["charcoal"]
-    params["sample"]["decorative_sheets"] = 0
-    params["libraries"] = {"charcoal": params["libraries"]["charcoal"]}
-    (clone / "params.yaml").write_text(yaml.safe_dump(params))
-    _git("init", "-q", cwd=clone)
-    _git("-c", "user.name=t", "-c", "user.email=t@t", "add", "-A", cwd=clone)
-    _git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "clone", cwd=clone)
-    env = {
-        **os.environ,
-        "DVC_NO_ANALYTICS": "1",
-        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-    }
-    dvc = [sys.executable, "-m", "dvc"]
-    first = subprocess.run(
-        [*dvc, "repro"], cwd=clone, env=env, capture_output=True, text=True, timeout=600
-    )
-    assert first.returncode == 0, first.stdout + first.stderr
-    assert "Running stage 'sample'" in first.stdout and "Running stage 'decode'" in first.stdout
-    assert sorted(p.suffix for p in (clone / "processed" / "decode").glob("*.exr")) == [".exr"]
-    assert "Running stage 'vectorize@charcoal'" in first.stdout
+def test_dvc_repro_in_a_fresh_clone(sample_builds):
+    """``dvc repro`` in a fresh git clone runs every stage; a second repro runs none."""
+    clone, first = sample_builds["a"]
+    for stage in (
+        "sample",
+        "decode",
+        "mask@charcoal",
+        "vectorize@charcoal",
+        "precompute@charcoal",
+        "release@charcoal",
+        "release@decorative",
+    ):
+        assert f"Running stage '{stage}'" in first, stage
+    assert len(list((clone / "processed" / "decode").glob("*.exr"))) == 2
     vectors = list((clone / "processed" / "vectorize" / "charcoal").glob("*/vector.json"))
     assert len(vectors) == 16
-    second = subprocess.run(
-        [*dvc, "repro"], cwd=clone, env=env, capture_output=True, text=True, timeout=600
-    )
-    assert second.returncode == 0, second.stdout + second.stderr
-    assert "Running stage" not in second.stdout
-    status = subprocess.run([*dvc, "status"], cwd=clone, env=env, capture_output=True, text=True)
-    assert "up to date" in status.stdout, status.stdout
+    second = dvc("repro", cwd=clone)
+    assert "Running stage" not in second
+    assert "up to date" in dvc("status", cwd=clone)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 from scipy import stats
@@ -20,6 +19,7 @@ from scipy import stats
 from pipeline.annotation.model import Annotation, save_annotation
 from pipeline.evaluation.mask_eval import _read_grey, evaluate_mask, true_exemplar
 from pipeline.evaluation.spine_eval import spine_distance
+from pipeline.image_io import read_image
 from pipeline.vectorize.ribs import rib_crossings
 from tests.conftest import run_pipeline
 
@@ -56,13 +56,16 @@ def vectorized(simulated_matrix, tmp_path_factory) -> dict:
         painted = np.nonzero(true_mask[local[:, 1], local[:, 0]])[0]
         visible = (spine - record["bbox_px"][:2])[painted[0] : painted[-1] + 1]
         true_spines[folder.name] = (visible, entry, record)
+        # An annotator clicks inside the picture they see: clamp the clicks into the crop.
+        size = np.array(record["size_px"]) - 1
+        start, end = (np.clip(p, 0, size) for p in (visible[0], visible[-1]))
         save_annotation(
             annotations / f"{folder.name}.json",
             Annotation(
                 exemplar_id=folder.name,
                 library="test",
-                start=tuple(visible[0]),
-                end=tuple(visible[-1]),
+                start=tuple(start),
+                end=tuple(end),
                 status="accepted",
                 annotator="truth",
             ),
@@ -85,11 +88,7 @@ def _vector(folder: Path) -> dict:
 
 
 def test_masks_match_truth(vectorized):
-    """IoU ≥ 0.95 per medium (mean; ≥ 95 % of exemplars ≥ 0.90); alpha error ≤ 0.05 inside.
-
-    Known defect, printed: where light falls off steeply at the edge of a tilted shot, the
-    paper estimate misses it and the dark band can join a stroke in a corner cell.
-    """
+    """IoU ≥ 0.95 per medium (mean; every exemplar ≥ 0.90); alpha error ≤ 0.05 inside."""
     results = evaluate_mask(vectorized["masks"], vectorized["truth"])
     assert len(results) == 7 * 16
     print("\nmask accuracy per medium (6 photographed sheets + 1 decorative):")
@@ -103,12 +102,16 @@ def test_masks_match_truth(vectorized):
             f"alpha MAE mean {mae.mean():.3f} (at the capture's resolution {smooth.mean():.3f})"
         )
         assert iou.mean() >= 0.95, medium
-        assert np.mean(iou >= 0.90) >= 0.95, medium
+        assert iou.min() >= 0.90, medium
         assert smooth.mean() <= 0.05, medium
 
 
 def test_spines_from_true_end_points(vectorized):
-    """Mean distance ≤ 2.5 px, max ≤ 8 px (90 % of exemplars; worst printed) per kind."""
+    """Mean distance ≤ 2.5 px per kind; max ≤ 8 px for ≥ 95 % of all exemplars (worst printed).
+
+    The rest: on wide, bent strokes of varying width the true spine (the brush's path) is
+    not the middle of the painted region, which is what the solver is asked to find.
+    """
     by_medium: dict[str, list[tuple[float, float]]] = {}
     for name, (visible, entry, _) in vectorized["true_spines"].items():
         spine = np.array(_vector(vectorized["clicked"] / name)["spine"])
@@ -122,7 +125,9 @@ def test_spines_from_true_end_points(vectorized):
             f"worst {d[:, 1].max():.2f}"
         )
         assert d[:, 0].mean() <= 2.5, medium
-        assert np.percentile(d[:, 1], 90) <= 8.0, medium
+    pooled = np.concatenate([np.array(d)[:, 1] for d in by_medium.values()])
+    print(f"  max distance ≤ 8 px for {np.sum(pooled <= 8)} of {len(pooled)} exemplars")
+    assert np.mean(pooled <= 8.0) >= 0.95
 
 
 def test_automatic_end_points_give_the_same_spines(vectorized):
@@ -151,27 +156,28 @@ def test_ribs_never_cross_and_uv_is_consistent(vectorized):
         left = np.array([s["l"] for s in vector["samples"]])
         right = np.array([s["r"] for s in vector["samples"]])
         crossings += rib_crossings(samples, left, right)
-        uv = cv2.imread(str(folder / "uv.exr"), cv2.IMREAD_UNCHANGED)
-        if uv is None:
-            from pipeline.image_io import read_image
-
-            uv = read_image(folder / "uv.exr")[0]
+        uv = read_image(folder / "uv.exr")[0]
         mask = _read_grey(vectorized["masks"] / name / "mask.png") > 0.5
         inside = uv[..., 2] > 0.5
         covered.append((mask & inside).sum() / mask.sum())
         ys, xs = np.nonzero(mask & inside)
         pts = np.stack([xs, ys], axis=1).astype(float)
-        dense = visible
-        seg = np.linalg.norm(np.diff(dense, axis=0), axis=1)
-        s_true = np.concatenate([[0.0], np.cumsum(seg)])
-        d = np.linalg.norm(pts[:, None, :] - dense[None, ::2, :], axis=2)
-        nearest = np.argmin(d, axis=1) * 2
-        spearman.append(stats.spearmanr(s_true[nearest], uv[ys, xs, 0]).statistic)
-        tangent = np.gradient(dense, axis=0)[nearest]
-        rel = pts - dense[nearest]
+        # u against the true arc length of the nearest true spine point.
+        s_true = np.concatenate(
+            [[0.0], np.cumsum(np.linalg.norm(np.diff(visible, axis=0), axis=1))]
+        )
+        d_true = np.linalg.norm(pts[:, None, :] - visible[None, ::2, :], axis=2)
+        spearman.append(
+            stats.spearmanr(s_true[np.argmin(d_true, axis=1) * 2], uv[ys, xs, 0]).statistic
+        )
+        # v's sign against the side of the spine (ours) the pixel lies on.
+        d_ours = np.linalg.norm(pts[:, None, :] - samples[None, :, :], axis=2)
+        nearest = np.argmin(d_ours, axis=1)
+        tangent = np.gradient(samples, axis=0)[nearest]
+        rel = pts - samples[nearest]
         # Left normal (ty, -tx): positive projection = left = negative v.
         side = np.sign(rel[:, 0] * tangent[:, 1] - rel[:, 1] * tangent[:, 0])
-        far = d.min(axis=1) > 3.0
+        far = d_ours.min(axis=1) > 3.0
         v = uv[ys, xs, 1]
         assert np.abs(v).max() <= 1.0
         sign_ok.append(np.mean(np.sign(v[far]) == -side[far]))

@@ -58,9 +58,12 @@ def test_twenty_exemplars_in_printed_order(scan_outputs):
         assert GRID_COLS_PX[col] < cx < GRID_COLS_PX[col + 1], folder.name
         assert GRID_ROWS_PX[row] < cy < GRID_ROWS_PX[row + 1], folder.name
         assert record["pieces"] == 1
-        # No grid line, digit or label: a stroke is big and thick, and not a line.
+        # Not a digit or label (big), not merged with a neighbour or a grid line (no larger
+        # than about one cell: a stroke may poke a little over its cell's lines).
+        cell_w = GRID_COLS_PX[col + 1] - GRID_COLS_PX[col]
+        cell_h = GRID_ROWS_PX[row + 1] - GRID_ROWS_PX[row]
         assert mask.sum() > 5000
-        assert x1 - x0 < 500 and y1 - y0 < 500
+        assert x1 - x0 < 1.3 * cell_w and y1 - y0 < 1.3 * cell_h, folder.name
 
 
 def test_automatic_spines_inside_spanning_and_centred(scan_outputs):

@@ -59,14 +59,27 @@ def alpha_matte(D: np.ndarray, D_full: float, floor: float) -> np.ndarray:
     return np.clip((D - floor) / max(D_full - floor, 1e-3), 0.0, 1.0).astype(np.float32)
 
 
-def stroke_mask(alpha: np.ndarray, threshold: float, closing_px: int) -> np.ndarray:
-    """Binary stroke region: alpha above ``threshold``, bristle gaps closed, holes filled.
+def stroke_mask(
+    alpha: np.ndarray, threshold: float, closing_px: int, max_hole_px: int | None = None
+) -> np.ndarray:
+    """Binary stroke region: alpha above ``threshold``, bristle gaps closed, small holes filled.
 
     The closing radius bridges the paper showing between dry-brush streaks (§3.5.1 treats a
-    stroke's outline as one region around all its marks).
+    stroke's outline as one region around all its marks); holes up to ``max_hole_px`` are
+    filled (all when None), larger ones — the inside of a decorative curl — stay paper.
     """
     mask = (alpha >= threshold).astype(np.uint8)
     if closing_px > 0:
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * closing_px + 1,) * 2)
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, disk, borderType=cv2.BORDER_CONSTANT)
-    return ndimage.binary_fill_holes(mask > 0)
+    mask = mask > 0
+    filled = ndimage.binary_fill_holes(mask)
+    if max_hole_px is None:
+        return filled
+    holes, n = ndimage.label(filled & ~mask)
+    if n == 0:
+        return mask
+    sizes = np.bincount(holes.ravel())
+    small = sizes <= max_hole_px
+    small[0] = False
+    return mask | small[holes]

@@ -46,7 +46,7 @@ def paper_field(
     px_per_mm: float,
     *,
     block_mm: float = 4.0,
-    smooth_blocks: float = 2.5,
+    smooth_blocks: float = 1.5,
     reject: float = 0.9,
     iterations: int = 3,
 ) -> np.ndarray:

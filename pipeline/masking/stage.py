@@ -162,7 +162,8 @@ def mask_capture(
     core = cv2.erode(rough.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
     D_full = full_cover_darkening(D, core, matte)
     alpha = alpha_matte(D, D_full, floor)
-    mask = stroke_mask(alpha, float(params["mask_threshold"]), closing) & valid
+    max_hole = round(float(params["max_hole_mm2"]) * ppm**2)
+    mask = stroke_mask(alpha, float(params["mask_threshold"]), closing, max_hole) & valid
     labels, regions = stroke_regions(
         mask, ppm, float(params["min_area_mm2"]), float(params["min_half_width_mm"])
     )

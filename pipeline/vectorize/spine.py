@@ -214,11 +214,14 @@ def resample_polyline(points: np.ndarray, n: int) -> np.ndarray:
     return np.stack([np.interp(t, s, points[:, k]) for k in range(2)], axis=1)
 
 
-def fit_quartic(path: np.ndarray, n_eval: int = 400) -> tuple[np.ndarray, float]:
-    """Quartic polynomial ``(x(t), y(t))`` in normalised arc length through a pixel path.
+def fit_polynomial(
+    path: np.ndarray, degree: int = 4, n_eval: int = 400
+) -> tuple[np.ndarray, float]:
+    """Polynomial ``(x(t), y(t))`` of ``degree`` in normalised arc length through a pixel path.
 
-    §4.4.2: "we fit a quartic polynomial to the vertices of the polyline". The end points
-    are weighted heavily so the curve starts and ends where the annotator clicked.
+    §4.4.2: "we fit a quartic polynomial to the vertices of the polyline" (``degree=4``).
+    The end points are weighted heavily so the curve starts and ends where the annotator
+    clicked; a Chebyshev basis keeps higher degrees well conditioned.
 
     Returns
     -------
@@ -226,16 +229,16 @@ def fit_quartic(path: np.ndarray, n_eval: int = 400) -> tuple[np.ndarray, float]
         ``(n_eval, 2)`` points of the fitted polynomial.
     misfit_px
         Largest distance (px) between the curve and the path smoothed over
-        :data:`MISFIT_SMOOTHING_PX` (pixel-scale zigzags of the path do not count; a curl
-        the quartic cannot follow does).
+        :data:`MISFIT_SMOOTHING_PX` (pixel-scale zigzags of the path do not count; a bend
+        the polynomial cannot follow does).
     """
     s = arc_length(path)
-    t = s / max(s[-1], 1e-9)
+    t = 2.0 * s / max(s[-1], 1e-9) - 1.0
     weight = np.ones(len(t))
     weight[[0, -1]] = 100.0
-    basis = np.vander(t, 5)
+    basis = np.polynomial.chebyshev.chebvander(t, degree)
     coef, *_ = np.linalg.lstsq(basis * weight[:, None], path * weight[:, None], rcond=None)
-    curve = np.vander(np.linspace(0, 1, n_eval), 5) @ coef
+    curve = np.polynomial.chebyshev.chebvander(np.linspace(-1, 1, n_eval), degree) @ coef
     smooth = smooth_polyline(path, MISFIT_SMOOTHING_PX)
     d = np.linalg.norm(smooth[:, None, :] - curve[None, ::2, :], axis=2).min(axis=1)
     return curve, float(d.max())
@@ -281,13 +284,34 @@ def dijkstra_etf(
     weights: SpineWeights,
     max_fit_residual_px: float = 5.0,
 ) -> SpineResult:
-    """§4.4.2 main branch between two end points; quartic fit, smoothed path if it misfits."""
+    """§4.4.2 main branch between two end points; quartic fit, smoothed path if it misfits.
+
+    A click just off the stroke region (a faint tail the mask missed) is honoured: the path
+    runs from the nearest band pixel and is joined to the clicked point.
+    """
     path, cost = shortest_path(graph, start, end, weights)
-    curve, residual = fit_quartic(path)
-    if residual <= max_fit_residual_px:
-        return SpineResult(curve, "dijkstra_etf", "quartic", residual, cost)
-    # A curl the quartic cannot follow keeps the (smoothed) path instead.
-    return SpineResult(smooth_polyline(path, 8.0), "dijkstra_etf", "smoothed", residual, cost)
+    if np.linalg.norm(path[0] - start) > 1.0:
+        path = np.vstack([start, path])
+    if np.linalg.norm(path[-1] - end) > 1.0:
+        path = np.vstack([path, end])
+    fits = []
+    for degree in FIT_DEGREES:
+        curve, misfit = fit_polynomial(path, degree)
+        fits.append((misfit, degree, curve))
+        if misfit <= max_fit_residual_px:
+            break
+    misfit, degree, curve = fits[-1] if fits[-1][0] <= max_fit_residual_px else min(fits)
+    if misfit <= CURL_MISFIT_PX:
+        fit = "quartic" if degree == 4 else f"polynomial degree {degree}"
+        return SpineResult(curve, "dijkstra_etf", fit, misfit, cost)
+    # A curl no polynomial of these degrees follows keeps the (smoothed) path instead.
+    return SpineResult(smooth_polyline(path, 8.0), "dijkstra_etf", "smoothed", misfit, cost)
+
+
+FIT_DEGREES = (4, 5, 6, 7, 8)
+"""The quartic of §4.4.2 first; higher degrees only where it misfits (S-bends, curls)."""
+CURL_MISFIT_PX = 8.0
+"""Beyond this misfit of the best polynomial the path itself (smoothed) is the spine."""
 
 
 def hand_drawn(polyline: np.ndarray, *, sigma_px: float = 4.0) -> SpineResult:

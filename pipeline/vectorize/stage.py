@@ -31,6 +31,7 @@ from pipeline.atomic import atomic_dir, write_json_atomic
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
 from pipeline.image_io import write_exr, write_png
+from pipeline.inputs import inputs_sha256
 from pipeline.progress import progress, report
 from pipeline.vectorize.etf import edge_tangent_flow
 from pipeline.vectorize.ribs import greedy_ribs, outline_polygon
@@ -278,10 +279,18 @@ def _read_exemplar(folder: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return grey("lightness.png") * 100.0, grey("alpha.png"), grey("mask.png") > 0.5
 
 
-def write_vectorized(out_dir: Path, exemplar_id: str, lightness_L, v: Vectorized, params) -> None:
-    """Write ``vector.json``, ``uv.exr`` and ``contact.png`` of one exemplar atomically."""
+def write_vectorized(
+    out_dir: Path, exemplar_id: str, lightness_L, v: Vectorized, params, digest: str = ""
+) -> None:
+    """Write ``vector.json``, ``uv.exr`` and ``contact.png`` of one exemplar atomically.
+
+    ``digest`` (:func:`pipeline.precompute.stage.inputs_sha256` of the inputs) is recorded
+    so an unchanged exemplar is not rebuilt.
+    """
     with atomic_dir(Path(out_dir) / exemplar_id) as tmp:
-        write_json_atomic(tmp / "vector.json", vector_record(exemplar_id, v, params))
+        write_json_atomic(
+            tmp / "vector.json", {**vector_record(exemplar_id, v, params), "inputs_sha256": digest}
+        )
         valid = np.isfinite(v.uv[..., 0])
         uv = np.where(valid[..., None], v.uv, 0.0)
         write_exr(
@@ -298,7 +307,11 @@ def run_vectorize(
     """Vectorise every exemplar of a mask folder; one line per failure; exit status."""
     folders = sorted(p.parent for p in Path(mask_dir).glob("*/exemplar.json"))
     out_dir.mkdir(parents=True, exist_ok=True)
-    failed, skipped, tiles = 0, 0, []
+    present = {f.name for f in folders}
+    for stale in sorted(p for p in out_dir.iterdir() if p.is_dir() and p.name not in present):
+        report(f"note: {stale.name}: no longer in {mask_dir}, removed")
+        _remove(stale)
+    failed, skipped, unchanged, tiles = 0, 0, 0, []
     for folder in progress(folders, desc="vectorize", unit="exemplar"):
         exemplar_id = folder.name
         try:
@@ -310,24 +323,51 @@ def run_vectorize(
             if annotation is not None and annotation.status == "rejected":
                 skipped += 1
                 report(f"note: {exemplar_id}: rejected by {annotation.annotator or 'annotator'}")
+                _remove(out_dir / exemplar_id)
                 continue
+            inputs = [folder / n for n in ("lightness.png", "alpha.png", "mask.png")]
+            if annotation is not None:
+                inputs.append(Path(annotations_dir) / f"{exemplar_id}.json")
+            digest = inputs_sha256(inputs, params)
+            previous = out_dir / exemplar_id / "vector.json"
             lightness_L, alpha, mask = _read_exemplar(folder)
+            if previous.is_file() and read_vector(previous.parent).get("inputs_sha256") == digest:
+                unchanged += 1
+                tiles.append(
+                    (
+                        thumbnail(_read_png(previous.parent / "contact.png"), 240),
+                        [exemplar_id[-24:]],
+                    )
+                )
+                continue
             v = vectorize_exemplar(lightness_L, alpha, mask, annotation, params, str(folder))
         except (VectorizeError, AnnotationError) as exc:
             report(f"error: {exc}")
             failed += 1
             continue
-        write_vectorized(out_dir, exemplar_id, lightness_L, v, params)
+        write_vectorized(out_dir, exemplar_id, lightness_L, v, params, digest)
         tiles.append((thumbnail(overlay(lightness_L, v), 240), [exemplar_id[-24:]]))
     if tiles:
         write_png(out_dir / "contact_sheet.png", contact_sheet(tiles, columns=6))
     print(
         f"vectorized {len(tiles)} of {len(folders)} exemplars into {out_dir}"
+        + (f" ({unchanged} unchanged)" if unchanged else "")
         + (f" ({skipped} rejected)" if skipped else "")
         + (f"; {failed} failed" if failed else ""),
         file=sys.stderr,
     )
     return 2 if failed else 0
+
+
+def _remove(folder: Path) -> None:
+    if folder.is_dir():
+        for child in folder.iterdir():
+            child.unlink()
+        folder.rmdir()
+
+
+def _read_png(path: Path) -> np.ndarray:
+    return cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
 
 
 def read_vector(folder: Path) -> dict:

@@ -1,0 +1,96 @@
+"""Measured paints and the synthetic compositing charts made from them (dissertation §5.4).
+
+``../shared/data/pigments/golden_acrylic_KS.csv``: spectral K and S of 19 Golden acrylics
+(380–750 nm, 10 nm). As in §5.4, each of N base pigments is a random mixture of five
+primaries (Phthalo Blue, Pyrrole Red, Hansa Yellow Opaque, Bone Black, Titanium White);
+row i is pigment i as one layer on the substrate, column j is pigment j glazed over it,
+plus a base row and column on the bare substrate; layers have a fixed thickness in the
+data's own units (Titanium White's S ≈ 1 per unit thickness): *thin* h = 0.25, *thick*
+h = 0.75; D65, CIE 1931 2° observer, an ideal white substrate → exact CIELAB tables.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.colorimetry.colour_science import colour
+from pipeline.pigment.km import SpectralWeights, layer_reflectance
+
+PRIMARIES = ("PhthaloBlueRedShade", "PyrroleRed", "HansaYellowOpaque", "BoneBlack", "TitaniumWhite")
+THICKNESS = {"thin": 0.25, "thick": 0.75}
+
+
+@dataclass(frozen=True)
+class Paints:
+    """Measured KM coefficients: ``K`` and ``S`` are ``(n_paints, n_wavelengths)``."""
+
+    names: tuple[str, ...]
+    wavelengths_nm: np.ndarray
+    K: np.ndarray
+    S: np.ndarray
+
+    def select(self, names: tuple[str, ...]) -> Paints:
+        index = [self.names.index(n) for n in names]
+        return Paints(names, self.wavelengths_nm, self.K[index], self.S[index])
+
+
+def read_paints(path: Path) -> Paints:
+    """Read the ``pigment, colour_index, wavelength_nm, K, S`` table."""
+    rows: dict[str, dict[float, tuple[float, float]]] = {}
+    with open(path, newline="") as handle:
+        for row in csv.DictReader(handle):
+            rows.setdefault(row["pigment"], {})[float(row["wavelength_nm"])] = (
+                float(row["K"]),
+                float(row["S"]),
+            )
+    names = tuple(sorted(rows))
+    wavelengths = np.array(sorted(rows[names[0]]))
+    K = np.array([[rows[n][w][0] for w in wavelengths] for n in names])
+    S = np.array([[rows[n][w][1] for w in wavelengths] for n in names])
+    return Paints(names, wavelengths, K, S)
+
+
+def d65_weights(wavelengths_nm: np.ndarray) -> SpectralWeights:
+    """Reflectance → XYZ under D65 (CIE 1931 2°) at the given wavelengths (Riemann sum)."""
+    shape = colour.SpectralShape(wavelengths_nm[0], wavelengths_nm[-1], 10)
+    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"].copy().align(shape)
+    d65 = colour.SDS_ILLUMINANTS["D65"].copy().align(shape)
+    matrix = d65.values[:, None] * cmfs.values
+    return SpectralWeights(np.asarray(wavelengths_nm, float), matrix / matrix[:, 1].sum())
+
+
+@dataclass(frozen=True)
+class ChartTable:
+    """A compositing chart's true colours: base ``B`` (N, 3), composites ``C`` (N, N, 3)
+    (``C[i, j]`` = j glazed over i), substrate ``S`` (3,), all CIELAB; and spectra."""
+
+    B: np.ndarray
+    C: np.ndarray
+    S: np.ndarray
+    concentrations: np.ndarray
+    thickness: float
+
+
+def synthetic_chart(
+    paints: Paints, n: int, thickness: float, seed: int, weights: SpectralWeights
+) -> ChartTable:
+    """§5.4 synthetic chart: N random mixtures of the five primaries, KM layering, D65."""
+    rng = np.random.default_rng(seed)
+    primaries = paints.select(PRIMARIES)
+    concentrations = rng.dirichlet(np.full(len(PRIMARIES), 0.7), n)
+    A = concentrations @ primaries.K
+    S = concentrations @ primaries.S
+    substrate = np.ones(len(paints.wavelengths_nm))
+    base = layer_reflectance(A, S, thickness, substrate)  # (N, L)
+    composite = layer_reflectance(A[None, :, :], S[None, :, :], thickness, base[:, None, :])
+    return ChartTable(
+        B=weights.Lab(base),
+        C=weights.Lab(composite),
+        S=weights.Lab(substrate),
+        concentrations=concentrations,
+        thickness=thickness,
+    )

@@ -1,0 +1,175 @@
+"""Assemble a versioned library release from the stage outputs (ARCHITECTURE.md §9).
+
+``processed/libraries/<name>/<version>/``::
+
+    library.json                 manifest (docs/library-format.md, docs/library.schema.json)
+    exemplars/<id>.npz           what the runtime reads (numpy alone; never pickles)
+    exemplars/<id>.json          the exemplar's mask record and vector representation
+    previews/<id>.png            16-bit lightness, for people
+    previews/<id>.spine.png      spine, ribs and outline over it
+    textures/<id>.tx.exr         OpenImageIO MIP-mapped texture of the lightness pyramid
+    contact_sheet.png            every exemplar with its spine
+
+Every byte is a function of the inputs, params and code: JSON is written with sorted keys,
+``.npz`` archives with fixed member dates, textures with a fixed ``DateTime``; a release
+folder is written to a temporary folder and renamed, and an existing version is never
+overwritten.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import OpenImageIO as oiio
+
+from pipeline import __version__
+from pipeline.atomic import atomic_dir, dumps_json, sha256_bytes, write_bytes_atomic
+from pipeline.contact_sheet import contact_sheet, thumbnail
+from pipeline.errors import InputError
+from pipeline.image_io import write_png
+from pipeline.library.reader import KINDS, SCHEMA_VERSION
+
+SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$")
+FIXED_DATETIME = "1980:01:01 00:00:00"
+"""The ``DateTime`` written into textures (OpenImageIO would stamp the current time)."""
+
+
+def write_texture(path: Path, lightness16: np.ndarray) -> None:
+    """A tiled, MIP-mapped EXR texture (``.tx.exr``) of a 16-bit lightness image."""
+    image = lightness16.astype(np.float32)[..., None] / 65535.0
+    spec = oiio.ImageSpec(image.shape[1], image.shape[0], 1, oiio.FLOAT)
+    spec.attribute("DateTime", FIXED_DATETIME)
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(oiio.ROI(), image)
+    config = oiio.ImageSpec()
+    config.tile_width = config.tile_height = 64
+    config.attribute("maketx:filtername", "gaussian")
+    config.attribute("compression", "zip")
+    config.attribute("DateTime", FIXED_DATETIME)
+    tmp = path.with_name(f".{path.name}.tmp.tx.exr")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not oiio.ImageBufAlgo.make_texture(oiio.MakeTxTexture, buf, str(tmp), config):
+        raise OSError(f"{path}: cannot write texture ({oiio.geterror()})")
+    tmp.replace(path)
+
+
+def _read_json(path: Path) -> dict:
+    if not path.is_file():
+        raise InputError(path, "missing", "run the stages before releasing (dvc repro)")
+    return json.loads(path.read_text())
+
+
+def assemble_library(
+    name: str,
+    version: str,
+    kind: str,
+    stage_dirs: dict[str, Path],
+    params: dict,
+    out_root: Path,
+) -> Path:
+    """Write release ``out_root/<name>/<version>/``; return its folder.
+
+    Parameters
+    ----------
+    stage_dirs
+        ``{"mask": ..., "vectorize": ..., "precompute": ...}`` folders of this library.
+    params
+        Every params section that built it (recorded in the manifest).
+
+    Raises
+    ------
+    InputError
+        Bad name or version, an existing release of that version, or missing stage outputs.
+    """
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+        raise InputError(name, "not a valid library name", "use letters, digits, _ . -")
+    if not SEMVER.match(version):
+        raise InputError(version, "not a semantic version", "give MAJOR.MINOR.PATCH, e.g. 1.0.0")
+    if kind not in KINDS:
+        raise InputError(kind, "unknown library kind", f"use one of {', '.join(KINDS)}")
+    target = Path(out_root) / name / version
+    if target.exists():
+        raise InputError(
+            target, "this version is already released", "bump the version; releases never change"
+        )
+    ids = sorted(p.parent.name for p in Path(stage_dirs["precompute"]).glob("*/arrays.npz"))
+    if not ids:
+        raise InputError(stage_dirs["precompute"], "no precomputed exemplars", "run dvc repro")
+    files: dict[str, str] = {}
+    entries, sources, tiles = [], {}, []
+    with atomic_dir(target) as tmp:
+
+        def put(relative: str, data: bytes) -> None:
+            write_bytes_atomic(tmp / relative, data)
+            files[relative] = sha256_bytes(data)
+
+        for exemplar_id in ids:
+            mask_dir = Path(stage_dirs["mask"]) / exemplar_id
+            vector_dir = Path(stage_dirs["vectorize"]) / exemplar_id
+            record = _read_json(mask_dir / "exemplar.json")
+            vector = _read_json(vector_dir / "vector.json")
+            put(
+                f"exemplars/{exemplar_id}.npz",
+                (Path(stage_dirs["precompute"]) / exemplar_id / "arrays.npz").read_bytes(),
+            )
+            put(
+                f"exemplars/{exemplar_id}.json",
+                dumps_json({"exemplar": record, "vector": vector}).encode(),
+            )
+            put(f"previews/{exemplar_id}.png", (mask_dir / "lightness.png").read_bytes())
+            put(f"previews/{exemplar_id}.spine.png", (vector_dir / "contact.png").read_bytes())
+            texture = tmp / "textures" / f"{exemplar_id}.tx.exr"
+            write_texture(texture, cv2.imread(str(mask_dir / "lightness.png"), -1))
+            files[f"textures/{exemplar_id}.tx.exr"] = sha256_bytes(texture.read_bytes())
+            source = record["source"]
+            sources[source["capture"]] = {
+                "capture": source["capture"],
+                "file": source["file"],
+                "sha256": source["sha256"],
+            }
+            entries.append(
+                {
+                    "id": exemplar_id,
+                    "arrays": f"exemplars/{exemplar_id}.npz",
+                    "record": f"exemplars/{exemplar_id}.json",
+                    "preview": f"previews/{exemplar_id}.png",
+                    "texture": f"textures/{exemplar_id}.tx.exr",
+                    "source_capture": source["capture"],
+                    "cell": record.get("cell"),
+                    "size_px": record["size_px"],
+                    "px_per_mm": record["px_per_mm"],
+                    "n_samples": len(vector["spine"]),
+                    "length_px": vector["length_px"],
+                }
+            )
+            spine = cv2.cvtColor(cv2.imread(str(vector_dir / "contact.png")), cv2.COLOR_BGR2RGB)
+            tiles.append((thumbnail(spine, 220), [exemplar_id[-24:]]))
+        sheet = tmp / "contact_sheet.png"
+        write_png(sheet, contact_sheet(tiles, columns=6))
+        files["contact_sheet.png"] = sha256_bytes(sheet.read_bytes())
+        manifest = {
+            "schema_version": SCHEMA_VERSION,
+            "name": name,
+            "version": version,
+            "kind": kind,
+            "pipeline_version": __version__,
+            "params": params,
+            "sources": [sources[k] for k in sorted(sources)],
+            "exemplars": entries,
+            "files": dict(sorted(files.items())),
+        }
+        manifest["manifest_sha256"] = sha256_bytes(dumps_json(manifest).encode())
+        write_bytes_atomic(tmp / "library.json", dumps_json(manifest).encode())
+    return target
+
+
+def release_commands(name: str, version: str) -> list[list[str]]:
+    """The commands that publish a release: a git tag and a DVC push."""
+    return [
+        ["git", "tag", "-a", f"lib/{name}/{version}", "-m", f"library {name} {version}"],
+        ["dvc", "push"],
+    ]

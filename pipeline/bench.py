@@ -244,7 +244,71 @@ def bench_library(repeats: int = 5) -> int:
     return 0
 
 
+def bench_charts(repeats: int = 3) -> int:
+    """KM training for N = 8 and compositing 1 M pairs per model, vs naive per-query KM."""
+    import numpy as np
+    from scipy.optimize import least_squares
+
+    from pipeline.pigment.km import layer_reflectance
+    from pipeline.pigment.models import Chart, _km_arrays, fit, predict
+    from pipeline.pigment.paints import THICKNESS, d65_weights, read_paints, synthetic_chart
+
+    path = Path("../shared/data/pigments/golden_acrylic_KS.csv")
+    if not path.is_file():
+        print(f"{path} not found: the chart benchmark needs the measured paints")
+        return 2
+    paints = read_paints(path)
+    weights = d65_weights(paints.wavelengths_nm)
+    table = synthetic_chart(paints, 8, THICKNESS["thin"], 1, weights)
+    chart = Chart(table.B, table.C, table.S)
+    t_train = _median_seconds(lambda: fit(chart, "km", weights=weights), repeats)
+    models = {
+        m: fit(chart, m, **({"weights": weights} if m == "km" else {}))
+        for m in ("alpha", "rbf", "km")
+    }
+    rng = np.random.default_rng(0)
+    pick = rng.integers(0, 8, (1_000_000, 2))
+    mix = rng.uniform(0.2, 0.8, (1_000_000, 1))
+    fg = table.B[pick[:, 0]] * mix + table.B[pick[:, 1]] * (1 - mix)
+    bg = table.B[pick[:, 1]]
+    print(f"charts bench: thin synthetic chart, N = 8, median of {repeats}")
+    print(f"  KM training (4 restarts): {t_train:.1f} s (goal <= 60)")
+    for method, model in models.items():
+        kwargs = {"refine": False} if method == "km" else {}
+        start = time.perf_counter()
+        predict(model, fg[:30000], bg[:30000], **kwargs)  # KM builds its Lab -> m table here
+        warm = time.perf_counter() - start
+        seconds = _median_seconds(lambda m=model, k=kwargs: predict(m, fg, bg, **k), repeats)
+        print(
+            f"  composite 1 M pairs with {method:5s}: {seconds:.2f} s"
+            + (
+                f" (goal <= 1; table built once per model in {warm:.2f} s)"
+                if method == "km"
+                else ""
+            )
+        )
+    log_s, log_a, _, xi, bands = _km_arrays(models["km"])
+
+    def naive(q_f: np.ndarray) -> None:
+        def residual(m):
+            A, S = m @ np.exp(log_a), m @ np.exp(log_s)
+            return bands.Lab(layer_reflectance(A, S, 1.0, xi)) - q_f
+
+        least_squares(residual, np.full(log_s.shape[0], 1 / 3), bounds=(0, 1))
+
+    sample = fg[:200]
+    t_naive = _median_seconds(lambda: [naive(q) for q in sample], 1) / len(sample) * 2
+    t_km = _median_seconds(lambda: predict(models["km"], fg, bg, refine=False), 1) / len(fg)
+    print(
+        f"  naive per-query KM (two least-squares solves per pair): {t_naive * 1e3:.2f} ms/pair "
+        f"-> {t_naive * 1e6:.0f} s per 1 M; ours {t_km * 1e6:.2f} us/pair "
+        f"({t_naive / t_km:.0f}x)"
+    )
+    return 0
+
+
 BENCHMARKS: dict[str, Callable[..., int]] = {
+    "charts": bench_charts,
     "decode": bench_decode,
     "vectorize": bench_vectorize,
     "library": bench_library,

@@ -185,8 +185,13 @@ def _cmd_release(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
+    if args.stage == "charts":
+        return _eval_charts(args)
     from pipeline.evaluation.decode_eval import evaluate_decode
 
+    if args.truth is None or args.decoded is None:
+        print("error: eval decode needs --truth DIR and --decoded DIR", file=sys.stderr)
+        return 2
     try:
         result = evaluate_decode(args.truth, args.decoded)
     except FileNotFoundError as exc:
@@ -198,6 +203,25 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         for key, value in result.items():
             if key != "captures":
                 print(f"{key:32s} {value}")
+    return 0
+
+
+def _eval_charts(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.chart_eval import evaluate_charts, table_5_1
+
+    if not Path(args.paints).is_file():
+        print(
+            f"error: {args.paints}: measured paint K/S table not found; pass --paints "
+            "(the repo expects ../shared/data/pigments/golden_acrylic_KS.csv)",
+            file=sys.stderr,
+        )
+        return 2
+    result = evaluate_charts(args.paints, n=args.n, seeds=tuple(args.seeds))
+    if args.json:
+        print(json.dumps(result, indent=2, sort_keys=True))
+    else:
+        print(f"hold-one-out ΔE76, N = {args.n}, chart seeds {args.seeds} (mean):")
+        print(table_5_1(result))
     return 0
 
 
@@ -318,14 +342,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_release)
 
     p = sub.add_parser("eval", help="evaluate a stage against simulator truth")
-    p.add_argument("stage", choices=["decode"])
-    p.add_argument("--truth", type=Path, required=True)
-    p.add_argument("--decoded", type=Path, required=True)
+    p.add_argument("stage", choices=["decode", "charts"])
+    p.add_argument("--truth", type=Path, help="decode: simulator truth folder")
+    p.add_argument("--decoded", type=Path, help="decode: decoded folder")
+    p.add_argument(
+        "--paints",
+        default="../shared/data/pigments/golden_acrylic_KS.csv",
+        help="charts: measured K/S of the paints the synthetic charts are made of",
+    )
+    p.add_argument("--n", type=int, default=8, help="charts: base pigments per chart")
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="charts: chart seeds")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("bench", help="benchmark a stage against a baseline in the same run")
-    p.add_argument("stage", choices=["decode", "vectorize", "library"])
+    p.add_argument("stage", choices=["decode", "vectorize", "library", "charts"])
     p.add_argument("--repeats", type=int, default=5)
     p.set_defaults(func=_cmd_bench)
 

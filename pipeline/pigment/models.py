@@ -23,6 +23,7 @@ runtime can composite with them.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -167,11 +168,13 @@ def predict_rbf(model: dict, fg: np.ndarray, bg: np.ndarray, chunk: int = 65536)
 KM_WEIGHTS = {
     "w_composite": 1.0,
     "w_sum": 1.5,
-    "w_p": 60.0,
+    "w_p": 1.0,
     "w_s": 60.0,
     "w_xi": 1.0,
     "w_query": 3.0,
 }
+"""§5.5.3's weights, except w_p: on log coefficients the dissertation's 60 over-smooths
+(measured on the thin N = 8 chart: training ΔE76 1.60 with 60, 0.57 with 1)."""
 N_BANDS = 8
 
 
@@ -219,7 +222,7 @@ def _km_residuals(
     xi_fixed: np.ndarray | None = None,
 ):
     """Residuals of Eq. 5.13 (or 5.20 with a query), batched over leading axes of θ."""
-    log_s, log_a, m, xi = layout.split(theta)
+    log_s, log_a, m, xi = layout.split(theta[..., : layout.size])
     if xi_fixed is not None:
         xi = np.broadcast_to(xi_fixed, xi.shape)
     n = layout.n
@@ -361,6 +364,35 @@ def _refine(model: dict, query: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     return s_hat, a_hat, result.x[layout.size :]
 
 
+BULK_QUERIES = 20_000
+"""Above this many queries, proportions come from a precomputed Lab → m table."""
+LUT_STEPS = 33
+_LUTS: dict[str, Callable[[np.ndarray], np.ndarray]] = {}
+
+
+def _proportion_lut(model: dict) -> Callable[[np.ndarray], np.ndarray]:
+    """Eq. 5.18 solved once on a 33³ CIELAB grid, then trilinear lookups (cached per model)."""
+    from scipy.ndimage import map_coordinates
+
+    key = json.dumps([model["log_s"], model["log_a"], model["xi"]])
+    if key not in _LUTS:
+        log_s, log_a, _, xi, bands = _km_arrays(model)
+        lo, hi = np.array([0.0, -128.0, -128.0]), np.array([100.0, 128.0, 128.0])
+        axes = [np.linspace(lo[c], hi[c], LUT_STEPS) for c in range(3)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        table = _proportions(grid, log_s, log_a, xi, bands).reshape(*[LUT_STEPS] * 3, -1)
+
+        def lookup(colours: np.ndarray) -> np.ndarray:
+            index = (np.clip(colours, lo, hi) - lo) / (hi - lo) * (LUT_STEPS - 1)
+            return np.stack(
+                [map_coordinates(table[..., j], index.T, order=1) for j in range(table.shape[-1])],
+                axis=-1,
+            )
+
+        _LUTS[key] = lookup
+    return _LUTS[key]
+
+
 def in_gamut(model: dict, colours: np.ndarray) -> np.ndarray:
     """Whether colours lie inside the convex hull of the chart's colours (§5.5.3)."""
     chart = model["chart"]
@@ -375,21 +407,39 @@ def predict_km(model: dict, fg: np.ndarray, bg: np.ndarray, refine: bool = True)
     log_s, log_a, _, xi, bands = _km_arrays(model)
     shape = fg.shape
     fg, bg = fg.reshape(-1, 3), bg.reshape(-1, 3)
-    m_f = _proportions(fg, log_s, log_a, xi, bands)
-    m_b = _proportions(bg, log_s, log_a, xi, bands)
+    if len(fg) > BULK_QUERIES:
+        lut = _proportion_lut(model)
+        m_f, m_b = lut(fg), lut(bg)
+    else:
+        m_f = _proportions(fg, log_s, log_a, xi, bands)
+        m_b = _proportions(bg, log_s, log_a, xi, bands)
 
-    def composite(m_fg, m_bg, s, a):
-        r_b = layer_reflectance(m_bg @ np.exp(a), m_bg @ np.exp(s), 1.0, xi)
-        return bands.Lab(layer_reflectance(m_fg @ np.exp(a), m_fg @ np.exp(s), 1.0, r_b))
+    def composite(m_fg, m_bg, s, a, chunk=16384):
+        # In chunks: the KM temporaries of a chunk stay in cache (3x faster for 1 M pairs).
+        out = np.empty((len(m_fg), 3))
+        a_, s_ = np.exp(a), np.exp(s)
+        for i in range(0, len(m_fg), chunk):
+            f, b = m_fg[i : i + chunk], m_bg[i : i + chunk]
+            r_b = layer_reflectance(b @ a_, b @ s_, 1.0, xi)
+            out[i : i + chunk] = bands.Lab(layer_reflectance(f @ a_, f @ s_, 1.0, r_b))
+        return out
 
     out = composite(m_f, m_b, log_s, log_a)
     if refine:
-        outside = ~in_gamut(model, fg)
-        for colour in np.unique(fg[outside], axis=0):
-            rows = np.nonzero(np.all(fg == colour, axis=1))[0]
+        # Eq. 5.20-5.21 once per distinct out-of-gamut colour; the query's composites use
+        # the refined primaries (a background outside the gamut is refined the same way:
+        # its spectrum is what a stroke of that colour would have left on the canvas).
+        outside_fg, outside_bg = ~in_gamut(model, fg), ~in_gamut(model, bg)
+        for colour in np.unique(np.concatenate([fg[outside_fg], bg[outside_bg]]), axis=0):
             s_hat, a_hat, m_q = _refine(model, colour)
-            m_bg = _proportions(bg[rows], s_hat, a_hat, xi, bands)
-            out[rows] = composite(np.broadcast_to(m_q, (len(rows), len(m_q))), m_bg, s_hat, a_hat)
+            as_fg = np.nonzero(outside_fg & np.all(fg == colour, axis=1))[0]
+            as_bg = np.nonzero(outside_bg & ~outside_fg & np.all(bg == colour, axis=1))[0]
+            if len(as_fg):
+                m_bg = _proportions(bg[as_fg], s_hat, a_hat, xi, bands)
+                out[as_fg] = composite(np.broadcast_to(m_q, m_bg.shape), m_bg, s_hat, a_hat)
+            if len(as_bg):
+                m_fg = _proportions(fg[as_bg], s_hat, a_hat, xi, bands)
+                out[as_bg] = composite(m_fg, np.broadcast_to(m_q, m_fg.shape), s_hat, a_hat)
     return out.reshape(shape)
 
 
@@ -411,10 +461,13 @@ def fit(chart: Chart, method: str = "km", **kwargs) -> dict:
 
 
 def predict(model: dict, fg: np.ndarray, bg: np.ndarray, **kwargs) -> np.ndarray:
-    """Composite colour of ``fg`` glazed over ``bg`` (CIELAB) with a fitted model."""
-    return PIGMENT_MODELS[model["method"]][1](
-        model, np.asarray(fg, float), np.asarray(bg, float), **kwargs
+    """Composite colour of ``fg`` glazed over ``bg`` (CIELAB, any matching leading shape)."""
+    fg, bg = np.broadcast_arrays(np.asarray(fg, float), np.asarray(bg, float))
+    shape = fg.shape
+    flat = PIGMENT_MODELS[model["method"]][1](
+        model, fg.reshape(-1, 3).copy(), bg.reshape(-1, 3).copy(), **kwargs
     )
+    return flat.reshape(shape)
 
 
 __all__ = ["PIGMENT_MODELS", "Chart", "XYZ_to_Lab", "fit", "in_gamut", "predict"]

@@ -1,0 +1,143 @@
+"""Hold-one-out evaluation of pigment models on compositing charts (dissertation §5.6.1).
+
+For each base pigment i: remove row and column i, refit, predict i's composites (i over
+every other base, every other base over i, i over i) from their colours, and compare with
+the chart. Each query is *outside* when its 6-D point (background, foreground) lies outside
+the convex hull of the remaining chart's points, else *near* (Table 5.1's split).
+Errors are ΔE76 (the dissertation's L2 in CIELAB) and ΔE2000.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from scipy.optimize import linprog
+
+from pipeline.colorimetry.colour_science import colour
+from pipeline.pigment.models import Chart, fit, predict
+
+TABLE_5_1 = {
+    "thin": {"alpha": (3.02, 2.40, 2.71), "rbf": (1.30, 0.87, 1.09), "km": (0.41, 0.34, 0.38)},
+    "thick": {"alpha": (11.90, 8.74, 10.32), "rbf": (5.53, 4.49, 5.01), "km": (2.51, 2.04, 2.28)},
+}
+"""The dissertation's synthetic-chart results (outside, near, all), ΔE76."""
+
+
+def inside_hull(points: np.ndarray, query: np.ndarray) -> bool:
+    """Whether ``query`` is a convex combination of ``points`` (an LP feasibility test)."""
+    n = len(points)
+    result = linprog(
+        np.zeros(n),
+        A_eq=np.vstack([points.T, np.ones((1, n))]),
+        b_eq=np.concatenate([query, [1.0]]),
+        bounds=[(0, None)] * n,
+        method="highs",
+    )
+    return bool(result.status == 0)
+
+
+def hold_one_out(chart: Chart, method: str, **fit_kwargs) -> dict:
+    """ΔE76 and ΔE2000 of every held-out composite, split near / outside."""
+    n = len(chart.B)
+    errors = {"de76": {"near": [], "outside": []}, "de2000": {"near": [], "outside": []}}
+    for i in range(n):
+        train = chart.without(i)
+        model = fit(train, method, **fit_kwargs)
+        others = [j for j in range(n) if j != i]
+        pairs = [(i, j) for j in others] + [(j, i) for j in others] + [(i, i)]  # (bg, fg)
+        bg = np.array([chart.B[a] for a, _ in pairs])
+        fg = np.array([chart.B[b] for _, b in pairs])
+        truth = np.array([chart.C[a, b] for a, b in pairs])
+        predicted = predict(model, fg, bg)
+        m = len(train.B)
+        points = np.concatenate([np.repeat(train.B, m, axis=0), np.tile(train.B, (m, 1))], axis=1)
+        de76 = np.linalg.norm(predicted - truth, axis=1)
+        de00 = np.asarray(colour.delta_E(predicted, truth, method="CIE 2000"))
+        for k in range(len(pairs)):
+            where = "near" if inside_hull(points, np.concatenate([bg[k], fg[k]])) else "outside"
+            errors["de76"][where].append(float(de76[k]))
+            errors["de2000"][where].append(float(de00[k]))
+    return {
+        metric: {
+            "near": float(np.mean(split["near"])) if split["near"] else None,
+            "outside": float(np.mean(split["outside"])) if split["outside"] else None,
+            "all": float(np.mean(split["near"] + split["outside"])),
+            "n_near": len(split["near"]),
+            "n_outside": len(split["outside"]),
+        }
+        for metric, split in errors.items()
+    }
+
+
+CHART_SEEDS = (1, 2, 3)
+BLAS_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+METHODS = ("alpha", "rbf", "km")
+
+
+def _one_chart(job: tuple[str, int, int, str]) -> tuple[str, int, str, dict]:
+    from pipeline.pigment.paints import THICKNESS, d65_weights, read_paints, synthetic_chart
+
+    name, seed, n, paints_path = job
+    paints = read_paints(paints_path)
+    weights = d65_weights(paints.wavelengths_nm)
+    table = synthetic_chart(paints, n, THICKNESS[name], seed, weights)
+    chart = Chart(table.B, table.C, table.S)
+    results = {}
+    for method in METHODS:
+        kwargs = {"weights": weights} if method == "km" else {}
+        results[method] = hold_one_out(chart, method, **kwargs)
+    return name, seed, paints_path, results
+
+
+def evaluate_charts(paints_path: str, n: int = 8, seeds=CHART_SEEDS, processes: int = 2) -> dict:
+    """Hold-one-out on thin and thick synthetic charts, averaged over chart seeds.
+
+    Returns ``{"de76": {"thin": {"alpha": {"near", "outside", "all"}, ...}, ...},
+    "de2000": {...}, "per_seed": [...]}``.
+    """
+    from multiprocessing import get_context
+
+    jobs = [(name, seed, n, str(paints_path)) for name in ("thin", "thick") for seed in seeds]
+    # One BLAS thread per worker: the fits are many small solves, and more threads than
+    # cores made them 5x slower here. Workers are spawned, so they read this environment.
+    threads = {k: os.environ.get(k) for k in BLAS_THREAD_VARIABLES}
+    os.environ.update(dict.fromkeys(BLAS_THREAD_VARIABLES, "1"))
+    try:
+        with get_context("spawn").Pool(processes) as pool:
+            done = pool.map(_one_chart, jobs)
+    finally:
+        for key, value in threads.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+    out: dict = {"de76": {}, "de2000": {}, "per_seed": []}
+    for metric in ("de76", "de2000"):
+        for name in ("thin", "thick"):
+            out[metric][name] = {}
+            for method in METHODS:
+                runs = [r[method][metric] for c, _, _, r in done if c == name]
+                out[metric][name][method] = {
+                    key: float(np.mean([run[key] for run in runs if run[key] is not None]))
+                    for key in ("near", "outside", "all")
+                }
+    out["per_seed"] = [
+        {"chart": c, "seed": s, **{m: r[m]["de76"]["all"] for m in METHODS}} for c, s, _, r in done
+    ]
+    return out
+
+
+def table_5_1(result: dict) -> str:
+    """Our hold-one-out ΔE76 beside the dissertation's Table 5.1 (outside / near / all)."""
+    header = "ours: outside  near   all   Table 5.1: outside  near   all"
+    lines = [f"{'chart':7s}{'method':7s}{header}"]
+    for name in ("thin", "thick"):
+        for method in METHODS:
+            ours = result["de76"][name][method]
+            paper = TABLE_5_1[name][method]
+            lines.append(
+                f"{name:7s}{method:7s}{ours['outside']:14.2f}{ours['near']:6.2f}{ours['all']:6.2f}"
+                f"   {paper[0]:17.2f}{paper[1]:6.2f}{paper[2]:6.2f}"
+            )
+    return "\n".join(lines)

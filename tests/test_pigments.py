@@ -1,0 +1,87 @@
+"""Pigment models on synthetic compositing charts from measured paint (dissertation §5.4–5.6)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pipeline.evaluation.chart_eval import evaluate_charts, table_5_1
+from pipeline.pigment.km import layer_reflectance
+from pipeline.pigment.models import Chart, fit, predict
+from tests.conftest import SHARED_DATA
+
+PAINTS = SHARED_DATA / "pigments" / "golden_acrylic_KS.csv"
+
+
+@pytest.fixture(scope="module")
+def paints():
+    if not PAINTS.is_file():
+        pytest.fail(f"{PAINTS} is missing: ../shared/data must sit beside the repository")
+    from pipeline.pigment.paints import d65_weights, read_paints
+
+    measured = read_paints(PAINTS)
+    return measured, d65_weights(measured.wavelengths_nm)
+
+
+def test_kubelka_munk_limits():
+    A, S, xi = np.array([0.3]), np.array([0.8]), np.array([0.6])
+    assert layer_reflectance(A, S, 0.0, xi) == pytest.approx(xi, abs=1e-9)
+    a = 1 + A / S
+    assert layer_reflectance(A, S, 1e3, xi) == pytest.approx(a - np.sqrt(a * a - 1), abs=1e-9)
+
+
+def test_hold_one_out_against_table_5_1():
+    """N = 8, chart seeds 1–3 (mean ΔE76): the issue's targets, printed like Table 5.1."""
+    result = evaluate_charts(PAINTS, n=8)
+    print("\nhold-one-out ΔE76, N = 8, chart seeds 1-3 (mean):\n" + table_5_1(result))
+    de = {
+        c: {m: result["de76"][c][m]["all"] for m in ("alpha", "rbf", "km")}
+        for c in ("thin", "thick")
+    }
+    assert de["thin"]["km"] <= 1.0 and de["thin"]["rbf"] <= 1.5
+    assert de["thin"]["alpha"] > max(de["thin"]["km"], de["thin"]["rbf"])
+    assert de["thick"]["rbf"] <= 5.0 and de["thick"]["km"] <= 6.0
+    assert de["thick"]["alpha"] > max(de["thick"]["km"], de["thick"]["rbf"])
+
+
+def _hue(Lab: np.ndarray) -> float:
+    return float(np.degrees(np.arctan2(Lab[..., 2], Lab[..., 1])))
+
+
+def test_km_reproduces_its_chart_and_glazes_yellow_over_blue(paints):
+    from pipeline.pigment.paints import THICKNESS, synthetic_chart
+
+    measured, weights = paints
+    thin = synthetic_chart(measured, 8, THICKNESS["thin"], 1, weights)
+    chart = Chart(thin.B, thin.C, thin.S)
+    model = fit(chart, "km", weights=weights)
+    bg, fg = np.repeat(thin.B, 8, axis=0), np.tile(thin.B, (8, 1))
+    error = np.linalg.norm(predict(model, fg, bg) - thin.C.reshape(-1, 3), axis=1).mean()
+    print(f"\nKM on its own thin chart: mean ΔE76 {error:.2f}")
+    assert error <= 1.0
+    # The model serialises to JSON and predicts the same from it.
+    again = json.loads(json.dumps(model))
+    assert np.allclose(predict(again, fg[:5], bg[:5]), predict(model, fg[:5], bg[:5]))
+
+    thick = synthetic_chart(measured, 8, THICKNESS["thick"], 1, weights)
+    yellow = int(np.argmax(thick.B[:, 2]))  # largest b*
+    blue = int(np.argmin(thick.B[:, 2]))  # smallest b*
+    truth = thick.C[blue, yellow]
+    others = Chart(thick.B, thick.C, thick.S)
+    hue_error = {}
+    for method in ("km", "alpha"):
+        kwargs = {"weights": weights} if method == "km" else {}
+        guess = predict(fit(others, method, **kwargs), thick.B[yellow], thick.B[blue])
+        hue_error[method] = abs((_hue(guess) - _hue(truth) + 180) % 360 - 180)
+    print(
+        f"yellow over blue (thick): hue angle error KM {hue_error['km']:.1f}°, "
+        f"alpha {hue_error['alpha']:.1f}°"
+    )
+    assert hue_error["km"] < hue_error["alpha"]
+
+
+def test_unknown_model_is_refused():
+    with pytest.raises(ValueError, match="unknown pigment model 'oil'"):
+        fit(Chart(np.zeros((2, 3)), np.zeros((2, 2, 3)), np.zeros(3)), "oil")

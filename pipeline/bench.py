@@ -8,6 +8,7 @@ capture over the sample session.
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -232,9 +233,21 @@ def bench_library(repeats: int = 5) -> int:
         ):
             subprocess.run(["git", *args], cwd=clone, check=True, capture_output=True)
         start = time.perf_counter()
-        subprocess.run(
-            [sys.executable, "-m", "dvc", "repro"], cwd=clone, check=True, capture_output=True
+        env = {
+            **os.environ,
+            "DVC_NO_ANALYTICS": "1",
+            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+        }
+        run = subprocess.run(
+            [sys.executable, "-m", "dvc", "repro"],
+            cwd=clone,
+            env=env,
+            capture_output=True,
+            text=True,
         )
+        if run.returncode != 0:
+            print(run.stdout[-2000:] + run.stderr[-2000:])
+            return 2
         total = time.perf_counter() - start
         count = len(list((clone / "processed" / "libraries").glob("*/*/exemplars/*.npz")))
     print(

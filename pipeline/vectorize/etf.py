@@ -5,22 +5,48 @@ follows coherent edges: each pixel averages the tangents of its neighbours, weig
 magnitude weight ``w_m = (1 + tanh(eta (g(y) - g(x)))) / 2`` (stronger edges lead) and the
 direction weight ``w_d = |t(x) · t(y)|`` with the sign ``phi`` that aligns opposite
 tangents. The filter is applied separably (rows, then columns; Kang et al. 2009), a few
-times over; everything is whole-array numpy.
+times over, in compiled code (numba; the numpy version took 0.6 s on a 512² exemplar).
 """
 
 from __future__ import annotations
 
 import cv2
+import numba
 import numpy as np
 
 
-def _shift(array: np.ndarray, offset: int, axis: int) -> np.ndarray:
-    """``array`` moved by ``offset`` px along ``axis``, edges replicated."""
-    if offset == 0:
-        return array
-    n = array.shape[axis]
-    index = np.clip(np.arange(n) + offset, 0, n - 1)
-    return np.take(array, index, axis=axis)
+@numba.njit(cache=True)
+def _etf_pass(tx, ty, g, radius, eta, axis):
+    """One 1-D smoothing pass along ``axis`` (1 = rows, 0 = columns), edges replicated.
+
+    ``t_new(x) ∝ Σ_y (t(x)·t(y)) w_m(x, y) t(y)``: the signed dot product is Kang's
+    ``φ w_d``; ``w_m = (1 + tanh(η (g(y) − g(x)))) / 2``.
+    """
+    h, w = tx.shape
+    out_x = np.empty_like(tx)
+    out_y = np.empty_like(ty)
+    for r in range(h):
+        for c in range(w):
+            sx = 0.0
+            sy = 0.0
+            for k in range(-radius, radius + 1):
+                if axis == 1:
+                    rr, cc = r, min(max(c + k, 0), w - 1)
+                else:
+                    rr, cc = min(max(r + k, 0), h - 1), c
+                dot = tx[r, c] * tx[rr, cc] + ty[r, c] * ty[rr, cc]
+                weight = dot * 0.5 * (1.0 + np.tanh(eta * (g[rr, cc] - g[r, c])))
+                sx += weight * tx[rr, cc]
+                sy += weight * ty[rr, cc]
+            length = np.sqrt(sx * sx + sy * sy)
+            if length > 1e-6:
+                out_x[r, c] = sx / length
+                out_y[r, c] = sy / length
+            else:
+                # No oriented neighbour: keep the direction (or its absence) for the next pass.
+                out_x[r, c] = tx[r, c]
+                out_y[r, c] = ty[r, c]
+    return out_x, out_y
 
 
 def edge_tangent_flow(
@@ -54,16 +80,10 @@ def edge_tangent_flow(
     norm = np.maximum(np.hypot(gx, gy), 1e-12)
     # Tangent = gradient rotated by 90°; flat pixels start without a direction.
     t = np.stack([-gy / norm, gx / norm], axis=-1) * (magnitude > 1e-3)[..., None]
+    tx, ty = np.ascontiguousarray(t[..., 0]), np.ascontiguousarray(t[..., 1])
+    g = np.ascontiguousarray(magnitude, dtype=np.float32)
     for _ in range(iterations):
         for axis in (1, 0):
-            total = np.zeros_like(t)
-            for k in range(-radius, radius + 1):
-                t_k = _shift(t, k, axis)
-                g_k = _shift(magnitude, k, axis)
-                dot = np.sum(t * t_k, axis=-1)
-                weight = np.sign(dot) * np.abs(dot) * 0.5 * (1 + np.tanh(eta * (g_k - magnitude)))
-                total += weight[..., None] * t_k
-            length = np.linalg.norm(total, axis=-1, keepdims=True)
-            # Pixels with no oriented neighbour take any neighbour's direction next pass.
-            t = np.where(length > 1e-6, total / np.maximum(length, 1e-12), t)
+            tx, ty = _etf_pass(tx, ty, g, radius, eta, axis)
+    t = np.stack([tx, ty], axis=-1)
     return t.astype(np.float32), magnitude.astype(np.float32)

@@ -28,7 +28,7 @@ from pipeline.capture.sheet import mm_to_px, rect_to_px_slices, render_ink, shee
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
 from pipeline.geometry import apply_homography
-from pipeline.image_io import read_image, write_exr, write_png
+from pipeline.image_io import read_image, to_srgb8, write_exr, write_png
 from pipeline.masking.matte import (
     MATTE_KINDS,
     alpha_matte,
@@ -259,8 +259,6 @@ def mask_capture(
 
 def _overview(rgb: np.ndarray, labels: np.ndarray, groups) -> np.ndarray:
     """8-bit picture of the capture with every exemplar's outline and number."""
-    from pipeline.image_io import to_srgb8
-
     scale = min(1.0, 900.0 / max(rgb.shape[:2]))
     small = np.ascontiguousarray(
         to_srgb8(cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA))

@@ -72,6 +72,18 @@ def atomic_dir(path: Path) -> Iterator[Path]:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def remove_stale_dirs(out_dir: Path, keep: set[str]) -> list[str]:
+    """Delete the sub-folders of ``out_dir`` not named in ``keep``; return their names.
+
+    Stages whose output folder persists between runs (DVC ``persist``) call this so an
+    exemplar that left the input leaves the output too.
+    """
+    stale = sorted(p.name for p in Path(out_dir).iterdir() if p.is_dir() and p.name not in keep)
+    for name in stale:
+        shutil.rmtree(Path(out_dir) / name)
+    return stale
+
+
 def npz_bytes(arrays: dict[str, Any]) -> bytes:
     """A ``.npz`` archive with deterministic bytes (numpy's own writer stamps the time).
 
@@ -100,10 +112,3 @@ def npz_bytes(arrays: dict[str, Any]) -> bytes:
 def write_npz_atomic(path: Path, arrays: dict[str, Any]) -> None:
     """Write :func:`npz_bytes` of ``arrays`` to ``path`` atomically."""
     write_bytes_atomic(path, npz_bytes(arrays))
-
-
-def sha256_bytes(data: bytes) -> str:
-    """Hex sha256 of bytes."""
-    import hashlib
-
-    return hashlib.sha256(data).hexdigest()

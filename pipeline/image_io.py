@@ -67,6 +67,18 @@ def read_image(path: Path) -> tuple[np.ndarray, dict[str, object]]:
     return pixels, attributes
 
 
+def read_grey(path: Path) -> np.ndarray:
+    """A grey (or 1-bit) image as float32 ``(H, W)`` in [0, 1] (16-bit PNGs exactly)."""
+    return read_image(path)[0][..., 0]
+
+
+def read_rgb8(path: Path) -> np.ndarray:
+    """An 8-bit image (a contact sheet tile, a preview) as uint8 RGB ``(H, W, 3)``."""
+    pixels = read_image(path)[0]
+    rgb = pixels[..., :3] if pixels.shape[2] >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
+    return np.round(rgb * 255.0).astype(np.uint8)
+
+
 def srgb_encode(linear: np.ndarray) -> np.ndarray:
     """The sRGB transfer curve (IEC 61966-2-1) of linear values in [0, 1]."""
     x = np.clip(linear, 0.0, 1.0)

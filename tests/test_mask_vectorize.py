@@ -17,9 +17,9 @@ import pytest
 from scipy import stats
 
 from pipeline.annotation.model import Annotation, save_annotation
-from pipeline.evaluation.mask_eval import _read_grey, evaluate_mask, true_exemplar
+from pipeline.evaluation.mask_eval import evaluate_mask, true_exemplar
 from pipeline.evaluation.spine_eval import spine_distance
-from pipeline.image_io import read_image
+from pipeline.image_io import read_grey, read_image
 from pipeline.vectorize.ribs import rib_crossings
 from tests.conftest import run_pipeline
 
@@ -49,7 +49,7 @@ def vectorized(simulated_matrix, tmp_path_factory) -> dict:
     for folder in sorted(p for p in masks.iterdir() if (p / "exemplar.json").is_file()):
         record = json.loads((folder / "exemplar.json").read_text())
         entry = true_exemplar(truth_dir, record)
-        true_mask = _read_grey(truth_dir / entry["mask"]) >= 0.5
+        true_mask = read_grey(truth_dir / entry["mask"]) >= 0.5
         spine = np.array(entry["spine_rect_px"])
         local = np.clip(np.round(spine - entry["origin_px"]).astype(int), 0, None)
         local = np.minimum(local, np.array(true_mask.shape[::-1]) - 1)
@@ -157,7 +157,7 @@ def test_ribs_never_cross_and_uv_is_consistent(vectorized):
         right = np.array([s["r"] for s in vector["samples"]])
         crossings += rib_crossings(samples, left, right)
         uv = read_image(folder / "uv.exr")[0]
-        mask = _read_grey(vectorized["masks"] / name / "mask.png") > 0.5
+        mask = read_grey(vectorized["masks"] / name / "mask.png") > 0.5
         inside = uv[..., 2] > 0.5
         covered.append((mask & inside).sum() / mask.sum())
         ys, xs = np.nonzero(mask & inside)

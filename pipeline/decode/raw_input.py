@@ -11,7 +11,6 @@ linearised through the sRGB curve unless they declare a linear colour space
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ import tifffile
 
 from pipeline.colorimetry.spectra import D65_WHITE_XYZ
 from pipeline.errors import UnreadableCaptureError
+from pipeline.hashing import sha256_file
 from pipeline.image_io import read_image, srgb_decode
 
 RAW_SUFFIXES = {
@@ -83,15 +83,6 @@ class LinearCapture:
     xyz_to_camera: np.ndarray | None
     px_per_mm: float | None = None
     """Resolution the file declares (a flatbed scan's dpi), if any."""
-
-
-def sha256_file(path: Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 @contextlib.contextmanager

@@ -75,7 +75,7 @@ BLAS_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THR
 METHODS = ("alpha", "rbf", "km")
 
 
-def _one_chart(job: tuple[str, int, int, str]) -> tuple[str, int, str, dict]:
+def _one_chart(job: tuple[str, int, int, str]) -> tuple[str, int, dict]:
     from pipeline.pigment.paints import THICKNESS, d65_weights, read_paints, synthetic_chart
 
     name, seed, n, paints_path = job
@@ -87,7 +87,7 @@ def _one_chart(job: tuple[str, int, int, str]) -> tuple[str, int, str, dict]:
     for method in METHODS:
         kwargs = {"weights": weights} if method == "km" else {}
         results[method] = hold_one_out(chart, method, **kwargs)
-    return name, seed, paints_path, results
+    return name, seed, results
 
 
 def evaluate_charts(paints_path: str, n: int = 8, seeds=CHART_SEEDS, processes: int = 2) -> dict:
@@ -117,13 +117,13 @@ def evaluate_charts(paints_path: str, n: int = 8, seeds=CHART_SEEDS, processes: 
         for name in ("thin", "thick"):
             out[metric][name] = {}
             for method in METHODS:
-                runs = [r[method][metric] for c, _, _, r in done if c == name]
+                runs = [r[method][metric] for c, _, r in done if c == name]
                 out[metric][name][method] = {
                     key: float(np.mean([run[key] for run in runs if run[key] is not None]))
                     for key in ("near", "outside", "all")
                 }
     out["per_seed"] = [
-        {"chart": c, "seed": s, **{m: r[m]["de76"]["all"] for m in METHODS}} for c, s, _, r in done
+        {"chart": c, "seed": s, **{m: r[m]["de76"]["all"] for m in METHODS}} for c, s, r in done
     ]
     return out
 

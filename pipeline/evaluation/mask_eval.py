@@ -16,16 +16,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import cv2
 import numpy as np
 from scipy import ndimage
 
-
-def _read_grey(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise FileNotFoundError(path)
-    return image.astype(np.float32) / (65535.0 if image.dtype == np.uint16 else 255.0)
+from pipeline.image_io import read_grey
 
 
 def _paste(canvas_shape: tuple[int, int], image: np.ndarray, y: int, x: int) -> np.ndarray:
@@ -53,10 +47,10 @@ def evaluate_exemplar(exemplar_dir: Path, truth_dir: Path) -> dict | None:
     entry = true_exemplar(truth_dir, record)
     if entry is None:
         return None
-    true_mask = _read_grey(Path(truth_dir) / entry["mask"]) >= 0.5
-    true_alpha = _read_grey(Path(truth_dir) / entry["alpha"])
-    mask = _read_grey(Path(exemplar_dir) / "mask.png") >= 0.5
-    alpha = _read_grey(Path(exemplar_dir) / "alpha.png")
+    true_mask = read_grey(Path(truth_dir) / entry["mask"]) >= 0.5
+    true_alpha = read_grey(Path(truth_dir) / entry["alpha"])
+    mask = read_grey(Path(exemplar_dir) / "mask.png") >= 0.5
+    alpha = read_grey(Path(exemplar_dir) / "alpha.png")
     ox, oy = entry["origin_px"]
     x0, y0 = record["bbox_px"][:2]
     left, top = min(ox, x0), min(oy, y0)

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+
+from pipeline.hashing import sha256_bytes, sha256_file
 
 SCHEMA_VERSION = 1
 KINDS = ("shape", "decorative", "smear", "smudge", "pigment")
@@ -118,14 +119,6 @@ class Library:
         raise KeyError(f"{self.path}: no exemplar {exemplar_id!r}")
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 _FIX = "rebuild or re-fetch the release (dvc pull / dvc get); never edit a release by hand"
 
 
@@ -162,13 +155,13 @@ def load(path: Path | str) -> Library:
     # The manifest checks itself too: its own hash over everything but that field.
     body = {k: v for k, v in manifest.items() if k != "manifest_sha256"}
     text = json.dumps(body, indent=2, sort_keys=True) + "\n"
-    if hashlib.sha256(text.encode()).hexdigest() != manifest.get("manifest_sha256"):
+    if sha256_bytes(text.encode()) != manifest.get("manifest_sha256"):
         raise LibraryError(manifest_path, "edited after release (manifest hash differs)", _FIX)
     for name, expected in sorted(files.items()):
         file = root / name
         if ".." in Path(name).parts or not file.is_file():
             raise LibraryError(file, "missing from the release", _FIX)
-        if _sha256(file) != expected:
+        if sha256_file(file) != expected:
             raise LibraryError(file, "checksum differs from library.json (tampered)", _FIX)
     exemplars = tuple(
         Exemplar(entry["id"], entry, root / entry["arrays"]) for entry in manifest["exemplars"]

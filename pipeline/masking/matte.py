@@ -14,6 +14,8 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from pipeline.colorimetry.cielab import f_lab
+
 MATTE_KINDS: dict[str, tuple[float, float]] = {"opaque": (0.8, 1.0), "glaze": (0.0, 0.2)}
 """Matte kind → quantile band of the stroke core's darkening whose median is full coverage.
 
@@ -28,9 +30,7 @@ def darkening(Y: np.ndarray, Y_paper: np.ndarray) -> np.ndarray:
 
 def lightness_L(Y: np.ndarray, Y_paper: np.ndarray) -> np.ndarray:
     """CIE L* of the paper-relative luminance (paper = 100), the exemplar's grey-scale image."""
-    t = np.clip(Y / Y_paper, 0.0, 1.0)
-    f = np.where(t > (6 / 29) ** 3, np.cbrt(t), t / (3 * (6 / 29) ** 2) + 4 / 29)
-    return (116.0 * f - 16.0).astype(np.float32)
+    return (116.0 * f_lab(np.clip(Y / Y_paper, 0.0, 1.0)) - 16.0).astype(np.float32)
 
 
 def noise_floor(D: np.ndarray, paper: np.ndarray) -> float:

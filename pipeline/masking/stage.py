@@ -253,12 +253,14 @@ def mask_capture(
                 record=record,
             )
         )
-    overview = _overview(rgb, labels, [(g, regions) for g in groups])
+    overview = _overview(rgb, labels, [(g[0], regions[g[2][0]].centroid) for g in groups])
     return MaskedCapture(exemplars, overview, notes)
 
 
-def _overview(rgb: np.ndarray, labels: np.ndarray, groups) -> np.ndarray:
-    """8-bit picture of the capture with every exemplar's outline and number."""
+def _overview(
+    rgb: np.ndarray, labels: np.ndarray, numbers: list[tuple[int, tuple[float, float]]]
+) -> np.ndarray:
+    """8-bit picture of the capture with every exemplar's outline and number (at its centroid)."""
     scale = min(1.0, 900.0 / max(rgb.shape[:2]))
     small = np.ascontiguousarray(
         to_srgb8(cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA))
@@ -270,8 +272,7 @@ def _overview(rgb: np.ndarray, labels: np.ndarray, groups) -> np.ndarray:
     )
     contours, _ = cv2.findContours(edges, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     cv2.drawContours(small, contours, -1, (230, 30, 30), 1)
-    for (number, _, members), regions in groups:
-        cx, cy = regions[members[0]].centroid
+    for number, (cx, cy) in numbers:
         cv2.putText(
             small,
             f"{number:02d}",

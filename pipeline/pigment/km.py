@@ -5,7 +5,6 @@ The runtime composites with these functions, so they import nothing but numpy.
 - :func:`layer_reflectance`: Eq. 5.1, a layer of absorption ``A`` and scattering ``S`` and
   thickness ``h`` over a substrate of reflectance ``ξ`` (all per wavelength, any leading
   shape, broadcast);
-- :func:`XYZ_to_Lab`: CIE 1976 L*a*b* of tristimulus values relative to a white;
 - :class:`SpectralWeights`: reflectance spectrum → XYZ under an illuminant, as a matrix.
 """
 
@@ -14,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from pipeline.colorimetry.cielab import XYZ_to_Lab
 
 S_MIN = 1e-6
 """Scattering below this is treated as this (Eq. 5.1 divides by S)."""
@@ -31,24 +32,6 @@ def layer_reflectance(A: np.ndarray, S: np.ndarray, h: float, xi: np.ndarray) ->
     x = np.minimum(b * S * h, 50.0)
     coth = 1.0 / np.tanh(np.maximum(x, 1e-12))
     return (1.0 - xi * (a - b * coth)) / (a - xi + b * coth)
-
-
-def f_lab(t: np.ndarray) -> np.ndarray:
-    delta = 6.0 / 29.0
-    return np.where(t > delta**3, np.cbrt(t), t / (3 * delta**2) + 4.0 / 29.0)
-
-
-def XYZ_to_Lab(XYZ: np.ndarray, white: np.ndarray) -> np.ndarray:
-    """CIE L*a*b* of ``XYZ`` (``(..., 3)``) relative to ``white``."""
-    f = f_lab(np.asarray(XYZ) / white)
-    return np.stack(
-        [
-            116.0 * f[..., 1] - 16.0,
-            500.0 * (f[..., 0] - f[..., 1]),
-            200.0 * (f[..., 1] - f[..., 2]),
-        ],
-        axis=-1,
-    )
 
 
 @dataclass(frozen=True)

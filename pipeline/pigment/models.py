@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial import Delaunay, cKDTree
 
-from pipeline.pigment.km import SpectralWeights, XYZ_to_Lab, layer_reflectance
+from pipeline.pigment.km import SpectralWeights, layer_reflectance
 
 
 @dataclass(frozen=True)
@@ -470,4 +470,4 @@ def predict(model: dict, fg: np.ndarray, bg: np.ndarray, **kwargs) -> np.ndarray
     return flat.reshape(shape)
 
 
-__all__ = ["PIGMENT_MODELS", "Chart", "XYZ_to_Lab", "fit", "in_gamut", "predict"]
+__all__ = ["PIGMENT_MODELS", "Chart", "fit", "in_gamut", "predict"]

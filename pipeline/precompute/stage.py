@@ -25,9 +25,9 @@ import cv2
 import numpy as np
 
 from pipeline import __version__
-from pipeline.atomic import atomic_dir, write_json_atomic, write_npz_atomic
+from pipeline.atomic import atomic_dir, remove_stale_dirs, write_json_atomic, write_npz_atomic
 from pipeline.errors import InputError
-from pipeline.image_io import read_image
+from pipeline.image_io import read_grey, read_image
 from pipeline.inputs import inputs_sha256
 from pipeline.precompute.features import matching_features
 from pipeline.precompute.fields import (
@@ -42,11 +42,12 @@ MASK_INPUTS = ("lightness.png", "alpha.png", "mask.png", "exemplar.json")
 VECTOR_INPUTS = ("vector.json", "uv.exr")
 
 
-def _grey(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise InputError(path, "missing or unreadable", "re-run the mask stage")
-    return image
+def _read_16bit(path: Path) -> np.ndarray:
+    """A 16-bit PNG of the mask stage back as its uint16 values."""
+    try:
+        return np.round(read_grey(path) * 65535.0).astype(np.uint16)
+    except OSError as exc:
+        raise InputError(path, "missing or unreadable", "re-run the mask stage") from exc
 
 
 def precompute_exemplar(
@@ -117,12 +118,8 @@ def run_precompute(
     """Precompute every vectorised exemplar; unchanged ones are skipped; exit status."""
     folders = sorted(p.parent for p in Path(vector_dir).glob("*/vector.json"))
     out_dir.mkdir(parents=True, exist_ok=True)
-    keep = {f.name for f in folders}
-    for stale in [p for p in out_dir.iterdir() if p.is_dir() and p.name not in keep]:
-        report(f"note: {stale.name}: no longer vectorised, removed")
-        for child in sorted(stale.iterdir()):
-            child.unlink()
-        stale.rmdir()
+    for stale in remove_stale_dirs(out_dir, {f.name for f in folders}):
+        report(f"note: {stale}: no longer vectorised, removed")
     built, skipped, failed = 0, 0, 0
     settings = {**params, "sdf": sdf}
     for folder in progress(folders, desc="precompute", unit="exemplar"):
@@ -144,9 +141,9 @@ def run_precompute(
             vector = json.loads((folder / "vector.json").read_text())
             uv, _ = read_image(folder / "uv.exr")
             arrays = precompute_exemplar(
-                _grey(mask_folder / "lightness.png"),
-                _grey(mask_folder / "alpha.png"),
-                _grey(mask_folder / "mask.png") > 0,
+                _read_16bit(mask_folder / "lightness.png"),
+                _read_16bit(mask_folder / "alpha.png"),
+                _read_16bit(mask_folder / "mask.png") > 0,
                 uv,
                 vector,
                 sdf,

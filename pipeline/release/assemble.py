@@ -22,15 +22,15 @@ import json
 import re
 from pathlib import Path
 
-import cv2
 import numpy as np
 import OpenImageIO as oiio
 
 from pipeline import __version__
-from pipeline.atomic import atomic_dir, dumps_json, sha256_bytes, write_bytes_atomic
+from pipeline.atomic import atomic_dir, dumps_json, write_bytes_atomic
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
-from pipeline.image_io import write_png
+from pipeline.hashing import sha256_bytes
+from pipeline.image_io import read_grey, read_rgb8, write_png
 from pipeline.library.reader import KINDS, SCHEMA_VERSION
 
 SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$")
@@ -38,9 +38,9 @@ FIXED_DATETIME = "1980:01:01 00:00:00"
 """The ``DateTime`` written into textures (OpenImageIO would stamp the current time)."""
 
 
-def write_texture(path: Path, lightness16: np.ndarray) -> None:
-    """A tiled, MIP-mapped EXR texture (``.tx.exr``) of a 16-bit lightness image."""
-    image = lightness16.astype(np.float32)[..., None] / 65535.0
+def write_texture(path: Path, lightness: np.ndarray) -> None:
+    """A tiled, MIP-mapped EXR texture (``.tx.exr``) of a lightness image in [0, 1]."""
+    image = np.ascontiguousarray(lightness, dtype=np.float32)[..., None]
     spec = oiio.ImageSpec(image.shape[1], image.shape[0], 1, oiio.FLOAT)
     spec.attribute("DateTime", FIXED_DATETIME)
     buf = oiio.ImageBuf(spec)
@@ -123,7 +123,7 @@ def assemble_library(
             put(f"previews/{exemplar_id}.png", (mask_dir / "lightness.png").read_bytes())
             put(f"previews/{exemplar_id}.spine.png", (vector_dir / "contact.png").read_bytes())
             texture = tmp / "textures" / f"{exemplar_id}.tx.exr"
-            write_texture(texture, cv2.imread(str(mask_dir / "lightness.png"), -1))
+            write_texture(texture, read_grey(mask_dir / "lightness.png"))
             files[f"textures/{exemplar_id}.tx.exr"] = sha256_bytes(texture.read_bytes())
             source = record["source"]
             sources[source["capture"]] = {
@@ -146,8 +146,9 @@ def assemble_library(
                     "length_px": vector["length_px"],
                 }
             )
-            spine = cv2.cvtColor(cv2.imread(str(vector_dir / "contact.png")), cv2.COLOR_BGR2RGB)
-            tiles.append((thumbnail(spine, 220), [exemplar_id[-24:]]))
+            tiles.append(
+                (thumbnail(read_rgb8(vector_dir / "contact.png"), 220), [exemplar_id[-24:]])
+            )
         sheet = tmp / "contact_sheet.png"
         write_png(sheet, contact_sheet(tiles, columns=6))
         files["contact_sheet.png"] = sha256_bytes(sheet.read_bytes())

@@ -215,13 +215,15 @@ def resample_polyline(points: np.ndarray, n: int) -> np.ndarray:
 
 
 def fit_polynomial(
-    path: np.ndarray, degree: int = 4, n_eval: int = 400
+    path: np.ndarray, degree: int = 4, n_eval: int = 400, smooth: np.ndarray | None = None
 ) -> tuple[np.ndarray, float]:
     """Polynomial ``(x(t), y(t))`` of ``degree`` in normalised arc length through a pixel path.
 
     §4.4.2: "we fit a quartic polynomial to the vertices of the polyline" (``degree=4``).
     The end points are weighted heavily so the curve starts and ends where the annotator
-    clicked; a Chebyshev basis keeps higher degrees well conditioned.
+    clicked; a Chebyshev basis keeps higher degrees well conditioned. ``smooth`` is the
+    misfit reference (the path smoothed over :data:`MISFIT_SMOOTHING_PX`), passed in when
+    several degrees are tried on one path.
 
     Returns
     -------
@@ -239,7 +241,8 @@ def fit_polynomial(
     basis = np.polynomial.chebyshev.chebvander(t, degree)
     coef, *_ = np.linalg.lstsq(basis * weight[:, None], path * weight[:, None], rcond=None)
     curve = np.polynomial.chebyshev.chebvander(np.linspace(-1, 1, n_eval), degree) @ coef
-    smooth = smooth_polyline(path, MISFIT_SMOOTHING_PX)
+    if smooth is None:
+        smooth = smooth_polyline(path, MISFIT_SMOOTHING_PX)
     d = np.linalg.norm(smooth[:, None, :] - curve[None, ::2, :], axis=2).min(axis=1)
     return curve, float(d.max())
 
@@ -295,8 +298,9 @@ def dijkstra_etf(
     if np.linalg.norm(path[-1] - end) > 1.0:
         path = np.vstack([path, end])
     fits = []
+    smooth = smooth_polyline(path, MISFIT_SMOOTHING_PX)  # the misfit reference, once per path
     for degree in FIT_DEGREES:
-        curve, misfit = fit_polynomial(path, degree)
+        curve, misfit = fit_polynomial(path, degree, smooth=smooth)
         fits.append((misfit, degree, curve))
         if misfit <= max_fit_residual_px:
             break

@@ -16,6 +16,7 @@ optional annotation ``<annotations>/<exemplar_id>.json``, and writes
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,10 +28,10 @@ from scipy import ndimage
 from pipeline import __version__
 from pipeline.annotation.model import Annotation, AnnotationError, load_annotation
 from pipeline.annotation.proposal import propose_endpoints
-from pipeline.atomic import atomic_dir, write_json_atomic
+from pipeline.atomic import atomic_dir, remove_stale_dirs, write_json_atomic
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
-from pipeline.image_io import write_exr, write_png
+from pipeline.image_io import read_grey, read_rgb8, write_exr, write_png
 from pipeline.inputs import inputs_sha256
 from pipeline.progress import progress, report
 from pipeline.vectorize.etf import edge_tangent_flow
@@ -271,10 +272,10 @@ def overlay(lightness_L: np.ndarray, v: Vectorized) -> np.ndarray:
 
 def _read_exemplar(folder: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     def grey(name: str) -> np.ndarray:
-        image = cv2.imread(str(folder / name), cv2.IMREAD_UNCHANGED)
-        if image is None:
-            raise VectorizeError(folder / name, "missing or unreadable", "re-run the mask stage")
-        return image.astype(np.float32) / (65535.0 if image.dtype == np.uint16 else 255.0)
+        try:
+            return read_grey(folder / name)
+        except OSError as exc:
+            raise VectorizeError(folder / name, "missing or unreadable", "re-run mask") from exc
 
     return grey("lightness.png") * 100.0, grey("alpha.png"), grey("mask.png") > 0.5
 
@@ -284,7 +285,7 @@ def write_vectorized(
 ) -> None:
     """Write ``vector.json``, ``uv.exr`` and ``contact.png`` of one exemplar atomically.
 
-    ``digest`` (:func:`pipeline.precompute.stage.inputs_sha256` of the inputs) is recorded
+    ``digest`` (:func:`pipeline.inputs.inputs_sha256` of the inputs) is recorded
     so an unchanged exemplar is not rebuilt.
     """
     with atomic_dir(Path(out_dir) / exemplar_id) as tmp:
@@ -307,10 +308,8 @@ def run_vectorize(
     """Vectorise every exemplar of a mask folder; one line per failure; exit status."""
     folders = sorted(p.parent for p in Path(mask_dir).glob("*/exemplar.json"))
     out_dir.mkdir(parents=True, exist_ok=True)
-    present = {f.name for f in folders}
-    for stale in sorted(p for p in out_dir.iterdir() if p.is_dir() and p.name not in present):
-        report(f"note: {stale.name}: no longer in {mask_dir}, removed")
-        _remove(stale)
+    for stale in remove_stale_dirs(out_dir, {f.name for f in folders}):
+        report(f"note: {stale}: no longer in {mask_dir}, removed")
     failed, skipped, unchanged, tiles = 0, 0, 0, []
     for folder in progress(folders, desc="vectorize", unit="exemplar"):
         exemplar_id = folder.name
@@ -323,23 +322,23 @@ def run_vectorize(
             if annotation is not None and annotation.status == "rejected":
                 skipped += 1
                 report(f"note: {exemplar_id}: rejected by {annotation.annotator or 'annotator'}")
-                _remove(out_dir / exemplar_id)
+                shutil.rmtree(out_dir / exemplar_id, ignore_errors=True)
                 continue
             inputs = [folder / n for n in ("lightness.png", "alpha.png", "mask.png")]
             if annotation is not None:
                 inputs.append(Path(annotations_dir) / f"{exemplar_id}.json")
             digest = inputs_sha256(inputs, params)
             previous = out_dir / exemplar_id / "vector.json"
-            lightness_L, alpha, mask = _read_exemplar(folder)
             if previous.is_file() and read_vector(previous.parent).get("inputs_sha256") == digest:
                 unchanged += 1
                 tiles.append(
                     (
-                        thumbnail(_read_png(previous.parent / "contact.png"), 240),
+                        thumbnail(read_rgb8(previous.parent / "contact.png"), 240),
                         [exemplar_id[-24:]],
                     )
                 )
                 continue
+            lightness_L, alpha, mask = _read_exemplar(folder)
             v = vectorize_exemplar(lightness_L, alpha, mask, annotation, params, str(folder))
         except (VectorizeError, AnnotationError) as exc:
             report(f"error: {exc}")
@@ -357,17 +356,6 @@ def run_vectorize(
         file=sys.stderr,
     )
     return 2 if failed else 0
-
-
-def _remove(folder: Path) -> None:
-    if folder.is_dir():
-        for child in folder.iterdir():
-            child.unlink()
-        folder.rmdir()
-
-
-def _read_png(path: Path) -> np.ndarray:
-    return cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
 
 
 def read_vector(folder: Path) -> dict:

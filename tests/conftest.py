@@ -26,6 +26,15 @@ CAPTURE_MATRIX = [
 MEDIA = ("dry_brush", "watercolour", "charcoal")
 
 
+def require_shared(path: Path) -> Path:
+    """A file of ``../shared/data``: skip without it, but fail in CI (CI must have it)."""
+    if not path.is_file():
+        if os.environ.get("CI"):
+            pytest.fail(f"{path} is missing: CI must have ../shared/data beside the clone")
+        pytest.skip(f"{path} not present (../shared/data is not beside this checkout)")
+    return path
+
+
 def run_pipeline(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
     """Run ``python -m pipeline ARGS`` as a user would; capture its output."""
     env = {**os.environ, "PYTHONPATH": str(REPO)}

@@ -3,22 +3,17 @@
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
-import pytest
 
 from pipeline.image_io import read_image
-from tests.conftest import SHARED_DATA, run_pipeline
+from tests.conftest import SHARED_DATA, require_shared, run_pipeline
 
 REAL_DNG = SHARED_DATA / "real_raw" / "colorchart_canon550d.dng"
 
 
 def test_real_dng_colorchecker_calibration(tmp_path):
-    if not REAL_DNG.is_file():
-        if os.environ.get("CI"):
-            pytest.fail(f"{REAL_DNG} missing: CI must have ../shared/data beside the clone")
-        pytest.skip("../shared/data not beside this checkout")
+    require_shared(REAL_DNG)
     result = run_pipeline("decode", REAL_DNG, "--out", tmp_path, "--no-sheet")
     assert result.returncode == 0, result.stderr
     meta = json.loads((tmp_path / "colorchart_canon550d.json").read_text())

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 
 import cv2
@@ -12,7 +11,7 @@ import pytest
 
 from pipeline.evaluation.spine_eval import centring_offsets, inside_fraction, principal_span
 from pipeline.vectorize.stage import closed_region
-from tests.conftest import REPO, SHARED_DATA, run_pipeline
+from tests.conftest import REPO, SHARED_DATA, require_shared, run_pipeline
 
 SCAN = SHARED_DATA / "real_scans" / "brushstroke_sheet01_400dpi.jpg"
 # The printed grid of this sheet, read off the scan by a person (px at 10 px/mm after the
@@ -24,10 +23,7 @@ GRID_COLS_PX = (24, 534, 1040, 1546, 2056)
 
 @pytest.fixture(scope="module")
 def scan_outputs(tmp_path_factory):
-    if not SCAN.is_file():
-        if os.environ.get("CI"):
-            pytest.fail(f"{SCAN} is missing: CI must have ../shared/data beside the repo")
-        pytest.skip(f"{SCAN} not present")
+    require_shared(SCAN)
     root = tmp_path_factory.mktemp("scan")
     for args in (
         ("decode", SCAN, "--out", root / "decoded"),

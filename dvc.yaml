@@ -48,7 +48,8 @@ stages:
         - processed/mask/${key}
         - raw/annotations/${key}
         - pipeline/vectorize
-        - pipeline/annotation
+        - pipeline/annotation/model.py
+        - pipeline/annotation/proposal.py
       params:
         - vectorize
       outs:

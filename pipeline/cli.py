@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -136,6 +137,16 @@ def _cmd_vectorize(args: argparse.Namespace) -> int:
 
     return run_vectorize(
         Path(args.mask_dir), Path(args.out), load_params("vectorize"), args.annotations
+    )
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from pipeline.annotation.server import serve
+    from pipeline.params import load_params
+
+    token = args.token or os.environ.get("PIPELINE_UI_TOKEN")
+    return serve(
+        args.masks, args.annotations, load_params("vectorize"), args.host, args.port, token
     )
 
 
@@ -324,6 +335,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--annotations", type=Path, help="raw/annotations/<library>: annotations override"
     )
     p.set_defaults(func=_cmd_vectorize)
+
+    p = sub.add_parser("serve", help="the annotation web UI (FastAPI, loopback by default)")
+    p.add_argument("--annotations", type=Path, default=Path("raw/annotations"))
+    p.add_argument("--masks", type=Path, default=Path("processed/mask"))
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8765)
+    p.add_argument("--token", help="required off loopback (or PIPELINE_UI_TOKEN)")
+    p.set_defaults(func=_cmd_serve)
 
     p = sub.add_parser("precompute", help="SDF, pyramids, orientation, neighbourhoods, features")
     p.add_argument("mask_dir")

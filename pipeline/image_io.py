@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import OpenImageIO as oiio
 
@@ -102,3 +103,15 @@ def write_png(path: Path, image: np.ndarray) -> None:
     c = image.shape[2]
     fmt = {np.dtype(np.uint8): oiio.UINT8, np.dtype(np.uint16): oiio.UINT16}[image.dtype]
     _write(path, image, oiio.ImageSpec(image.shape[1], image.shape[0], c, fmt))
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """An 8-bit grey, RGB or RGBA array (RGB order) encoded as PNG in memory (fast setting)."""
+    image = np.ascontiguousarray(image)
+    if image.ndim == 3:
+        code = cv2.COLOR_RGBA2BGRA if image.shape[2] == 4 else cv2.COLOR_RGB2BGR
+        image = cv2.cvtColor(image, code)
+    ok, data = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise ValueError(f"cannot encode a {image.shape} {image.dtype} array as PNG")
+    return data.tobytes()

@@ -151,3 +151,76 @@ def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str]]:
     for k, p in runs.items():
         assert p.returncode == 0, outputs[k][-4000:]
     return {k: (clones[k], outputs[k]) for k in clones}
+
+
+def free_port() -> int:
+    """A TCP port free on loopback right now."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class ServerProcess:
+    """``python -m pipeline serve`` in a subprocess on a free loopback port (real uvicorn)."""
+
+    def __init__(self, masks: Path, annotations: Path, *extra: str, token: str | None = None):
+        import httpx
+
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.token = token
+        args = ["--masks", masks, "--annotations", annotations, "--port", str(self.port)]
+        args += [*extra, *(["--token", token] if token else [])]
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "pipeline", "serve", *map(str, args)],
+            cwd=REPO,
+            env={**os.environ, "PYTHONPATH": str(REPO)},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise RuntimeError(f"the server exited: {self.process.stdout.read()}")
+            try:
+                if httpx.get(f"{self.url}/api/libraries", headers=headers).status_code == 200:
+                    return
+            except httpx.TransportError:
+                pass
+            time.sleep(0.2)
+        self.stop()
+        raise RuntimeError("the server did not answer within 90 s")
+
+    def stop(self, kill: bool = False) -> None:
+        """Stop the server (SIGKILL with ``kill``: no chance to finish anything)."""
+        if self.process.poll() is None:
+            self.process.kill() if kill else self.process.terminate()
+        self.process.wait(timeout=30)
+
+
+@pytest.fixture(scope="session")
+def annotation_data(simulated_matrix, tmp_path_factory) -> dict:
+    """The masks of one simulated dry-brush sheet as library ``dry_brush``, with true spines.
+
+    Returns ``{"masks": masks root, "library": folder, "truth": {exemplar_id: (n, 2)
+    visible true spine in exemplar px}}``.
+    """
+    import json
+
+    from pipeline.evaluation.mask_eval import true_exemplar, visible_true_spine
+
+    truth_dir, decoded = simulated_matrix
+    root = tmp_path_factory.mktemp("annotation")
+    exr = next(p for p in sorted(decoded.glob("*.exr")) if p.stem.split("-")[1] == "dry_brush")
+    library = root / "mask" / "dry_brush"
+    result = run_pipeline("mask", exr, "--matte", "opaque", "--out", library)
+    assert result.returncode == 0, result.stderr
+    truth = {}
+    for folder in sorted(p for p in library.iterdir() if (p / "exemplar.json").is_file()):
+        record = json.loads((folder / "exemplar.json").read_text())
+        truth[folder.name] = visible_true_spine(true_exemplar(truth_dir, record), record)
+    return {"masks": root / "mask", "library": library, "truth": truth}

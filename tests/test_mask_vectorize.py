@@ -17,7 +17,7 @@ import pytest
 from scipy import stats
 
 from pipeline.annotation.model import Annotation, save_annotation
-from pipeline.evaluation.mask_eval import evaluate_mask, true_exemplar
+from pipeline.evaluation.mask_eval import evaluate_mask, true_exemplar, visible_true_spine
 from pipeline.evaluation.spine_eval import spine_distance
 from pipeline.image_io import read_grey, read_image
 from pipeline.vectorize.ribs import rib_crossings
@@ -49,12 +49,7 @@ def vectorized(simulated_matrix, tmp_path_factory) -> dict:
     for folder in sorted(p for p in masks.iterdir() if (p / "exemplar.json").is_file()):
         record = json.loads((folder / "exemplar.json").read_text())
         entry = true_exemplar(truth_dir, record)
-        true_mask = read_grey(truth_dir / entry["mask"]) >= 0.5
-        spine = np.array(entry["spine_rect_px"])
-        local = np.clip(np.round(spine - entry["origin_px"]).astype(int), 0, None)
-        local = np.minimum(local, np.array(true_mask.shape[::-1]) - 1)
-        painted = np.nonzero(true_mask[local[:, 1], local[:, 0]])[0]
-        visible = (spine - record["bbox_px"][:2])[painted[0] : painted[-1] + 1]
+        visible = visible_true_spine(entry, record)
         true_spines[folder.name] = (visible, entry, record)
         # An annotator clicks inside the picture they see: clamp the clicks into the crop.
         size = np.array(record["size_px"]) - 1

@@ -41,6 +41,21 @@ def true_exemplar(truth_dir: Path, record: dict) -> dict | None:
     return None
 
 
+def visible_true_spine(entry: dict, record: dict) -> np.ndarray:
+    """The true spine of a masked exemplar in its px, trimmed to where paint is.
+
+    ``entry`` is :func:`true_exemplar`'s answer, ``record`` the exemplar's
+    ``exemplar.json``. The brush path runs on past the painted region where the stroke
+    lifts off; only the part over the true mask is what an annotator can click.
+    """
+    true_mask = read_grey(Path(entry["truth_dir"]) / entry["mask"]) >= 0.5
+    spine = np.array(entry["spine_rect_px"])
+    local = np.clip(np.round(spine - entry["origin_px"]).astype(int), 0, None)
+    local = np.minimum(local, np.array(true_mask.shape[::-1]) - 1)
+    painted = np.nonzero(true_mask[local[:, 1], local[:, 0]])[0]
+    return (spine - record["bbox_px"][:2])[painted[0] : painted[-1] + 1]
+
+
 def evaluate_exemplar(exemplar_dir: Path, truth_dir: Path) -> dict | None:
     """IoU and alpha error of one masked exemplar, or None without truth."""
     record = json.loads((Path(exemplar_dir) / "exemplar.json").read_text())

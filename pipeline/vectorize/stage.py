@@ -19,6 +19,7 @@ import json
 import shutil
 import sys
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import cv2
@@ -37,6 +38,7 @@ from pipeline.progress import progress, report
 from pipeline.vectorize.etf import edge_tangent_flow
 from pipeline.vectorize.ribs import greedy_ribs, outline_polygon
 from pipeline.vectorize.spine import (
+    SpineGraph,
     SpineResult,
     SpineWeights,
     arc_length,
@@ -91,8 +93,8 @@ def closed_region(region: np.ndarray, radius_px: int) -> np.ndarray:
     return ndimage.binary_fill_holes(closed[pad:-pad, pad:-pad] > 0)
 
 
-def _check_point(name: str, point: np.ndarray, region: np.ndarray, tolerance: float, where: str):
-    h, w = region.shape
+def _check_point(name: str, point: np.ndarray, prepared: PreparedExemplar, where: str):
+    h, w = prepared.solid.shape
     x, y = point
     if not (0 <= x < w and 0 <= y < h):
         raise VectorizeError(
@@ -100,12 +102,11 @@ def _check_point(name: str, point: np.ndarray, region: np.ndarray, tolerance: fl
             f"the {name} point ({x:.1f}, {y:.1f}) lies outside the {w}×{h} exemplar",
             "click it on the stroke in the annotation UI",
         )
-    distance = ndimage.distance_transform_edt(~region)
-    if distance[int(y), int(x)] > tolerance:
+    off = prepared.distance_outside[int(y), int(x)]
+    if off > prepared.snap_tolerance_px:
         raise VectorizeError(
             where,
-            f"the {name} point ({x:.1f}, {y:.1f}) is {distance[int(y), int(x)]:.0f} px off "
-            "the stroke",
+            f"the {name} point ({x:.1f}, {y:.1f}) is {off:.0f} px off the stroke",
             "click it on the stroke in the annotation UI",
         )
 
@@ -128,6 +129,124 @@ def stroke_region(mask: np.ndarray, min_piece_px: int, where: str) -> np.ndarray
     return labels == big[0] + 1
 
 
+def exemplar_tangent(lightness_L: np.ndarray, params: dict) -> np.ndarray:
+    """The edge tangent flow of an exemplar's lightness (§4.4.2; depends on nothing else)."""
+    tangent, _ = edge_tangent_flow(
+        lightness_L / 100.0, int(params["etf_radius_px"]), int(params["etf_iterations"])
+    )
+    return tangent
+
+
+class PreparedExemplar:
+    """What stays fixed while an annotator edits the spine: region, flow and spine graph.
+
+    The annotation UI proposes a spine on every click; preparing once per exemplar (and
+    mask edit) keeps a proposal to the Dijkstra solve and the rib casting.
+    """
+
+    def __init__(
+        self,
+        mask: np.ndarray,
+        tangent: np.ndarray,
+        mask_edits: Annotation | None,
+        params: dict,
+        where: str = "<exemplar>",
+    ):
+        self.params = params
+        self.where = where
+        self.tangent = tangent
+        self.region = stroke_region(
+            apply_mask_edits(mask, mask_edits), int(params["min_piece_px"]), where
+        )
+        # The spine is solved in the region with wide bristle gaps closed too (real
+        # dry-brush strokes leave gaps wider than the mask stage closes); the outline
+        # stays the mask's.
+        self.solid = closed_region(self.region, int(params["region_closing_px"]))
+        self.snap_tolerance_px = float(params["snap_tolerance_px"])
+
+    @cached_property
+    def distance_outside(self) -> np.ndarray:
+        """Distance (px) of every pixel from the solid region."""
+        return ndimage.distance_transform_edt(~self.solid)
+
+    @cached_property
+    def graph(self) -> SpineGraph:
+        """The Dijkstra solver's band graph over the solid region."""
+        return spine_graph(self.solid, self.tangent, int(self.params["band_px"]))
+
+    @cached_property
+    def outline(self) -> np.ndarray:
+        """The region's outline polygon (§3.5.1)."""
+        return outline_polygon(self.region, int(self.params["outline_margin_px"]))
+
+
+def exemplar_spine(
+    prepared: PreparedExemplar, alpha: np.ndarray, annotation: Annotation | None
+) -> tuple[SpineResult, np.ndarray, np.ndarray, str]:
+    """The spine from the annotation (rough polyline or end points) or the proposal.
+
+    Returns the spine, its start and end points and where they came from
+    (``"annotation"`` or ``"proposal"``).
+
+    Raises
+    ------
+    VectorizeError
+        End points outside the image, off the stroke, equal or not connected.
+    """
+    params, where = prepared.params, prepared.where
+    if annotation is not None and annotation.mode == "spine" and annotation.spine:
+        polyline = np.array(annotation.spine)
+        for k, name in ((0, "first spine"), (-1, "last spine")):
+            _check_point(name, polyline[k], prepared, where)
+        return solve_spine("hand_drawn", polyline), polyline[0], polyline[-1], "annotation"
+    if annotation is not None and annotation.start and annotation.end:
+        start, end = np.array(annotation.start), np.array(annotation.end)
+        source = "annotation"
+    else:
+        try:
+            start, end = propose_endpoints(prepared.solid, alpha)
+        except ValueError as exc:
+            raise VectorizeError(where, str(exc), "check the mask") from exc
+        source = "proposal"
+    _check_point("start", start, prepared, where)
+    _check_point("end", end, prepared, where)
+    if np.linalg.norm(end - start) < 2.0:
+        raise VectorizeError(
+            where, "the start and end points are the same", "click two different ends"
+        )
+    weights = SpineWeights(
+        float(params["w_f"]), float(params["w_c"]), float(params["p"]), float(params["w_d"])
+    )
+    try:
+        spine = solve_spine(
+            "dijkstra_etf",
+            prepared.graph,
+            start=start,
+            end=end,
+            weights=weights,
+            max_fit_residual_px=float(params["max_fit_residual_px"]),
+        )
+    except ValueError as exc:
+        raise VectorizeError(where, str(exc), "fix the mask or the end points") from exc
+    return spine, start, end, source
+
+
+def exemplar_ribs(
+    prepared: PreparedExemplar, spine: SpineResult
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Spine samples and their left and right rib ends (§3.5.1 greedy ribs)."""
+    params = prepared.params
+    samples = resample_spine(
+        spine.curve,
+        float(params["sample_spacing_px"]),
+        int(params["samples_min"]),
+        int(params["samples_max"]),
+    )
+    left = greedy_ribs(samples, prepared.outline, +1.0)
+    right = greedy_ribs(samples, prepared.outline, -1.0)
+    return samples, left, right
+
+
 def vectorize_exemplar(
     lightness_L: np.ndarray,
     alpha: np.ndarray,
@@ -144,68 +263,22 @@ def vectorize_exemplar(
         Empty mask, a mask in several pieces, end points outside the image, off the
         stroke or equal.
     """
-    region = stroke_region(apply_mask_edits(mask, annotation), int(params["min_piece_px"]), where)
-    # The spine is solved in the region with wide bristle gaps closed too (real dry-brush
-    # strokes leave gaps wider than the mask stage closes); the outline stays the mask's.
-    solid = closed_region(region, int(params["region_closing_px"]))
-    tolerance = float(params["snap_tolerance_px"])
-    tangent, _ = edge_tangent_flow(
-        lightness_L / 100.0, int(params["etf_radius_px"]), int(params["etf_iterations"])
+    prepared = PreparedExemplar(
+        mask, exemplar_tangent(lightness_L, params), annotation, params, where
     )
-    if annotation is not None and annotation.mode == "spine" and annotation.spine:
-        polyline = np.array(annotation.spine)
-        for k, name in ((0, "first spine"), (-1, "last spine")):
-            _check_point(name, polyline[k], solid, tolerance, where)
-        spine = solve_spine("hand_drawn", polyline)
-        start, end, source = polyline[0], polyline[-1], "annotation"
-    else:
-        if annotation is not None and annotation.start and annotation.end:
-            start, end = np.array(annotation.start), np.array(annotation.end)
-            source = "annotation"
-        else:
-            try:
-                start, end = propose_endpoints(solid, alpha)
-            except ValueError as exc:
-                raise VectorizeError(where, str(exc), "check the mask") from exc
-            source = "proposal"
-        _check_point("start", start, solid, tolerance, where)
-        _check_point("end", end, solid, tolerance, where)
-        if np.linalg.norm(end - start) < 2.0:
-            raise VectorizeError(
-                where, "the start and end points are the same", "click two different ends"
-            )
-        graph = spine_graph(solid, tangent, int(params["band_px"]))
-        weights = SpineWeights(
-            float(params["w_f"]), float(params["w_c"]), float(params["p"]), float(params["w_d"])
-        )
-        try:
-            spine = solve_spine(
-                "dijkstra_etf",
-                graph,
-                start=start,
-                end=end,
-                weights=weights,
-                max_fit_residual_px=float(params["max_fit_residual_px"]),
-            )
-        except ValueError as exc:
-            raise VectorizeError(where, str(exc), "fix the mask or the end points") from exc
-    samples = resample_spine(
-        spine.curve,
-        float(params["sample_spacing_px"]),
-        int(params["samples_min"]),
-        int(params["samples_max"]),
-    )
-    outline = outline_polygon(region, int(params["outline_margin_px"]))
-    left = greedy_ribs(samples, outline, +1.0)
-    right = greedy_ribs(samples, outline, -1.0)
+    spine, start, end, source = exemplar_spine(prepared, alpha, annotation)
+    samples, left, right = exemplar_ribs(prepared, spine)
     margin = int(params["outline_margin_px"])
+    region = prepared.region
     inside = cv2.fillPoly(
-        np.zeros(region.shape, np.uint8), [np.round(outline).astype(np.int32)], 1
+        np.zeros(region.shape, np.uint8), [np.round(prepared.outline).astype(np.int32)], 1
     ).astype(bool) | cv2.dilate(region.astype(np.uint8), np.ones((2 * margin + 1,) * 2)).astype(
         bool
     )
     uv = uv_from_ribs(samples, left, right, inside, float(params["mba_finest_px"]))
-    return Vectorized(spine, samples, left, right, outline, uv, inside, (start, end), source)
+    return Vectorized(
+        spine, samples, left, right, prepared.outline, uv, inside, (start, end), source
+    )
 
 
 def _r(points: np.ndarray) -> list:
@@ -270,7 +343,9 @@ def overlay(lightness_L: np.ndarray, v: Vectorized) -> np.ndarray:
     return image
 
 
-def _read_exemplar(folder: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def read_exemplar(folder: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lightness (L*), alpha and mask of a mask-stage exemplar folder."""
+
     def grey(name: str) -> np.ndarray:
         try:
             return read_grey(folder / name)
@@ -338,7 +413,7 @@ def run_vectorize(
                     )
                 )
                 continue
-            lightness_L, alpha, mask = _read_exemplar(folder)
+            lightness_L, alpha, mask = read_exemplar(folder)
             v = vectorize_exemplar(lightness_L, alpha, mask, annotation, params, str(folder))
         except (VectorizeError, AnnotationError) as exc:
             report(f"error: {exc}")

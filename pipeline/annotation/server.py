@@ -1,0 +1,338 @@
+"""The annotation server: exemplar queue, pictures, spine proposals and revision-checked saves.
+
+``python -m pipeline serve`` runs :func:`create_app` under uvicorn (ARCHITECTURE.md §4).
+API (JSON unless said otherwise; every error is ``{"error": ..., "fix": ...}``):
+
+- ``GET /api/libraries``: libraries with their exemplar counts per state;
+- ``GET /api/libraries/{library}/exemplars``: the queue (id, state, size, revision);
+- ``GET /api/libraries/{library}/exemplars/{id}``: one exemplar and its annotation
+  (a fresh one at revision 0 when none is saved);
+- ``GET .../{id}/images/{colour|mask|alpha}.png``: the exemplar's pictures (PNG);
+- ``GET .../{id}/proposal``: the automatic end points and their spine;
+- ``POST .../{id}/spine``: spine, ribs and outline for a partial annotation (end points,
+  a rough polyline, mask edits); ``POST .../{id}/uv`` its uv field as a PNG;
+- ``PUT .../{id}/annotation``: save; the body's ``revision`` is the revision it was based
+  on. 200 with the saved annotation, 409 with the current one when that is stale,
+  422 when the body breaks the schema, 413 over 1 MB.
+
+Hardening: exemplars are looked up in the index by name (no path is built from a
+request), bodies are capped, responses carry a Content-Security-Policy, loopback binds
+accept only loopback host names (DNS rebinding), and with a token every ``/api`` call
+needs ``Authorization: Bearer <token>``.
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import json
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse, Response
+from fastapi.staticfiles import StaticFiles
+from starlette.middleware.trustedhost import TrustedHostMiddleware
+
+from pipeline.annotation.index import STATES, ExemplarEntry, ExemplarIndex, state_of
+from pipeline.annotation.model import (
+    SCHEMA_VERSION,
+    Annotation,
+    AnnotationError,
+    parse_annotation,
+)
+from pipeline.annotation.spine_service import SpineService, exemplar_picture
+from pipeline.annotation.store import AnnotationStore, StaleRevisionError
+from pipeline.errors import InputError
+from pipeline.image_io import png_bytes
+
+MAX_BODY_BYTES = 1 << 20
+"""Request bodies above 1 MB are refused (HTTP 413)."""
+UI_DIR = Path(__file__).resolve().parents[2] / "annotation_ui"
+LOOPBACK_HOSTS = ["127.0.0.1", "localhost", "::1", "[::1]"]
+CSP = (
+    "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob:; "
+    "connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+)
+
+
+def is_loopback(host: str) -> bool:
+    """True for ``localhost`` and loopback addresses (``127.0.0.0/8``, ``::1``)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+class ApiError(Exception):
+    """An error answered as ``{"error", "fix"}`` with an HTTP status."""
+
+    def __init__(self, status: int, error: str, fix: str = "", **extra):
+        self.status, self.error, self.fix, self.extra = status, error, fix, extra
+        super().__init__(error)
+
+
+def _error(status: int, error: str, fix: str = "", **extra) -> JSONResponse:
+    return JSONResponse({"error": error, "fix": fix, **extra}, status_code=status)
+
+
+class BodyLimit:
+    """ASGI middleware: refuse bodies over ``limit`` bytes (declared or streamed) with 413."""
+
+    def __init__(self, app, limit: int = MAX_BODY_BYTES):
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        declared = dict(scope.get("headers") or []).get(b"content-length")
+        too_big = _secure(_error(413, f"the request body is over {self.limit} bytes", "send less"))
+        if declared is not None and (not declared.isdigit() or int(declared) > self.limit):
+            return await too_big(scope, receive, send)
+        if declared is not None:
+            return await self.app(scope, receive, send)
+        # A streamed (chunked) body: read it up to the limit before the app sees any of it.
+        chunks, size, more = [], 0, True
+        while more:
+            message = await receive()
+            if message["type"] != "http.request":
+                return await self.app(scope, receive, send)  # the client went away
+            chunks.append(message.get("body", b""))
+            size += len(chunks[-1])
+            more = message.get("more_body", False)
+            if size > self.limit:
+                return await too_big(scope, receive, send)
+        replayed = False
+
+        async def replay():
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return {"type": "http.request", "body": b"".join(chunks), "more_body": False}
+            return await receive()
+
+        return await self.app(scope, replay, send)
+
+
+def create_app(
+    index: ExemplarIndex,
+    store: AnnotationStore,
+    service: SpineService,
+    *,
+    token: str | None = None,
+    loopback_only: bool = True,
+) -> FastAPI:
+    """The annotation web app (API under ``/api``, the front end at ``/``)."""
+    app = FastAPI(title="exemplar annotation", docs_url=None, redoc_url=None, openapi_url=None)
+
+    @app.exception_handler(ApiError)
+    async def api_error(_request: Request, exc: ApiError):
+        return _error(exc.status, exc.error, exc.fix, **exc.extra)
+
+    @app.middleware("http")
+    async def guard(request: Request, call_next):
+        if token is not None and request.url.path.startswith("/api"):
+            given = request.headers.get("authorization", "")
+            if not hmac.compare_digest(given.encode(), f"Bearer {token}".encode()):
+                response = _error(
+                    401, "this server needs a token", "open the URL the server printed"
+                )
+                response.headers["WWW-Authenticate"] = "Bearer"
+                return _secure(response)
+        return _secure(await call_next(request))
+
+    if loopback_only:
+        app.add_middleware(TrustedHostMiddleware, allowed_hosts=LOOPBACK_HOSTS)
+    app.add_middleware(BodyLimit)
+
+    def entry(library: str, exemplar_id: str) -> ExemplarEntry:
+        try:
+            return index.get(library, exemplar_id)
+        except KeyError:
+            index.refresh()
+        try:
+            return index.get(library, exemplar_id)
+        except KeyError:
+            raise ApiError(
+                404,
+                f"no exemplar {exemplar_id!r} in library {library!r}",
+                "pick one from the queue",
+            ) from None
+
+    def saved(e: ExemplarEntry) -> Annotation | None:
+        try:
+            return store.read(e.library, e.exemplar_id)
+        except AnnotationError as exc:
+            raise ApiError(500, str(exc), "fix or delete the file on disk") from exc
+
+    async def body_annotation(request: Request, e: ExemplarEntry) -> Annotation:
+        raw = await request.body()
+        try:
+            obj = json.loads(raw)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ApiError(422, f"the body is not JSON ({exc})", "send a JSON object") from exc
+        if isinstance(obj, dict):
+            obj.setdefault("schema", SCHEMA_VERSION)
+            obj.setdefault("exemplar_id", e.exemplar_id)
+            obj.setdefault("library", e.library)
+        try:
+            annotation = parse_annotation(obj, f"annotation of {e.exemplar_id}")
+        except AnnotationError as exc:
+            raise ApiError(422, exc.problem, exc.fix) from exc
+        if (annotation.library, annotation.exemplar_id) != (e.library, e.exemplar_id):
+            raise ApiError(422, "the body names another exemplar", "save it at its own URL")
+        return annotation
+
+    @app.get("/api/libraries")
+    def libraries() -> list[dict]:
+        index.refresh()
+        out = []
+        for library in index.libraries():
+            counts = dict.fromkeys(STATES, 0)
+            for e in index.exemplars(library):
+                counts[state_of(saved(e))] += 1
+            out.append({"name": library, "total": sum(counts.values()), "counts": counts})
+        return out
+
+    @app.get("/api/libraries/{library}/exemplars")
+    def exemplars(library: str) -> list[dict]:
+        try:
+            entries = index.exemplars(library)
+        except KeyError:
+            raise ApiError(404, f"no library {library!r}", "pick one from the list") from None
+        rows = []
+        for e in entries:
+            a = saved(e)
+            rows.append(
+                {
+                    "id": e.exemplar_id,
+                    "state": state_of(a),
+                    "size_px": list(e.size_px),
+                    "revision": 0 if a is None else a.revision,
+                    "annotator": "" if a is None else a.annotator,
+                }
+            )
+        return rows
+
+    @app.get("/api/libraries/{library}/exemplars/{exemplar_id}")
+    def exemplar(library: str, exemplar_id: str) -> dict:
+        e = entry(library, exemplar_id)
+        a = saved(e) or Annotation(exemplar_id=e.exemplar_id, library=e.library)
+        return {
+            "id": e.exemplar_id,
+            "library": e.library,
+            "size_px": list(e.size_px),
+            "state": state_of(a if a.revision else None),
+            "annotation": a.to_json(),
+        }
+
+    @app.get("/api/libraries/{library}/exemplars/{exemplar_id}/images/{layer}.png")
+    def image(library: str, exemplar_id: str, layer: str) -> Response:
+        e = entry(library, exemplar_id)
+        try:
+            picture = exemplar_picture(e.folder, layer)
+        except ValueError as exc:
+            raise ApiError(404, str(exc), "ask for colour, mask or alpha") from exc
+        except OSError as exc:
+            raise ApiError(500, f"{e.folder}: {exc}", "re-run the mask stage") from exc
+        return Response(png_bytes(picture), media_type="image/png")
+
+    def propose(e: ExemplarEntry, annotation: Annotation | None) -> dict:
+        try:
+            return service.propose(e.folder, annotation)
+        except InputError as exc:
+            raise ApiError(422, exc.problem, exc.fix) from exc
+
+    @app.get("/api/libraries/{library}/exemplars/{exemplar_id}/proposal")
+    def proposal(library: str, exemplar_id: str) -> dict:
+        return propose(entry(library, exemplar_id), None)
+
+    @app.post("/api/libraries/{library}/exemplars/{exemplar_id}/spine")
+    async def spine(library: str, exemplar_id: str, request: Request) -> dict:
+        e = entry(library, exemplar_id)
+        annotation = await body_annotation(request, e)
+        return propose(e, annotation)
+
+    @app.post("/api/libraries/{library}/exemplars/{exemplar_id}/uv")
+    async def uv(library: str, exemplar_id: str, request: Request) -> Response:
+        e = entry(library, exemplar_id)
+        annotation = await body_annotation(request, e)
+        try:
+            picture = service.uv_picture(e.folder, annotation)
+        except InputError as exc:
+            raise ApiError(422, exc.problem, exc.fix) from exc
+        return Response(png_bytes(picture), media_type="image/png")
+
+    @app.put("/api/libraries/{library}/exemplars/{exemplar_id}/annotation")
+    async def save(library: str, exemplar_id: str, request: Request) -> dict:
+        e = entry(library, exemplar_id)
+        annotation = await body_annotation(request, e)
+        try:
+            written = store.save(annotation)
+        except StaleRevisionError as exc:
+            current = exc.current.to_json() if exc.current is not None else None
+            raise ApiError(
+                409,
+                str(exc),
+                "reload to see the other save, or keep yours to save it over that one",
+                current=current,
+            ) from exc
+        except AnnotationError as exc:
+            raise ApiError(500, str(exc), "fix or delete the file on disk") from exc
+        return {"annotation": written.to_json(), "state": state_of(written)}
+
+    if UI_DIR.is_dir():
+        app.mount("/", StaticFiles(directory=UI_DIR, html=True), name="ui")
+    return app
+
+
+def _secure(response: Response) -> Response:
+    response.headers["Content-Security-Policy"] = CSP
+    response.headers["X-Content-Type-Options"] = "nosniff"
+    response.headers["Referrer-Policy"] = "no-referrer"
+    response.headers["Cache-Control"] = "no-store"
+    return response
+
+
+def serve(
+    masks: Path, annotations: Path, params: dict, host: str, port: int, token: str | None
+) -> int:
+    """Run the annotation server until interrupted; 2 when it must not start.
+
+    A bind to anything but loopback exposes the annotations to the network, so it needs
+    a token (then every API call must carry it).
+    """
+    import sys
+
+    import uvicorn
+
+    if not is_loopback(host) and not token:
+        print(
+            f"error: binding {host} (not loopback) needs a token; "
+            "pass --token T (or set PIPELINE_UI_TOKEN), or bind 127.0.0.1",
+            file=sys.stderr,
+        )
+        return 2
+    if not Path(masks).is_dir():
+        print(
+            f"error: {masks}: no mask folder; run `dvc repro` (or `./run demo`) first",
+            file=sys.stderr,
+        )
+        return 2
+    Path(annotations).mkdir(parents=True, exist_ok=True)
+    app = create_app(
+        ExemplarIndex(masks),
+        AnnotationStore(annotations),
+        SpineService(params),
+        token=token or None,
+        loopback_only=is_loopback(host),
+    )
+    shown = f"[{host}]" if ":" in host else host
+    print(
+        f"annotation UI: http://{shown}:{port}/" + (f"#token={token}" if token else ""),
+        file=sys.stderr,
+        flush=True,
+    )
+    uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False)
+    return 0

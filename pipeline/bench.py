@@ -266,11 +266,7 @@ def bench_charts(repeats: int = 3) -> int:
     from pipeline.pigment.models import Chart, _km_arrays, fit, predict
     from pipeline.pigment.paints import THICKNESS, d65_weights, read_paints, synthetic_chart
 
-    path = Path("../shared/data/pigments/golden_acrylic_KS.csv")
-    if not path.is_file():
-        print(f"{path} not found: the chart benchmark needs the measured paints")
-        return 2
-    paints = read_paints(path)
+    paints = read_paints()
     weights = d65_weights(paints.wavelengths_nm)
     table = synthetic_chart(paints, 8, THICKNESS["thin"], 1, weights)
     chart = Chart(table.B, table.C, table.S)

@@ -33,8 +33,24 @@ def _cmd_protocols(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from pipeline.simulate.capture import simulate_capture
+    from pipeline.pigment.paints import read_paints
+    from pipeline.simulate.capture import ChartRequest, simulate_capture
 
+    chart = None
+    if args.kind == "chart":
+        glare = tuple(int(v) for v in args.glare_cell.split(",")) if args.glare_cell else None
+        chart = ChartRequest(
+            read_paints(args.paints),
+            args.chart_n,
+            args.chart_thickness,
+            args.chart_seed,
+            glare,
+            args.glare_sigma,
+            tuple(
+                tuple(int(v) for v in cell.split(","))
+                for cell in (args.missing_cells.split(";") if args.missing_cells else [])
+            ),
+        )
     try:
         path = simulate_capture(
             args.out,
@@ -47,6 +63,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             tilt_max_deg=args.tilt_max,
             colorchecker=not args.no_colorchecker,
             truth_px_per_mm=args.truth_px_per_mm,
+            chart=chart,
         )
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -150,6 +167,13 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     )
 
 
+def _cmd_charts(args: argparse.Namespace) -> int:
+    from pipeline.charts.stage import run_charts
+
+    inputs = [q for p in args.inputs for q in (sorted(p.glob("*.exr")) if p.is_dir() else [p])]
+    return run_charts(inputs, args.out, args.grid, args.n)
+
+
 def _cmd_precompute(args: argparse.Namespace) -> int:
     from pipeline.params import load_params
     from pipeline.precompute.stage import run_precompute
@@ -219,14 +243,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 def _eval_charts(args: argparse.Namespace) -> int:
     from pipeline.evaluation.chart_eval import evaluate_charts, table_5_1
+    from pipeline.pigment.paints import read_paints
 
-    if not Path(args.paints).is_file():
-        print(
-            f"error: {args.paints}: measured paint K/S table not found; pass --paints "
-            "(the repo expects ../shared/data/pigments/golden_acrylic_KS.csv)",
-            file=sys.stderr,
-        )
-        return 2
+    read_paints(args.paints)  # a clear error when missing
     result = evaluate_charts(args.paints, n=args.n, seeds=tuple(args.seeds))
     if args.json:
         print(json.dumps(result, indent=2, sort_keys=True))
@@ -299,6 +318,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tilt-max", type=float, default=25.0, help="largest camera tilt, degrees")
     p.add_argument("--no-colorchecker", action="store_true")
     p.add_argument("--truth-px-per-mm", type=float, default=10.0)
+    p.add_argument("--paints", help="chart: measured K/S of the paints (default: ../shared)")
+    p.add_argument("--chart-n", type=int, default=8, help="chart: base paints")
+    p.add_argument("--chart-thickness", choices=["thin", "thick"], default="thin")
+    p.add_argument("--chart-seed", type=int, default=1, help="chart: seeds the paint mixtures")
+    p.add_argument("--glare-cell", help="chart: ROW,COL of a cell to clip with glare")
+    p.add_argument("--glare-sigma", type=float, default=1.2, help="chart: glare size, mm")
+    p.add_argument("--missing-cells", help="chart: ROW,COL;ROW,COL of cells left unpainted")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=_cmd_simulate)
 
@@ -344,6 +370,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--token", help="required off loopback (or PIPELINE_UI_TOKEN)")
     p.set_defaults(func=_cmd_serve)
 
+    p = sub.add_parser("charts", help="colour-compositing chart cells → chart.json (CIELAB)")
+    p.add_argument("inputs", nargs="+", type=Path, help="decoded .exr files or folders")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--n", type=int, help="base paints (grid N+1 × N+1); default: detected")
+    p.add_argument("--grid", choices=["auto", "sheet", "detect", "colorchecker"], default="auto")
+    p.set_defaults(func=_cmd_charts)
+
     p = sub.add_parser("precompute", help="SDF, pyramids, orientation, neighbourhoods, features")
     p.add_argument("mask_dir")
     p.add_argument("vector_dir")
@@ -366,8 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--decoded", type=Path, help="decode: decoded folder")
     p.add_argument(
         "--paints",
-        default="../shared/data/pigments/golden_acrylic_KS.csv",
-        help="charts: measured K/S of the paints the synthetic charts are made of",
+        help="charts: measured K/S of the paints the synthetic charts are made of "
+        "(default ../shared/data/pigments/golden_acrylic_KS.csv)",
     )
     p.add_argument("--n", type=int, default=8, help="charts: base pigments per chart")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="charts: chart seeds")

@@ -90,7 +90,9 @@ def _one_chart(job: tuple[str, int, int, str]) -> tuple[str, int, dict]:
     return name, seed, results
 
 
-def evaluate_charts(paints_path: str, n: int = 8, seeds=CHART_SEEDS, processes: int = 2) -> dict:
+def evaluate_charts(
+    paints_path: str | None, n: int = 8, seeds=CHART_SEEDS, processes: int = 2
+) -> dict:
     """Hold-one-out on thin and thick synthetic charts, averaged over chart seeds.
 
     Returns ``{"de76": {"thin": {"alpha": {"near", "outside", "all"}, ...}, ...},
@@ -98,7 +100,7 @@ def evaluate_charts(paints_path: str, n: int = 8, seeds=CHART_SEEDS, processes: 
     """
     from multiprocessing import get_context
 
-    jobs = [(name, seed, n, str(paints_path)) for name in ("thin", "thick") for seed in seeds]
+    jobs = [(name, seed, n, paints_path) for name in ("thin", "thick") for seed in seeds]
     # One BLAS thread per worker: the fits are many small solves, and more threads than
     # cores made them 5x slower here. Workers are spawned, so they read this environment.
     threads = {k: os.environ.get(k) for k in BLAS_THREAD_VARIABLES}

@@ -45,19 +45,30 @@ def _delta_e(Lab_a: np.ndarray, Lab_b: np.ndarray) -> np.ndarray:
     return np.asarray(colour.delta_E(Lab_a, Lab_b, method="CIE 2000"))
 
 
-def oracle_delta_e(truth: dict, method: str, source: str, dng_path: Path) -> np.ndarray:
-    """ΔE2000 of the test swatches for the noise-free, perfectly white-balanced oracle."""
+def oracle_Lab(
+    truth: dict, method: str, source: str, dng_path: Path, reflectances: np.ndarray
+) -> np.ndarray:
+    """D65 CIELAB an oracle decode gives surfaces of known reflectance ``(m, L)``.
+
+    The oracle: noise-free, perfectly white-balanced camera responses, and the same colour
+    correction model fitted on the same references (ColorChecker, or the DNG matrix) — the
+    physical limit of the camera under that light.
+    """
     weights = camera_weights(truth["camera"], truth["illuminant"])
     white = flat_reflectance(1.0) @ weights
-    patches = truth["patches"]
-    cc = np.array([p["reflectance"] for p in patches if p["role"] == "colorchecker"])
-    swatches = [p for p in patches if p["role"] == "test_swatch"]
-    rgb_sw = np.array([p["reflectance"] for p in swatches]) @ weights / white
+    rgb = np.asarray(reflectances) @ weights / white
     if source == "colorchecker":
+        cc = np.array([p["reflectance"] for p in truth["patches"] if p["role"] == "colorchecker"])
         correction = fit_correction(cc @ weights / white, cc @ xyz_weights_d65(), method)
     else:
         correction = dng_matrix_correction(dng_colour_matrix(dng_path), 1.0 / white)
-    Lab = XYZ_to_Lab_d65(apply_correction(correction, rgb_sw))
+    return XYZ_to_Lab_d65(apply_correction(correction, rgb))
+
+
+def oracle_delta_e(truth: dict, method: str, source: str, dng_path: Path) -> np.ndarray:
+    """ΔE2000 of the test swatches for the oracle of :func:`oracle_Lab`."""
+    swatches = [p for p in truth["patches"] if p["role"] == "test_swatch"]
+    Lab = oracle_Lab(truth, method, source, dng_path, [p["reflectance"] for p in swatches])
     return _delta_e(Lab, np.array([p["lab_d65"] for p in swatches]))
 
 

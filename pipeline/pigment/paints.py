@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.colorimetry.colour_science import colour
+from pipeline.errors import InputError
 from pipeline.pigment.km import SpectralWeights, layer_reflectance
 
 PRIMARIES = ("PhthaloBlueRedShade", "PyrroleRed", "HansaYellowOpaque", "BoneBlack", "TitaniumWhite")
@@ -38,9 +39,26 @@ class Paints:
         return Paints(names, self.wavelengths_nm, self.K[index], self.S[index])
 
 
-def read_paints(path: Path) -> Paints:
-    """Read the ``pigment, colour_index, wavelength_nm, K, S`` table."""
+DEFAULT_PAINTS_CSV = Path("../shared/data/pigments/golden_acrylic_KS.csv")
+"""Where the measured paints are beside a checkout (shared data, never copied in)."""
+
+
+def read_paints(path: Path | None = None) -> Paints:
+    """Read the ``pigment, colour_index, wavelength_nm, K, S`` table.
+
+    Raises
+    ------
+    InputError
+        The file is missing or not such a table.
+    """
     rows: dict[str, dict[float, tuple[float, float]]] = {}
+    path = DEFAULT_PAINTS_CSV if path is None else Path(path)
+    if not path.is_file():
+        raise InputError(
+            path,
+            "measured paint K/S table not found",
+            f"pass --paints (a checkout expects {DEFAULT_PAINTS_CSV})",
+        )
     with open(path, newline="") as handle:
         for row in csv.DictReader(handle):
             rows.setdefault(row["pigment"], {})[float(row["wavelength_nm"])] = (

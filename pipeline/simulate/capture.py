@@ -36,6 +36,7 @@ from pipeline.colorimetry.spectra import (
     xyz_weights_d65,
 )
 from pipeline.geometry import apply_homography
+from pipeline.pigment.paints import THICKNESS, Paints
 from pipeline.simulate.camera import (
     CFA_PATTERN,
     SENSORS,
@@ -45,11 +46,13 @@ from pipeline.simulate.camera import (
     illumination_falloff,
     project_scene,
 )
+from pipeline.simulate.chart import Glare, painted_chart
 from pipeline.simulate.decorative import decorative_stroke
 from pipeline.simulate.dng import write_dng
 from pipeline.simulate.media import MEDIA, Medium, StrokeRaster, combine, render_stroke
 from pipeline.simulate.scene import (
     TABLE_REFLECTANCE,
+    paper_reflectance,
     render_scene,
     sheet_surfaces,
 )
@@ -59,6 +62,26 @@ SCENE_PX_PER_MM = 12.0
 """Resolution of the rendered scene (finer than any simulated sensor samples the sheet)."""
 TRUTH_SPINE_SAMPLES = 64
 EXPOSURE = 0.85
+
+
+@dataclass(frozen=True)
+class ChartRequest:
+    """What a simulated chart capture paints (kind ``"chart"``, §5.4)."""
+
+    paints: Paints
+    n: int = 8
+    thickness_name: str = "thin"
+    chart_seed: int = 1
+    glare_cell: tuple[int, int] | None = None
+    """A (row, col) to put a specular highlight on (it clips)."""
+    glare_sigma_mm: float = 1.2
+    """Size of the highlight: 1.2 mm clips part of a cell's centre, 4 mm all of it."""
+    missing_cells: tuple[tuple[int, int], ...] = ()
+    """Cells the painter forgot (left bare paper), to test the stage's error."""
+
+    @property
+    def thickness(self) -> float:
+        return THICKNESS[self.thickness_name]
 
 
 @dataclass(frozen=True)
@@ -116,6 +139,7 @@ def _decorative_exemplars(
 KINDS: dict[str, tuple[str, Callable[..., list[SimulatedExemplar]]]] = {
     "shape": ("shapes", _shape_exemplars),
     "decorative": ("shapes", _decorative_exemplars),
+    "chart": ("chart", lambda sheet, medium, rng: []),  # painted cells: simulate.chart
 }
 """Kind of capture → (sheet layout, exemplar generator)."""
 
@@ -146,6 +170,7 @@ def simulate_capture(
     tilt_max_deg: float = 25.0,
     colorchecker: bool = True,
     truth_px_per_mm: float = 10.0,
+    chart: ChartRequest | None = None,
 ) -> Path:
     """Render, photograph and write one simulated capture; return the DNG path.
 
@@ -170,10 +195,17 @@ def simulate_capture(
         Lay a ColorChecker in the sheet's optional zone.
     truth_px_per_mm
         Resolution of the rectified truth (the decoder's ``px_per_mm``).
+    chart
+        For ``kind="chart"``: the paints, N, thickness, chart seed and an optional glare
+        cell; ``medium`` is then ignored and the stem carries the thickness name.
     """
     if kind not in KINDS:
         raise ValueError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
-    if medium not in MEDIA:
+    if kind == "chart":
+        if chart is None:
+            raise ValueError("a chart capture needs a ChartRequest (paints, n, thickness)")
+        medium = chart.thickness_name
+    elif medium not in MEDIA:
         raise ValueError(f"unknown medium {medium!r}; choose one of {', '.join(MEDIA)}")
     illuminant = resolve_name(illuminant, illuminant_names(), "illuminant")
     camera = resolve_name(camera, camera_names(), "camera")
@@ -182,7 +214,26 @@ def simulate_capture(
     seeds = np.random.SeedSequence(seed).spawn(4)
     rng_strokes, rng_pose, rng_noise, rng_sheet = (np.random.default_rng(s) for s in seeds)
 
-    exemplars = make_exemplars(sheet, MEDIA[medium], rng_strokes)
+    exemplars = make_exemplars(sheet, MEDIA.get(medium), rng_strokes)
+    painted, chart_truth = [], None
+    if kind == "chart":
+        painted, chart_truth = painted_chart(
+            sheet.cells[0],
+            chart.paints,
+            chart.n,
+            chart.thickness,
+            chart.chart_seed,
+            paper_reflectance(),
+            rng_strokes,
+        )
+        painted = [c for c in painted if (c.row, c.col) not in chart.missing_cells]
+        if chart.missing_cells:
+            chart_truth["missing_cells"] = [list(c) for c in chart.missing_cells]
+        if chart.glare_cell is not None:
+            cell = next(c for c in painted if (c.row, c.col) == chart.glare_cell)
+            x0, y0, x1, y1 = cell.rect_mm
+            painted.append(Glare(((x0 + x1) / 2, (y0 + y1) / 2), chart.glare_sigma_mm))
+            chart_truth["glare_cell"] = list(chart.glare_cell)
     swatch_names, _ = reflectances_test_swatches()
     swatch_indices = rng_sheet.choice(len(swatch_names), len(sheet.swatches), replace=False)
     surfaces = sheet_surfaces(sheet, np.sort(swatch_indices), colorchecker)
@@ -201,7 +252,7 @@ def simulate_capture(
         (e.render(SCENE_PX_PER_MM), e.cell_rect, e.medium) for e in exemplars
     ]
     weights = camera_weights(camera, illuminant)
-    scene = render_scene(sheet, surfaces, strokes, weights, SCENE_PX_PER_MM, texture)
+    scene = render_scene(sheet, surfaces, strokes, weights, SCENE_PX_PER_MM, texture, painted)
 
     sensor = SENSORS[camera]
     H, pose = camera_homography(rng_pose, sheet, sensor, tilt_max_deg)
@@ -284,5 +335,7 @@ def simulate_capture(
         "patches": [s.to_truth() for s in surfaces],
         "exemplars": exemplar_truth,
     }
+    if chart_truth is not None:
+        truth["chart"] = chart_truth
     write_json_atomic(out_dir / f"{stem}.truth.json", truth)
     return dng_path

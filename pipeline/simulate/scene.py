@@ -9,7 +9,9 @@ and partial coverage mixes reflectances by area (ARCHITECTURE.md §2).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -92,6 +94,23 @@ def sheet_surfaces(
     return surfaces
 
 
+class PaintedPatch(Protocol):
+    """A patch whose reflectance varies with local paint thickness (a chart cell, glare).
+
+    ``spectra[k]`` is the reflectance at thickness scale ``scales[k]``; :meth:`fields`
+    gives, over a raster window, the local thickness scale and how much of each pixel the
+    patch covers.
+    """
+
+    rect_mm: Rect
+    scales: np.ndarray
+    spectra: np.ndarray
+
+    def fields(
+        self, window: tuple[slice, slice], cover: np.ndarray, px_per_mm: float
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 def render_scene(
     sheet: SheetLayout,
     surfaces: list[Surface],
@@ -99,6 +118,7 @@ def render_scene(
     weights: np.ndarray,
     px_per_mm: float,
     paper_texture: np.ndarray,
+    painted: Sequence[PaintedPatch] = (),
 ) -> np.ndarray:
     """Camera RGB of the sheet under the capture light, noise-free, at ``px_per_mm``.
 
@@ -116,6 +136,8 @@ def render_scene(
         Scene resolution.
     paper_texture
         ``(H, W)`` multiplicative achromatic paper texture (≈ 1).
+    painted
+        Patches of varying thickness, painted last (chart cells, then glare).
 
     Returns
     -------
@@ -144,4 +166,10 @@ def render_scene(
             layer *= scene[r0 : r0 + h, c0 : c0 + w] / rgb_paper
         alpha = raster.coverage[..., None]
         scene[r0 : r0 + h, c0 : c0 + w] += alpha * (layer - scene[r0 : r0 + h, c0 : c0 + w])
+    for patch in painted:
+        window, cover = rect_coverage(patch.rect_mm, px_per_mm, shape)
+        scale, cover = patch.fields(window, cover, px_per_mm)
+        lut = (patch.spectra @ weights).astype(np.float32)
+        layer = np.stack([np.interp(scale, patch.scales, lut[:, k]) for k in range(3)], axis=-1)
+        scene[window] += cover[..., None] * (layer - scene[window])
     return scene

@@ -1,0 +1,244 @@
+"""The ``charts`` stage: decoded chart photos → ``chart.json`` (dissertation §5.4, §5.5).
+
+``python -m pipeline charts DECODED.exr... --out DIR [--n N] [--grid auto|sheet|detect|...]``
+writes ``DIR/<stem>/chart.json`` and ``DIR/<stem>/cells.png`` (the measured regions over
+the photo; flagged cells red) per capture, and ``DIR/contact_sheet.png``.
+
+``chart.json`` (painted charts)::
+
+    {"schema": 1, "kind": "painted", "source": ..., "source_sha256": ..., "grid": "sheet",
+     "n": 8, "substrate": [L, a, b],
+     "base": [[L, a, b] × N],          # B_i: paint i alone (column 0)
+     "base_row": [[L, a, b] × N],      # paint j alone (row 0), a second measurement of B
+     "composites": [[[L, a, b] × N] × N],   # C_ij: paint j glazed over paint i
+     "cells": [{"row", "col", "lab", "spread_de76", "clipped_fraction", "flags"}, ...],
+     "flagged": ["r3c4: clipped", ...]}
+
+A ColorChecker (``--grid colorchecker``) is a one-row chart of its 24 patches
+(``"kind": "colorchecker"``, ``"patches"``). Failures name the cells: a grid of another
+size than ``--n`` says, cells that are bare paper where paint belongs, or cells clipped
+beyond measuring.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pipeline import __version__
+from pipeline.atomic import atomic_dir, write_json_atomic
+from pipeline.capture.chart_grid import unit_cell_centre
+from pipeline.capture.sheet import sheet_layout
+from pipeline.charts.extract import (
+    UNIT,
+    CellColour,
+    ChartGrid,
+    colorchecker_grid,
+    detect_cells_per_side,
+    measure_grid,
+    painted_area_grid,
+    sheet_grid,
+)
+from pipeline.colorimetry.colour_science import colour
+from pipeline.contact_sheet import contact_sheet, thumbnail
+from pipeline.errors import InputError
+from pipeline.geometry import apply_homography
+from pipeline.image_io import read_image, to_srgb8, write_png
+from pipeline.progress import progress, report
+
+SCHEMA_VERSION = 1
+GRIDS = ("auto", "sheet", "detect", "colorchecker")
+MISSING_DE2000 = 1.0
+"""A painted cell this close to the bare substrate holds no paint."""
+
+
+class ChartError(InputError):
+    """A chart photo that cannot be turned into a chart table."""
+
+
+def _name(cell: CellColour) -> str:
+    return f"r{cell.row}c{cell.col}"
+
+
+def locate_chart(image: np.ndarray, meta: dict, grid: str, n: int | None, where: str) -> ChartGrid:
+    """The chart's grid in a decoded image, by sheet geometry, detection or ColorChecker.
+
+    Raises
+    ------
+    ChartError
+        No chart found, or a painted grid of another size than ``n``.
+    """
+    if grid == "auto":
+        grid = "sheet" if meta.get("mode") == "sheet" else "detect"
+    if grid == "colorchecker":
+        found = colorchecker_grid(image)
+        if found is None:
+            raise ChartError(
+                where, "no ColorChecker found", "photograph it whole, facing the camera"
+            )
+        return found
+    if grid == "sheet":
+        sheet = meta.get("sheet", {})
+        if meta.get("mode") != "sheet" or sheet.get("layout") != "chart":
+            raise ChartError(
+                where,
+                f"not decoded on the chart sheet (layout {sheet.get('layout')!r})",
+                "paint the chart on the printed chart sheet, or pass --grid detect",
+            )
+        area = sheet_layout(sheet["paper"], "chart").cells[0]
+        located = sheet_grid(area, n or 8, float(meta["px_per_mm"]))
+    else:
+        located = painted_area_grid(image, n or 8)
+        if located is None:
+            raise ChartError(
+                where,
+                "no painted grid found (no large four-sided painted area on paper)",
+                "photograph the chart whole on a plain background, or use the chart sheet",
+            )
+    side = detect_cells_per_side(image, located.unit_to_image)
+    if n is None:
+        n = side - 1
+    elif side != n + 1:
+        raise ChartError(
+            where,
+            f"the painted grid has {side}×{side} cells (N = {side - 1} paints), "
+            f"not {n + 1}×{n + 1} (N = {n})",
+            f"pass --n {side - 1} (or set charts.n in params.yaml)",
+        )
+    if grid == "sheet":
+        return sheet_grid(area, n, float(meta["px_per_mm"]))
+    return ChartGrid(n + 1, n + 1, located.unit_to_image, located.source)
+
+
+def chart_record(cells: list[CellColour], grid: ChartGrid, meta: dict, where: str) -> dict:
+    """The ``chart.json`` object of a measured grid.
+
+    Raises
+    ------
+    ChartError
+        Cells clipped or outside the photo beyond measuring, or cells without paint.
+    """
+    unmeasured = [c for c in cells if not np.all(np.isfinite(c.Lab))]
+    if unmeasured:
+        raise ChartError(
+            where,
+            "cannot measure cell(s) "
+            + ", ".join(f"{_name(c)} ({'/'.join(c.flags)})" for c in unmeasured),
+            "retake the photo without glare on them (tilt the light or the chart), fully in frame",
+        )
+    cell_json = [
+        {
+            "row": c.row,
+            "col": c.col,
+            "lab": np.round(c.Lab, 4).tolist(),
+            "spread_de76": round(c.spread_de76, 4),
+            "clipped_fraction": round(c.clipped_fraction, 4),
+            "flags": list(c.flags),
+        }
+        for c in cells
+    ]
+    record = {
+        "schema": SCHEMA_VERSION,
+        "pipeline_version": __version__,
+        "source": meta.get("source"),
+        "source_sha256": meta.get("source_sha256"),
+        "grid": grid.source,
+        "cells": cell_json,
+        "flagged": [f"{_name(c)}: {', '.join(c.flags)}" for c in cells if c.flags],
+    }
+    if grid.source == "colorchecker":
+        return {**record, "kind": "colorchecker", "patches": [c["lab"] for c in cell_json]}
+    n = grid.rows - 1
+    lab = {(c.row, c.col): c.Lab for c in cells}
+    substrate = lab[(0, 0)]
+    bare = [
+        c
+        for c in cells
+        if (c.row, c.col) != (0, 0)
+        and float(colour.delta_E(c.Lab, substrate, method="CIE 2000")) < MISSING_DE2000
+    ]
+    if bare:
+        raise ChartError(
+            where,
+            "no paint in cell(s) " + ", ".join(_name(c) for c in bare) + " (they match the paper)",
+            "paint every cell of the grid (row 0 and column 0: each paint alone)",
+        )
+    r = lambda v: np.round(v, 4).tolist()  # noqa: E731
+    return {
+        **record,
+        "kind": "painted",
+        "n": n,
+        "substrate": r(substrate),
+        "base": [r(lab[(i, 0)]) for i in range(1, n + 1)],
+        "base_row": [r(lab[(0, j)]) for j in range(1, n + 1)],
+        "composites": [[r(lab[(i, j)]) for j in range(1, n + 1)] for i in range(1, n + 1)],
+    }
+
+
+def cells_picture(
+    image: np.ndarray, grid: ChartGrid, cells: list[CellColour], size: int = 1200
+) -> np.ndarray:
+    """8-bit picture: the chart outline (green) and each measured centre (white; red flagged)."""
+    scale = min(1.0, size / max(image.shape[:2]))
+    small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    picture = np.ascontiguousarray(to_srgb8(np.clip(small, 0, 1)))
+    to_picture = np.diag([scale, scale, 1.0]) @ grid.unit_to_image
+    outline = np.round(apply_homography(to_picture, UNIT)).astype(np.int32)
+    cv2.polylines(picture, [outline], True, (30, 200, 30), 2)
+    for c in cells:
+        pts = apply_homography(to_picture, unit_cell_centre(grid.rows, grid.cols, c.row, c.col))
+        x0, y0 = np.floor(pts.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(pts.max(axis=0)).astype(int)
+        colour_rgb = (230, 30, 30) if c.flags else (255, 255, 255)
+        cv2.rectangle(picture, (x0, y0), (x1, y1), colour_rgb, 2 if c.flags else 1)
+    return picture
+
+
+def extract_chart(path: Path, grid: str = "auto", n: int | None = None) -> tuple[dict, np.ndarray]:
+    """``chart.json`` object and cells picture of one decoded capture (``<stem>.exr``)."""
+    path = Path(path)
+    meta_path = path.with_suffix(".json")
+    try:
+        image, _ = read_image(path)
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ChartError(
+            path, f"not a decoded capture ({exc})", "run decode on the photo first"
+        ) from exc
+    image = image[..., :3]
+    located = locate_chart(image, meta, grid, n, str(path))
+    cells = measure_grid(image, located)
+    return chart_record(cells, located, meta, str(path)), cells_picture(image, located, cells)
+
+
+def run_charts(inputs: list[Path], out_dir: Path, grid: str = "auto", n: int | None = None) -> int:
+    """Extract every decoded chart; one line per failure; exit status 2 when any failed."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    failed, tiles = 0, []
+    for path in progress(inputs, desc="charts", unit="chart"):
+        try:
+            record, picture = extract_chart(path, grid, n)
+        except InputError as exc:
+            report(f"error: {exc}")
+            failed += 1
+            continue
+        with atomic_dir(out_dir / Path(path).stem) as tmp:
+            write_json_atomic(tmp / "chart.json", record)
+            write_png(tmp / "cells.png", picture)
+        for line in record["flagged"]:
+            report(f"note: {Path(path).stem}: {line}")
+        tiles.append(
+            (thumbnail(picture, 420), [Path(path).stem[-40:], f"{len(record['flagged'])} flagged"])
+        )
+    if tiles:
+        write_png(out_dir / "contact_sheet.png", contact_sheet(tiles, columns=3))
+    print(
+        f"charts: {len(tiles)} of {len(inputs)} extracted into {out_dir}"
+        + (f"; {failed} failed" if failed else ""),
+        file=sys.stderr,
+    )
+    return 2 if failed else 0

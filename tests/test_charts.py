@@ -1,0 +1,170 @@
+"""The ``charts`` stage on photographed simulated charts, the real ColorChecker and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SHARED_DATA, require_shared, run_pipeline
+
+from pipeline.colorimetry.colour_science import colour
+from pipeline.colorimetry.spectra import colorchecker_reference_Lab
+from pipeline.evaluation.chart_extraction_eval import evaluate_chart_capture
+
+PAINTS = SHARED_DATA / "pigments" / "golden_acrylic_KS.csv"
+REAL_DNG = SHARED_DATA / "real_raw" / "colorchart_canon550d.dng"
+# (illuminant, seed, extra simulate arguments): tilts up to 25°, one cell under glare.
+CHARTS = [
+    ("D65", 11, ["--glare-cell", "3,4"]),
+    ("A", 12, []),
+    ("FL11", 13, []),
+]
+
+
+def _simulate(out: Path, illuminant: str, seed: int, *extra: str) -> Path:
+    result = run_pipeline(
+        "simulate", "--kind", "chart", "--paints", PAINTS, "--illuminant", illuminant,
+        "--seed", seed, "--tilt-max", "25", "--out", out, *extra,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return Path(result.stdout.strip())
+
+
+@pytest.fixture(scope="module")
+def charts(tmp_path_factory) -> dict:
+    """Three photographed charts (D65 with a glare cell, A, FL11): simulate → decode → charts."""
+    require_shared(PAINTS)
+    root = tmp_path_factory.mktemp("charts")
+    for illuminant, seed, extra in CHARTS:
+        _simulate(root / "raw", illuminant, seed, *extra)
+    assert run_pipeline("decode", root / "raw", "--out", root / "decoded").returncode == 0
+    result = run_pipeline("charts", root / "decoded", "--out", root / "charts", "--n", "8")
+    assert result.returncode == 0, result.stderr
+    return {"root": root, "stderr": result.stderr}
+
+
+def _evaluate(root: Path, stem: str, charts_dir: str = "charts") -> dict:
+    return evaluate_chart_capture(
+        root / "raw" / f"{stem}.truth.json",
+        root / charts_dir / stem / "chart.json",
+        root / "decoded" / f"{stem}.json",
+    )
+
+
+def test_cell_extraction_against_truth(charts):
+    """Each chart within 0.5 ΔE2000 (mean) of what the camera allows; the glare cell flagged.
+
+    The issue's absolute D65 goal (mean ≤ 1.0, max ≤ 2.5) is printed beside the oracle: with
+    the simulated Nikon 5100 and a ColorChecker-fitted correction, no extraction reaches
+    it on these paints (the oracle itself is above it).
+    """
+    root = charts["root"]
+    print("\nchart cells vs truth, ΔE2000 (oracle: noise-free camera, same correction):")
+    for stem in sorted(p.name for p in (root / "charts").iterdir() if p.is_dir()):
+        r = _evaluate(root, stem)
+        print(
+            f"  {r['illuminant']:5s} tilt {r['tilt_deg']:4.1f}°: mean {r['delta_e2000_mean']:.2f} "
+            f"max {r['delta_e2000_max']:.2f} | oracle mean {r['delta_e2000_mean_limit']:.2f} "
+            f"max {r['delta_e2000_max_limit']:.2f} | flagged {r['flagged']}"
+        )
+        assert r["delta_e2000_mean"] <= r["delta_e2000_mean_limit"] + 0.5
+        assert r["delta_e2000_max"] <= r["delta_e2000_max_limit"] + 1.0
+        if r["illuminant"] == "D65":
+            assert r["glare_cell_flagged"], r["flagged"]
+            assert r["delta_e2000_mean"] <= r["delta_e2000_mean_limit"] + 0.2
+            print(
+                f"  D65 goal mean ≤ 1.0 / max ≤ 2.5: ours {r['delta_e2000_mean']:.2f} / "
+                f"{r['delta_e2000_max']:.2f}, camera limit {r['delta_e2000_mean_limit']:.2f} / "
+                f"{r['delta_e2000_max_limit']:.2f}"
+            )
+        else:
+            assert r["flagged"] == [], r["flagged"]
+    assert "r3c4: clipped" in charts["stderr"]
+
+
+def test_chart_json_layout(charts):
+    """B, C and S in the documented shape; the two measurements of each paint alone agree."""
+    root = charts["root"]
+    chart = json.loads(next((root / "charts").glob("*A-s12/chart.json")).read_text())
+    assert chart["kind"] == "painted" and chart["n"] == 8 and chart["grid"] == "sheet"
+    B, row, C = (np.array(chart[k]) for k in ("base", "base_row", "composites"))
+    assert B.shape == (8, 3) and row.shape == (8, 3) and C.shape == (8, 8, 3)
+    assert len(chart["cells"]) == 81 and len(chart["substrate"]) == 3
+    agreement = np.asarray(colour.delta_E(B, row, method="CIE 2000"))
+    print(f"\npaint alone in row 0 vs column 0: ΔE2000 mean {agreement.mean():.2f}")
+    assert agreement.mean() <= 1.0
+
+
+def test_chart_photographed_without_the_sheet(charts):
+    """Grid found from the painted area's outline in the unrectified photo (perspective)."""
+    root = charts["root"]
+    stem = next((root / "charts").glob("*D65-s11")).name
+    assert (
+        run_pipeline(
+            "decode", root / "raw" / f"{stem}.dng", "--out", root / "nosheet", "--no-sheet"
+        ).returncode
+        == 0
+    )
+    result = run_pipeline(
+        "charts", root / "nosheet" / f"{stem}.exr", "--out", root / "detected", "--grid", "detect"
+    )
+    assert result.returncode == 0, result.stderr
+    chart = json.loads((root / "detected" / stem / "chart.json").read_text())
+    assert chart["grid"] == "detected" and chart["n"] == 8  # N detected from the gutters
+    sheet = json.loads((root / "charts" / stem / "chart.json").read_text())
+    ours = np.array([c["lab"] for c in chart["cells"] if not c["flags"]])
+    ref = np.array([c["lab"] for c in sheet["cells"] if not c["flags"]])
+    de = np.asarray(colour.delta_E(ours, ref, method="CIE 2000"))
+    print(f"\nwithout the sheet vs with it: ΔE2000 mean {de.mean():.2f}, max {de.max():.2f}")
+    assert len(ours) == len(ref) == 80
+    assert de.mean() <= 1.5
+
+
+def test_real_colorchecker_as_a_one_row_chart(tmp_path):
+    require_shared(REAL_DNG)
+    assert run_pipeline("decode", REAL_DNG, "--out", tmp_path, "--no-sheet").returncode == 0
+    result = run_pipeline(
+        "charts", tmp_path / "colorchart_canon550d.exr", "--out", tmp_path / "c", "--grid",
+        "colorchecker",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    chart = json.loads((tmp_path / "c" / "colorchart_canon550d" / "chart.json").read_text())
+    assert chart["kind"] == "colorchecker" and len(chart["patches"]) == 24
+    de = np.asarray(
+        colour.delta_E(np.array(chart["patches"]), colorchecker_reference_Lab(), method="CIE 2000")
+    )
+    print(
+        f"\nreal Canon 550D ColorChecker, cells vs colour-science reference: ΔE2000 mean "
+        f"{de.mean():.2f}, max {de.max():.2f} (the decode's correction was fitted on this chart)"
+    )
+    assert de.mean() <= 3.5
+
+
+def test_bad_charts_name_the_cells(charts, simulated_matrix, tmp_path):
+    """Wrong grid size, missing cells, fully clipped cells, no chart: one clear line each."""
+    root = charts["root"]
+    _simulate(
+        tmp_path / "raw", "D65", 21, "--chart-n", "6", "--glare-cell", "2,5", "--glare-sigma", "5"
+    )
+    _simulate(tmp_path / "raw", "D65", 22, "--chart-n", "6", "--missing-cells", "2,3;4,1")
+    assert run_pipeline("decode", tmp_path / "raw", "--out", tmp_path / "decoded").returncode == 0
+
+    good = next((root / "decoded").glob("*A-s12.exr"))
+    wrong_n = run_pipeline("charts", good, "--out", tmp_path / "o1", "--n", "6")
+    assert wrong_n.returncode == 2
+    assert "9×9 cells (N = 8 paints), not 7×7" in wrong_n.stderr and "--n 8" in wrong_n.stderr
+
+    clipped = next((tmp_path / "decoded").glob("*s21.exr"))
+    shapes = next(simulated_matrix[1].glob("shape-*.exr"))
+    result = run_pipeline("charts", clipped, shapes, good, "--out", tmp_path / "o2")
+    assert result.returncode == 2
+    lines = [ln for ln in result.stderr.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 2, result.stderr
+    assert "cannot measure cell(s) r2c5 (clipped)" in lines[0]
+    assert "not decoded on the chart sheet" in lines[1]
+    bare = run_pipeline("charts", next((tmp_path / "decoded").glob("*s22.exr")), "--out", tmp_path)
+    assert bare.returncode == 2 and "no paint in cell(s) r2c3, r4c1" in bare.stderr
+    assert (tmp_path / "o2" / good.stem / "chart.json").is_file()  # the good one still done
+    assert not (tmp_path / "o2" / clipped.stem).exists()  # nothing half-written

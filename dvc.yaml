@@ -6,9 +6,13 @@ stages:
       - pipeline/simulate
       - pipeline/colorimetry
       - pipeline/capture/sheet.py
+      - pipeline/capture/chart_grid.py
+      - pipeline/pigment/paints.py
+      - pipeline/pigment/km.py
     params:
       - sample
       - decode.px_per_mm
+      - charts.n
     outs:
       - raw/sample
   decode:
@@ -90,5 +94,29 @@ stages:
         - mask
         - vectorize
         - precompute
+      outs:
+        - processed/libraries/${key}/${item.version}
+  charts:
+    cmd: python -m pipeline charts processed/decode/chart-*.exr --params --out processed/charts
+    deps:
+      - processed/decode
+      - pipeline/charts
+      - pipeline/capture/chart_grid.py
+    params:
+      - charts.n
+    outs:
+      - processed/charts
+  release_pigment:
+    foreach: ${pigments}
+    do:
+      cmd: python -m pipeline release --kind pigment --name ${key} --version ${item.version}
+      deps:
+        - processed/charts
+        - pipeline/release
+        - pipeline/pigment
+        - pipeline/library
+      params:
+        - pigments.${key}
+        - charts
       outs:
         - processed/libraries/${key}/${item.version}

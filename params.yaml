@@ -7,6 +7,9 @@ sample:
   media: [dry_brush, watercolour, charcoal]
   # Decorative pattern sheets (ink: a main branch with leaves and curls, §4.4).
   decorative_sheets: 1
+  # Colour-compositing charts (§5.4), by layer thickness: thin (h = 0.25) | thick (0.75).
+  # Painted from measured paints: ../shared/data/pigments/golden_acrylic_KS.csv.
+  charts: [thin]
 
 # Sample libraries: which decoded captures (file-name prefix) each is built from, and its
 # matte (opaque paint or charcoal; glaze for watercolour). dvc.yaml loops over these.
@@ -16,6 +19,16 @@ libraries:
   watercolour: {captures: shape-watercolour, matte: glaze, kind: shape, version: 0.1.0, sdf: false}
   charcoal: {captures: shape-charcoal, matte: opaque, kind: shape, version: 0.1.0, sdf: false}
   decorative: {captures: decorative-ink, matte: opaque, kind: decorative, version: 0.1.0, sdf: true}
+
+# Pigment libraries (kind pigment): the chart capture (file-name prefix) they are fitted on.
+pigments:
+  acrylic_thin: {captures: chart-thin, version: 0.1.0}
+
+charts:
+  # Base paints per chart: an (N + 1) × (N + 1) grid of cells.
+  n: 8
+  # Primaries of the Kubelka–Munk model (§5.5.3).
+  k: 3
 
 decode:
   px_per_mm: 10.0

@@ -104,6 +104,25 @@ def _cmd_sample(args: argparse.Namespace) -> int:
             tilt_max_deg=float(params["tilt_max_deg"]),
             truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
         )
+    charts = params.get("charts") or []
+    if charts:
+        from pipeline.pigment.paints import read_paints
+        from pipeline.simulate.capture import ChartRequest
+
+        paints = read_paints()
+        n = int(load_params("charts")["n"])
+    first = int(params["seed"]) + len(params["media"]) + len(sheets)
+    for j, thickness in enumerate(progress(charts, desc="sample", unit="chart")):
+        simulate_capture(
+            out,
+            kind="chart",
+            seed=first + j,
+            illuminant=params["illuminant"],
+            camera=params["camera"],
+            tilt_max_deg=float(params["tilt_max_deg"]),
+            truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
+            chart=ChartRequest(paints, n, thickness, chart_seed=first + j),
+        )
     print(f"sample session in {out}")
     return 0
 
@@ -171,6 +190,10 @@ def _cmd_charts(args: argparse.Namespace) -> int:
     from pipeline.charts.stage import run_charts
 
     inputs = [q for p in args.inputs for q in (sorted(p.glob("*.exr")) if p.is_dir() else [p])]
+    if args.params:
+        from pipeline.params import load_params
+
+        args.n = int(load_params("charts")["n"])
     return run_charts(inputs, args.out, args.grid, args.n)
 
 
@@ -189,26 +212,47 @@ def _cmd_precompute(args: argparse.Namespace) -> int:
 
 
 def _cmd_release(args: argparse.Namespace) -> int:
-    import subprocess
-
     from pipeline.params import load_params
-    from pipeline.release.assemble import assemble_library, release_commands
+    from pipeline.release.assemble import assemble_library
 
     libraries = load_params("libraries")
     entry = libraries.get(args.name, {})
+    kind = args.kind or entry.get("kind", "shape")
+    if kind == "pigment":
+        from pipeline.release.pigment import assemble_pigment_library
+
+        entry = load_params("pigments").get(args.name, {})
+        chart = args.chart or _one_chart(entry.get("captures", args.name))
+        params = {"library": entry, "charts": load_params("charts")}
+        target = assemble_pigment_library(args.name, args.version, chart, params, Path(args.out))
+        return _published(target, args)
     stages = {s: Path("processed", s, args.name) for s in ("mask", "vectorize", "precompute")}
     params = {
         "library": entry,
         **{s: load_params(s) for s in ("decode", "mask", "vectorize", "precompute")},
     }
-    target = assemble_library(
-        args.name,
-        args.version,
-        args.kind or entry.get("kind", "shape"),
-        stages,
-        params,
-        Path(args.out),
-    )
+    target = assemble_library(args.name, args.version, kind, stages, params, Path(args.out))
+    return _published(target, args)
+
+
+def _one_chart(prefix: str) -> Path:
+    """The one ``processed/charts/<prefix>*/chart.json`` a pigment library is built from."""
+    found = sorted(Path("processed/charts").glob(f"{prefix}*/chart.json"))
+    if len(found) != 1:
+        raise InputError(
+            f"processed/charts/{prefix}*",
+            f"{len(found)} charts match (a pigment library is fitted on one)",
+            "pass --chart PATH/chart.json, or run dvc repro first",
+        )
+    return found[0]
+
+
+def _published(target: Path, args: argparse.Namespace) -> int:
+    """Print where a release went and how to publish it (or publish it with --tag)."""
+    import subprocess
+
+    from pipeline.release.assemble import release_commands
+
     print(f"released {target}")
     commands = release_commands(args.name, args.version)
     for command in commands:
@@ -374,6 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", type=Path, help="decoded .exr files or folders")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--n", type=int, help="base paints (grid N+1 × N+1); default: detected")
+    p.add_argument("--params", action="store_true", help="take --n from params.yaml: charts.n")
     p.add_argument("--grid", choices=["auto", "sheet", "detect", "colorchecker"], default="auto")
     p.set_defaults(func=_cmd_charts)
 
@@ -389,6 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--name", required=True, help="library name (a key of params.yaml: libraries)")
     p.add_argument("--version", required=True, help="semantic version X.Y.Z")
     p.add_argument("--kind", help="shape | decorative | smear | smudge | pigment")
+    p.add_argument("--chart", type=Path, help="pigment: the chart.json to fit the models on")
     p.add_argument("--out", default="processed/libraries")
     p.add_argument("--tag", action="store_true", help="also run git tag and dvc push")
     p.set_defaults(func=_cmd_release)

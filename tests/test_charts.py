@@ -168,3 +168,36 @@ def test_bad_charts_name_the_cells(charts, simulated_matrix, tmp_path):
     assert bare.returncode == 2 and "no paint in cell(s) r2c3, r4c1" in bare.stderr
     assert (tmp_path / "o2" / good.stem / "chart.json").is_file()  # the good one still done
     assert not (tmp_path / "o2" / clipped.stem).exists()  # nothing half-written
+
+
+def test_pigment_library_release_is_reproducible(charts, tmp_path):
+    """chart → alpha, rbf, km in a verified pigment library; twice → the same bytes."""
+    import jsonschema
+
+    from pipeline.library.reader import load
+    from pipeline.pigment.models import predict
+
+    chart_json = next((charts["root"] / "charts").glob("*A-s12/chart.json"))
+    for out in ("a", "b"):
+        result = run_pipeline(
+            "release", "--kind", "pigment", "--name", "acrylic", "--version", "1.0.0",
+            "--chart", chart_json, "--out", tmp_path / out,
+        )  # fmt: skip
+        assert result.returncode == 0, result.stderr
+    a, b = (load(tmp_path / out / "acrylic" / "1.0.0") for out in ("a", "b"))
+    assert a.manifest["manifest_sha256"] == b.manifest["manifest_sha256"]
+    for name in a.manifest["files"]:
+        assert (a.path / name).read_bytes() == (b.path / name).read_bytes(), name
+    schema = json.loads((Path(__file__).parents[1] / "docs" / "library.schema.json").read_text())
+    jsonschema.validate(a.manifest, schema)
+    chart = json.loads(chart_json.read_text())
+    B, C = np.array(chart["base"]), np.array(chart["composites"])
+    errors = {}
+    for method in ("alpha", "rbf", "km"):
+        model = a.pigment_model(method)
+        fg = np.broadcast_to(B[None], C.shape)
+        bg = np.broadcast_to(B[:, None], C.shape)
+        errors[method] = float(np.linalg.norm(predict(model, fg, bg) - C, axis=-1).mean())
+    print(f"\nphotographed thin chart (A light), training ΔE76: {errors}")
+    assert errors["km"] <= 1.5 and errors["km"] < errors["alpha"]
+    assert errors == pytest.approx(a.manifest["pigment"]["training_de76"], abs=1e-3)

@@ -111,6 +111,25 @@ class Library:
     def version(self) -> str:
         return self.manifest["version"]
 
+    def pigment_model(self, method: str) -> dict:
+        """A pigment library's fitted model (``alpha``, ``rbf`` or ``km``) as stored.
+
+        Raises
+        ------
+        LibraryError
+            Not a pigment library, or no such model in it.
+        """
+        if self.kind != "pigment":
+            raise LibraryError(
+                self.path, f"a {self.kind!r} library holds no pigment models", "open a pigment one"
+            )
+        models = self.manifest["pigment"]["models"]
+        if method not in models:
+            raise LibraryError(
+                self.path, f"no pigment model {method!r} (has {', '.join(models)})", _FIX
+            )
+        return json.loads((self.path / models[method]).read_text())
+
     def exemplar(self, exemplar_id: str) -> Exemplar:
         """The exemplar with this id."""
         for e in self.exemplars:

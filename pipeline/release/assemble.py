@@ -57,6 +57,26 @@ def write_texture(path: Path, lightness: np.ndarray) -> None:
     tmp.replace(path)
 
 
+def check_release_target(name: str, version: str, out_root: Path) -> Path:
+    """``out_root/<name>/<version>``, after checking the name, the version and that it is new.
+
+    Raises
+    ------
+    InputError
+        Bad name or version, or that version already released.
+    """
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+        raise InputError(name, "not a valid library name", "use letters, digits, _ . -")
+    if not SEMVER.match(version):
+        raise InputError(version, "not a semantic version", "give MAJOR.MINOR.PATCH, e.g. 1.0.0")
+    target = Path(out_root) / name / version
+    if target.exists():
+        raise InputError(
+            target, "this version is already released", "bump the version; releases never change"
+        )
+    return target
+
+
 def _read_json(path: Path) -> dict:
     if not path.is_file():
         raise InputError(path, "missing", "run the stages before releasing (dvc repro)")
@@ -85,17 +105,9 @@ def assemble_library(
     InputError
         Bad name or version, an existing release of that version, or missing stage outputs.
     """
-    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
-        raise InputError(name, "not a valid library name", "use letters, digits, _ . -")
-    if not SEMVER.match(version):
-        raise InputError(version, "not a semantic version", "give MAJOR.MINOR.PATCH, e.g. 1.0.0")
     if kind not in KINDS:
         raise InputError(kind, "unknown library kind", f"use one of {', '.join(KINDS)}")
-    target = Path(out_root) / name / version
-    if target.exists():
-        raise InputError(
-            target, "this version is already released", "bump the version; releases never change"
-        )
+    target = check_release_target(name, version, out_root)
     ids = sorted(p.parent.name for p in Path(stage_dirs["precompute"]).glob("*/arrays.npz"))
     if not ids:
         raise InputError(stage_dirs["precompute"], "no precomputed exemplars", "run dvc repro")

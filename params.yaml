@@ -7,9 +7,10 @@ sample:
   media: [dry_brush, watercolour, charcoal]
   # Decorative pattern sheets (ink: a main branch with leaves and curls, §4.4).
   decorative_sheets: 1
-  # Colour-compositing charts (§5.4), by layer thickness: thin (h = 0.25) | thick (0.75).
-  # Painted from measured paints: ../shared/data/pigments/golden_acrylic_KS.csv.
+  # Colour-compositing charts (§5.4), by layer thickness: thin (h = 0.25) | thick (0.75),
+  # painted from measured paints (shared data beside the checkout, never copied in).
   charts: [thin]
+  paints: ../shared/data/pigments/golden_acrylic_KS.csv
 
 # Sample libraries: which decoded captures (file-name prefix) each is built from, and its
 # matte (opaque paint or charcoal; glaze for watercolour). dvc.yaml loops over these.

@@ -316,9 +316,69 @@ def bench_charts(repeats: int = 3) -> int:
     return 0
 
 
+def bench_runtime(repeats: int = 5) -> int:
+    """One 1000-px stroke synthesised and composited on a 1000×1000 canvas; load + first stroke.
+
+    Baseline in the same run: the longest exemplar stretched along the whole path (no
+    matching, the same warp and compositing).
+    """
+    import numpy as np
+
+    from pipeline.library import load
+    from pipeline.runtime import Brush, Canvas
+    from pipeline.runtime.matching import Match
+    from pipeline.runtime.query import make_query, query_pixels
+
+    release = Path("processed/libraries/dry_brush/0.1.0")
+    if not (release / "library.json").is_file():
+        print(f"{release} not found: run ./run demo first")
+        return 2
+    t = np.linspace(0.0, 1.0, 400)
+    points = np.stack([50 + 900 * t, 500 + 200 * np.sin(2.2 * np.pi * t) * t], axis=1)
+    length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+    pressure = 0.4 + 0.6 * np.sin(np.pi * t)
+    brush = Brush(load(release))
+
+    def ours():
+        canvas = Canvas(1000, 1000)
+        canvas.paint(brush.stroke(points, pressure, width=60, color="#803020"))
+
+    longest = int(np.argmax([len(e.samples.x) for e in brush.exemplars]))
+    n_longest = len(brush.exemplars[longest].samples.x)
+
+    def naive():
+        query = make_query(points, pressure, 60.0, brush.spacing)
+        n = len(query)
+        picks = np.round(np.linspace(0, n_longest - 1, n)).astype(int)
+        match = Match(picks, np.full(n, longest), picks, ((0, n - 1),), 0.0)
+        pixels = query_pixels(query, None)
+        brush._warp(query, match, pixels)
+        Canvas(1000, 1000)
+
+    def first_stroke():
+        b = Brush(load(release))
+        Canvas(1000, 1000).paint(b.stroke(points, pressure, width=60, color="#803020"))
+
+    t_ours = _median_seconds(ours, repeats)
+    t_naive = _median_seconds(naive, repeats)
+    t_first = _median_seconds(first_stroke, max(3, repeats // 2))
+    print(f"runtime (median of {repeats}), a {length:.0f}-px stroke on a 1000×1000 canvas:")
+    print(
+        f"  synthesise + composite: {t_ours * 1e3:.0f} ms (goal ≤ 100 ms); one exemplar "
+        f"stretched along the path: {t_naive * 1e3:.0f} ms ({t_ours / t_naive:.1f}x of it)"
+    )
+    print(
+        f"  library load + index + first stroke: {t_first * 1e3:.0f} ms "
+        f"({t_first / t_ours:.1f}x of a stroke with the library loaded)"
+    )
+    print("  smear stroke over existing paint: no smear library yet (issue 5), not measured")
+    return 0
+
+
 BENCHMARKS: dict[str, Callable[..., int]] = {
     "charts": bench_charts,
     "decode": bench_decode,
     "vectorize": bench_vectorize,
     "library": bench_library,
+    "runtime": bench_runtime,
 }

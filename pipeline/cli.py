@@ -109,7 +109,7 @@ def _cmd_sample(args: argparse.Namespace) -> int:
         from pipeline.pigment.paints import read_paints
         from pipeline.simulate.capture import ChartRequest
 
-        paints = read_paints()
+        paints = read_paints(params.get("paints"))
         n = int(load_params("charts")["n"])
     first = int(params["seed"]) + len(params["media"]) + len(sheets)
     for j, thickness in enumerate(progress(charts, desc="sample", unit="chart")):
@@ -195,6 +195,44 @@ def _cmd_charts(args: argparse.Namespace) -> int:
 
         args.n = int(load_params("charts")["n"])
     return run_charts(inputs, args.out, args.grid, args.n)
+
+
+def _latest_release(name: str) -> Path:
+    """``processed/libraries/<name>/<highest version>``."""
+    versions = sorted(
+        Path("processed/libraries", name).glob("*/library.json"),
+        key=lambda p: tuple(int(v) for v in p.parent.name.split(".")),
+    )
+    if not versions:
+        raise InputError(f"processed/libraries/{name}", "no release", "run ./run demo first")
+    return versions[-1].parent
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from pipeline.library import LibraryError, load
+    from pipeline.runtime.render import demo_picture, read_path_file, render_paths
+
+    try:
+        if args.demo:
+            brushes = {name: load(_latest_release(name)) for name in ("dry_brush", "watercolour")}
+            pigment = load(_latest_release("acrylic_thin"))
+            canvas = demo_picture(brushes, pigment)
+            out = args.demo
+        else:
+            if not (args.library and args.path and args.out):
+                print(
+                    "error: render needs --library, --path and --out (or --demo OUT)",
+                    file=sys.stderr,
+                )
+                return 2
+            canvas = render_paths(load(args.library), read_path_file(args.path))
+            out = args.out
+    except (ValueError, LibraryError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    canvas.save(out)
+    print(f"rendered {out}")
+    return 0
 
 
 def _cmd_precompute(args: argparse.Namespace) -> int:
@@ -422,6 +460,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", choices=["auto", "sheet", "detect", "colorchecker"], default="auto")
     p.set_defaults(func=_cmd_charts)
 
+    p = sub.add_parser("render", help="paint strokes from a released library (the runtime)")
+    p.add_argument("--library", type=Path, help="a release folder (holding library.json)")
+    p.add_argument("--path", type=Path, help="JSON path file (points, pressure, width, color)")
+    p.add_argument("--out", type=Path, help="PNG to write")
+    p.add_argument("--demo", type=Path, metavar="OUT", help="paint the demo picture into OUT")
+    p.set_defaults(func=_cmd_render)
+
     p = sub.add_parser("precompute", help="SDF, pyramids, orientation, neighbourhoods, features")
     p.add_argument("mask_dir")
     p.add_argument("vector_dir")
@@ -454,7 +499,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("bench", help="benchmark a stage against a baseline in the same run")
-    p.add_argument("stage", choices=["decode", "vectorize", "library", "charts"])
+    p.add_argument("stage", choices=["decode", "vectorize", "library", "charts", "runtime"])
     p.add_argument("--repeats", type=int, default=5)
     p.set_defaults(func=_cmd_bench)
 

@@ -1,4 +1,4 @@
-"""Planar projective geometry shared by the simulator, the decoder and the evaluation."""
+"""Planar geometry shared by the simulator, the decoder, the stages and the runtime (numpy only)."""
 
 from __future__ import annotations
 
@@ -16,3 +16,15 @@ def apply_homography(H: np.ndarray, points: np.ndarray) -> np.ndarray:
     points = np.asarray(points, dtype=np.float64)
     p = np.column_stack([points, np.ones(len(points))]) @ np.asarray(H, dtype=np.float64).T
     return p[:, :2] / p[:, 2:]
+
+
+def arc_length(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length along a polyline, starting at 0."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+
+
+def resample_polyline(points: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points evenly spaced in arc length along a polyline."""
+    s = arc_length(points)
+    t = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(t, s, points[:, k]) for k in range(2)], axis=1)

@@ -117,6 +117,7 @@ def fresh_clone(target: Path) -> Path:
     params = yaml.safe_load((target / "params.yaml").read_text())
     params["sample"]["media"] = ["charcoal"]
     params["sample"]["decorative_sheets"] = 1
+    params["sample"]["paints"] = str(SHARED_DATA / "pigments" / "golden_acrylic_KS.csv")
     params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "decorative")}
     (target / "params.yaml").write_text(yaml.safe_dump(params))
     identity = ["-c", "user.name=t", "-c", "user.email=t@t"]

@@ -48,9 +48,11 @@ def test_dvc_repro_in_a_fresh_clone(sample_builds):
         "precompute@charcoal",
         "release@charcoal",
         "release@decorative",
+        "charts",
+        "release_pigment@acrylic_thin",
     ):
         assert f"Running stage '{stage}'" in first, stage
-    assert len(list((clone / "processed" / "decode").glob("*.exr"))) == 2
+    assert len(list((clone / "processed" / "decode").glob("*.exr"))) == 3  # + the chart
     vectors = list((clone / "processed" / "vectorize" / "charcoal").glob("*/vector.json"))
     assert len(vectors) == 16
     second = dvc("repro", cwd=clone)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from pipeline.library import LibraryError, load
-from pipeline.precompute.features import END_WEIGHT, matching_features
+from pipeline.library.features import END_WEIGHT, matching_features
 from pipeline.precompute.fields import gaussian_pyramid, signed_distance
 from tests.conftest import REPO, dvc
 
@@ -106,6 +106,8 @@ def test_builds_from_scratch_are_byte_identical(sample_builds):
             f"\n{name} 0.1.0 manifest_sha256 {manifest['manifest_sha256']}, "
             f"library.json sha256 {files_a['library.json']}"
         )
+    pigment_a, pigment_b = (_files(_release(c, "acrylic_thin")) for c in (a, b))
+    assert pigment_a == pigment_b and "models/km.json" in pigment_a
 
 
 def test_manifest_follows_the_schema(sample_builds):

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.geometry import resample_polyline
 from pipeline.vectorize.ribs import spine_normals
-from pipeline.vectorize.spine import resample_polyline
 
 
 def spine_distance(a: np.ndarray, b: np.ndarray, n: int = 500) -> tuple[float, float]:

@@ -29,7 +29,7 @@ from pipeline.atomic import atomic_dir, remove_stale_dirs, write_json_atomic, wr
 from pipeline.errors import InputError
 from pipeline.image_io import read_grey, read_image
 from pipeline.inputs import inputs_sha256
-from pipeline.precompute.features import matching_features
+from pipeline.library.features import matching_features
 from pipeline.precompute.fields import (
     gaussian_pyramid,
     orientation_field,

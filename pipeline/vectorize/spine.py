@@ -26,6 +26,8 @@ import numba
 import numpy as np
 from scipy import ndimage
 
+from pipeline.geometry import arc_length, resample_polyline
+
 
 def _primitive_offsets(reach: int = 3) -> np.ndarray:
     """The 32 primitive grid vectors ``(dx, dy)`` with ``max(|dx|, |dy|) <= 3``."""
@@ -200,18 +202,6 @@ def snap_to_band(band: np.ndarray, point_xy: np.ndarray) -> tuple[int, int]:
     ys, xs = np.nonzero(band)
     k = int(np.argmin((xs - point_xy[0]) ** 2 + (ys - point_xy[1]) ** 2))
     return int(xs[k]), int(ys[k])
-
-
-def arc_length(points: np.ndarray) -> np.ndarray:
-    """Cumulative arc length along a polyline, starting at 0."""
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
-
-
-def resample_polyline(points: np.ndarray, n: int) -> np.ndarray:
-    """``n`` points evenly spaced in arc length along a polyline."""
-    s = arc_length(points)
-    t = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(t, s, points[:, k]) for k in range(2)], axis=1)
 
 
 def fit_polynomial(

@@ -32,6 +32,7 @@ from pipeline.annotation.proposal import propose_endpoints
 from pipeline.atomic import atomic_dir, remove_stale_dirs, write_json_atomic
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
+from pipeline.geometry import arc_length
 from pipeline.image_io import read_grey, read_rgb8, write_exr, write_png
 from pipeline.inputs import inputs_sha256
 from pipeline.progress import progress, report
@@ -41,7 +42,6 @@ from pipeline.vectorize.spine import (
     SpineGraph,
     SpineResult,
     SpineWeights,
-    arc_length,
     resample_spine,
     solve_spine,
     spine_graph,

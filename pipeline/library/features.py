@@ -1,5 +1,8 @@
 """The matching feature of every spine sample (dissertation §3.6.1, Eq. 3.1–3.4).
 
+Part of the library format: the precompute stage stores it per exemplar sample and the
+runtime computes the same for a query, so both import it from here (numpy only).
+
 ``F_i = {S_i, w E_i}``: the shape feature ``S_i`` is 2n + 1 = 15 taps of triangle-filtered
 turning angle ``Θ_j`` and thickness ``Λ_j`` (7 history, the sample itself, 7 future), the
 end feature ``E_i = (x⁻, x⁺)`` with ``x⁻ = min(1, sqrt(d / d_h))`` (d the arc length to the
@@ -46,16 +49,15 @@ def thickness(samples: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.nd
 def _tap_weights(n: int) -> tuple[np.ndarray, np.ndarray]:
     """Weights ``(n, 15, n)``: tap j of sample i as a weighted average of samples k."""
     centres = np.concatenate([-OFFSETS[:0:-1], OFFSETS])  # -18..18, 15 taps
-    weights = np.zeros((n, len(centres), n))
-    k = np.arange(n)
-    for t, c in enumerate(centres):
-        lo = centres[t - 1] if t > 0 else c - (centres[1] - centres[0])
-        hi = centres[t + 1] if t < len(centres) - 1 else c + (centres[-1] - centres[-2])
-        for i in range(n):
-            d = k - (i + c)
-            rise = np.clip(1 + d / max(c - lo, 1), 0, 1) * (d <= 0)
-            fall = np.clip(1 - d / max(hi - c, 1), 0, 1) * (d > 0)
-            weights[i, t] = rise + fall
+    lo = np.concatenate([[centres[0] - (centres[1] - centres[0])], centres[:-1]])
+    hi = np.concatenate([centres[1:], [centres[-1] + (centres[-1] - centres[-2])]])
+    # d[i, t, k] = k - (i + c_t): where sample k sits relative to tap t's centre.
+    d = (np.arange(n)[None, None, :] - np.arange(n)[:, None, None] - centres[None, :, None]).astype(
+        np.float64
+    )
+    rise = np.clip(1 + d / np.maximum(centres - lo, 1)[None, :, None], 0, 1) * (d <= 0)
+    fall = np.clip(1 - d / np.maximum(hi - centres, 1)[None, :, None], 0, 1) * (d > 0)
+    weights = rise + fall
     total = weights.sum(axis=2, keepdims=True)
     return np.where(total > 0, weights / np.maximum(total, 1e-12), 0.0), centres
 

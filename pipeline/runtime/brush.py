@@ -1,0 +1,221 @@
+"""Single-stroke synthesis from a stroke library (dissertation §3.6).
+
+``Brush(library).stroke(points, pressure, width, color)``:
+
+1. the query: samples at the library's spacing, ribs of ``width × pressure``, §3.6.1
+   features (:mod:`pipeline.runtime.query`);
+2. piecewise matching: the optimal sequence of exemplar samples
+   (:mod:`pipeline.runtime.matching`);
+3. warping: each matched segment, extended a few samples into its neighbours, maps every
+   query pixel ``(s, v)`` to the exemplar point on its own rib at the matched sample, where
+   lightness and coverage are sampled bilinearly (§3.6.2, through the uv the ribs define);
+4. merging: overlapping segments cross-fade linearly (alpha blending, §3.6.2);
+5. colour (§3.6): ``L_f = L`` of the exemplar, ``a_f = χ a_t``, ``b_f = χ b_t`` with
+   ``χ = (100 − L) / 100`` for the target colour ``(L_t, a_t, b_t)``; or ``shading="flat"``
+   (the target colour itself, the exemplar giving coverage only — a glaze).
+
+Deterministic: no randomness anywhere; the same call gives the same arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import map_coordinates
+
+from pipeline.library.reader import Library, LibraryError
+from pipeline.runtime.colour import parse_colour
+from pipeline.runtime.matching import (
+    DEFAULT_WEIGHTS,
+    Match,
+    MatchingWeights,
+    build_index,
+    optimal_sequence,
+)
+from pipeline.runtime.query import Query, check_path, make_query, query_pixels
+
+STROKE_KINDS = ("shape", "decorative")
+EXTENSION = 3
+"""Samples a segment reaches into its neighbours; the cross-fade runs over the overlap."""
+PROFILE_POINTS = 7
+"""Lightness samples across a rib: the appearance a jump compares (§3.6.1)."""
+SHADINGS = ("exemplar", "flat")
+PAPER_LAB = np.array([100.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True)
+class Stroke:
+    """A synthesised stroke over the canvas window starting at ``origin`` (x, y) px.
+
+    ``coverage`` is paint coverage in [0, 1]; ``Lab`` the colour of the stroke on white
+    paper (C_f of §3.6); ``solid`` the colour the paint has where it covers fully (what a
+    compositor lays over the canvas with ``coverage``); ``uv`` the query's parameterisation
+    (NaN outside); ``segments`` which exemplar samples each query segment used.
+    """
+
+    origin: tuple[int, int]
+    coverage: np.ndarray
+    Lab: np.ndarray
+    solid: np.ndarray
+    uv: np.ndarray
+    segments: tuple[dict, ...]
+    match: Match
+    query: Query
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.coverage.shape
+
+
+def _interp_rows(points: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Points ``(n, 2)`` linearly interpolated at fractional indices ``at``."""
+    k = np.arange(len(points))
+    return np.stack([np.interp(at, k, points[:, c]) for c in range(2)], axis=1)
+
+
+class Brush:
+    """A stroke library ready to paint: its samples indexed for matching (§3.6.1)."""
+
+    def __init__(
+        self,
+        library: Library,
+        exclude: tuple[str, ...] = (),
+        weights: MatchingWeights = DEFAULT_WEIGHTS,
+    ):
+        if library.kind not in STROKE_KINDS:
+            raise LibraryError(
+                library.path,
+                f"a {library.kind!r} library holds no strokes to paint with",
+                f"give a Brush a library of kind {' or '.join(STROKE_KINDS)}",
+            )
+        self.library = library
+        self.weights = weights
+        self.exemplars = [e for e in library.exemplars if e.id not in set(exclude)]
+        if not self.exemplars:
+            raise LibraryError(library.path, "no exemplars left to paint with", "exclude fewer")
+        self.images = [(e.lightness, e.alpha) for e in self.exemplars]
+        features, thickness, profiles, steps = [], [], [], []
+        for e, (lightness, _) in zip(self.exemplars, self.images, strict=True):
+            s = e.samples
+            features.append(e.features)
+            thickness.append(s.thickness)
+            t = np.linspace(0.0, 1.0, PROFILE_POINTS)[None, :, None]
+            across = s.r[:, None, :] + t * (s.l - s.r)[:, None, :]  # (n, P, 2) x, y
+            profiles.append(
+                map_coordinates(
+                    lightness, [across[..., 1].ravel(), across[..., 0].ravel()], order=1, cval=1.0
+                ).reshape(len(s.x), PROFILE_POINTS)
+            )
+            steps.append(np.linalg.norm(np.diff(s.x, axis=0), axis=1))
+        self.index = build_index(features, thickness, profiles)
+        self.spacing = float(np.median(np.concatenate(steps)))
+        self.median_thickness = float(np.median(self.index.thickness))
+
+    def stroke(
+        self,
+        points,
+        pressure=None,
+        width: float | None = None,
+        color="#1e1e1e",
+        shading: str = "exemplar",
+    ) -> Stroke:
+        """Synthesise a stroke along ``points`` (canvas px).
+
+        Parameters
+        ----------
+        points
+            ``(m, 2)`` path, canvas px.
+        pressure
+            ``(m,)`` in [0, 1] (default 1): the thickness is ``width × pressure``.
+        width
+            Full thickness at pressure 1, px (default: the library's median thickness).
+        color
+            ``"#rrggbb"``, an sRGB triple in [0, 1] or ``("lab", L, a, b)``.
+        shading
+            ``"exemplar"`` (§3.6 colouring by the exemplar's lightness) or ``"flat"``.
+
+        Raises
+        ------
+        ValueError
+            An empty path, a single point, NaN coordinates, bad pressure, width or colour.
+        """
+        points, pressure = check_path(points, pressure)
+        width = self.median_thickness if width is None else float(width)
+        if not np.isfinite(width) or width <= 0:
+            raise ValueError(f"width must be a positive number of px, not {width!r}")
+        if shading not in SHADINGS:
+            raise ValueError(f"shading must be one of {', '.join(SHADINGS)}")
+        target = parse_colour(color)
+        query = make_query(points, pressure, width, self.spacing)
+        match = optimal_sequence(
+            self.index, query.features, query.features[:, 7], self.weights
+        )  # feature 7: the filtered turning angle at the sample itself
+        pixels = query_pixels(query, None)
+        lightness, coverage = self._warp(query, match, pixels)
+        x0, y0 = int(pixels.cols.min()), int(pixels.rows.min())
+        h, w = int(pixels.rows.max()) - y0 + 1, int(pixels.cols.max()) - x0 + 1
+        rows, cols = pixels.rows - y0, pixels.cols - x0
+        cov = np.zeros((h, w), np.float32)
+        L = np.full((h, w), 100.0)
+        uv = np.full((h, w, 2), np.nan, np.float32)
+        cov[rows, cols], L[rows, cols] = coverage, 100.0 * lightness
+        uv[rows, cols, 0] = pixels.s / max(len(query) - 1, 1)
+        uv[rows, cols, 1] = pixels.v
+        if shading == "exemplar":
+            chroma = (100.0 - L) / 100.0
+            Lab = np.stack([L, chroma * target[1], chroma * target[2]], axis=-1)
+            a = np.maximum(cov, 0.05)[..., None]
+            solid = (Lab - (1.0 - a) * PAPER_LAB) / a
+            solid[..., 0] = np.clip(solid[..., 0], 0.0, 100.0)
+        else:
+            solid = np.broadcast_to(target, (h, w, 3)).copy()
+            Lab = cov[..., None] * solid + (1.0 - cov[..., None]) * PAPER_LAB
+        segments = tuple(
+            {
+                "query_samples": [a, b],
+                "exemplar": self.exemplars[int(match.exemplar[a])].id,
+                "exemplar_samples": [int(match.sample[a]), int(match.sample[b])],
+            }
+            for a, b in match.segments
+        )
+        return Stroke((x0, y0), cov, Lab, solid, uv, segments, match, query)
+
+    def _warp(self, query: Query, match: Match, pixels) -> tuple[np.ndarray, np.ndarray]:
+        """Lightness and coverage per query pixel: warped segments, cross-faded (§3.6.2)."""
+        n = len(query)
+        total_w = np.zeros(len(pixels.s))
+        total_l = np.zeros(len(pixels.s))
+        total_a = np.zeros(len(pixels.s))
+        for a, b in match.segments:
+            e = int(match.exemplar[a])
+            samples = self.exemplars[e].samples
+            lightness, alpha = self.images[e]
+            lo, hi = max(a - EXTENSION, 0), min(b + EXTENSION, n - 1)
+            idx = np.arange(lo, hi + 1)
+            picked = match.sample[a : b + 1].astype(np.float64)
+            beta = np.concatenate(
+                [picked[0] - (a - idx[idx < a]), picked, picked[-1] + (idx[idx > b] - b)]
+            )
+            beta = np.clip(beta, 0, len(samples.x) - 1)
+            ramp_in = np.clip((pixels.s - (a - EXTENSION)) / EXTENSION, 0, 1) if a > 0 else 1.0
+            ramp_out = np.clip(((b + EXTENSION) - pixels.s) / EXTENSION, 0, 1) if b < n - 1 else 1.0
+            weight = np.minimum(ramp_in, ramp_out) * ((pixels.s >= lo) & (pixels.s <= hi))
+            use = weight > 0
+            if not use.any():
+                continue
+            at = np.interp(pixels.s[use], idx, beta)
+            x = _interp_rows(samples.x, at)
+            v = pixels.v[use][:, None]
+            rib = np.where(v >= 0, _interp_rows(samples.l, at) - x, _interp_rows(samples.r, at) - x)
+            pos = x + np.abs(v) * rib
+            coords = [pos[:, 1], pos[:, 0]]
+            total_w[use] += weight[use]
+            total_l[use] += weight[use] * map_coordinates(lightness, coords, order=1, cval=1.0)
+            total_a[use] += weight[use] * map_coordinates(alpha, coords, order=1, cval=0.0)
+        seen = total_w > 0
+        out_l = np.ones(len(total_w))
+        out_a = np.zeros(len(total_w))
+        out_l[seen] = total_l[seen] / total_w[seen]
+        out_a[seen] = total_a[seen] / total_w[seen]
+        return out_l, out_a

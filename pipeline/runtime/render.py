@@ -1,0 +1,97 @@
+"""Paint paths from a JSON file, and the demo picture (``python -m pipeline render``).
+
+A path file is one stroke or a list of strokes, each::
+
+    {"points": [[x, y], ...], "pressure": [p, ...], "width": 40, "color": "#a02020",
+     "shading": "exemplar"}
+
+optionally inside ``{"canvas": [width, height], "paper": "#ffffff", "strokes": [...]}``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.library.reader import Library
+from pipeline.runtime.brush import Brush
+from pipeline.runtime.canvas import Canvas, Pigment
+
+MARGIN = 40
+
+
+def read_path_file(path: Path) -> dict:
+    """The strokes and canvas of a path file, or a ValueError naming what is wrong."""
+    try:
+        spec = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable JSON path file ({exc})") from exc
+    if isinstance(spec, dict) and "strokes" in spec:
+        strokes, canvas, paper = spec["strokes"], spec.get("canvas"), spec.get("paper", "#ffffff")
+    else:
+        strokes, canvas, paper = spec if isinstance(spec, list) else [spec], None, "#ffffff"
+    if not strokes or not all(isinstance(s, dict) and "points" in s for s in strokes):
+        raise ValueError(f"{path}: every stroke needs 'points' ([[x, y], ...])")
+    return {"strokes": strokes, "canvas": canvas, "paper": paper}
+
+
+def render_paths(library: Library, spec: dict) -> Canvas:
+    """Paint every stroke of a path spec with one library's brush."""
+    brush = Brush(library)
+    if spec["canvas"] is None:
+        points = np.concatenate(
+            [np.asarray(s["points"], float).reshape(-1, 2) for s in spec["strokes"]]
+        )
+        if not np.all(np.isfinite(points)):
+            raise ValueError("the path has NaN or infinite coordinates")
+        reach = MARGIN + brush.median_thickness
+        width, height = np.ceil(points.max(axis=0) + reach).astype(int)
+    else:
+        width, height = spec["canvas"]
+    canvas = Canvas(width, height, spec["paper"])
+    for s in spec["strokes"]:
+        canvas.paint(
+            brush.stroke(
+                s["points"],
+                s.get("pressure"),
+                s.get("width"),
+                s.get("color", "#1e1e1e"),
+                s.get("shading", "exemplar"),
+            )
+        )
+    return canvas
+
+
+def _wave(x0: float, x1: float, y: float, amplitude: float, turns: float, n: int = 120):
+    t = np.linspace(0.0, 1.0, n)
+    points = np.stack([x0 + (x1 - x0) * t, y + amplitude * np.sin(2 * np.pi * turns * t)], axis=1)
+    pressure = 0.35 + 0.65 * np.sin(np.pi * t) ** 0.6
+    return points, pressure
+
+
+def demo_picture(brushes: dict[str, Library], pigment: Library | None) -> Canvas:
+    """A small picture: strokes from two media, then a glaze composited by the KM model.
+
+    ``brushes`` maps a name to a stroke library (the first two are used).
+    """
+    canvas = Canvas(1200, 800, "#fbfaf6")
+    a, b = (Brush(library) for library in list(brushes.values())[:2])
+    for k, colour in enumerate(("#1c3d8c", "#a3261d", "#2e6b34")):
+        points, pressure = _wave(120, 1080, 170 + 120 * k, 40 + 15 * k, 0.6 + 0.3 * k)
+        canvas.paint(a.stroke(points, pressure, width=60, color=colour))
+    for k, colour in enumerate(("#d08a1a", "#5a2d82")):
+        points, pressure = _wave(160, 1040, 520 + 130 * k, 50, 1.0 + 0.5 * k)
+        canvas.paint(b.stroke(points, pressure, width=70, color=colour))
+    if pigment is not None:
+        glaze = Pigment(pigment, "km")
+        chart = pigment.pigment_model("km")["chart"]
+        yellowest = int(np.argmax(np.array(chart["B"])[:, 2]))  # largest b*: the yellowest paint
+        colour = ("lab", *chart["B"][yellowest])
+        points = np.array([[600.0, 80.0], [640.0, 400.0], [600.0, 740.0]])
+        stroke = a.stroke(
+            points, np.array([0.8, 1.0, 0.8]), width=150, color=colour, shading="flat"
+        )
+        canvas.paint(stroke, glaze)
+    return canvas

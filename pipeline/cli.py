@@ -64,6 +64,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             colorchecker=not args.no_colorchecker,
             truth_px_per_mm=args.truth_px_per_mm,
             chart=chart,
+            smear_paints=tuple(args.smear_paints.split(",")),
         )
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -233,6 +234,15 @@ def _cmd_render(args: argparse.Namespace) -> int:
     canvas.save(out)
     print(f"rendered {out}")
     return 0
+
+
+def _cmd_interactions(args: argparse.Namespace) -> int:
+    from pipeline.interactions.stage import run_interactions
+    from pipeline.params import load_params
+
+    inputs = [q for p in args.inputs for q in (sorted(p.glob("*.exr")) if p.is_dir() else [p])]
+    inset = float(load_params("mask")["cell_inset_mm"])
+    return run_interactions(inputs, args.out, load_params("vectorize"), inset)
 
 
 def _cmd_precompute(args: argparse.Namespace) -> int:
@@ -407,6 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--glare-cell", help="chart: ROW,COL of a cell to clip with glare")
     p.add_argument("--glare-sigma", type=float, default=1.2, help="chart: glare size, mm")
     p.add_argument("--missing-cells", help="chart: ROW,COL;ROW,COL of cells left unpainted")
+    p.add_argument("--smear-paints", default="red,blue", help="smear: FOREGROUND,BACKGROUND")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=_cmd_simulate)
 
@@ -466,6 +477,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="PNG to write")
     p.add_argument("--demo", type=Path, metavar="OUT", help="paint the demo picture into OUT")
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("interactions", help="smear pairs: F, B, Ω, Ψ, polylines, operator")
+    p.add_argument("inputs", nargs="+", type=Path, help="decoded .exr files or folders")
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=_cmd_interactions)
 
     p = sub.add_parser("precompute", help="SDF, pyramids, orientation, neighbourhoods, features")
     p.add_argument("mask_dir")

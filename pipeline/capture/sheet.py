@@ -19,7 +19,7 @@ import numpy as np
 
 PAPERS_MM: dict[str, tuple[float, float]] = {"a4": (210.0, 297.0), "letter": (215.9, 279.4)}
 LAYOUTS: tuple[str, ...] = ("shapes", "pairs", "chart")
-CELL_GRID: dict[str, tuple[int, int]] = {"shapes": (4, 4), "pairs": (3, 3), "chart": (1, 1)}
+CELL_GRID: dict[str, tuple[int, int]] = {"shapes": (4, 4), "pairs": (4, 3), "chart": (1, 1)}
 """(columns, rows) of exemplar cells per layout."""
 
 MARKERS_PER_SHEET = 6
@@ -115,7 +115,7 @@ def sheet_layout(paper: str = "a4", layout: str = "shapes") -> SheetLayout:
         ``"a4"`` or ``"letter"``.
     layout
         ``"shapes"`` (4×4 cells, single strokes and decorative patterns), ``"pairs"``
-        (3×3 cells, smear/smudge pairs) or ``"chart"`` (one cell for a colour chart).
+        (4×3 cells, smear/smudge pairs) or ``"chart"`` (one cell for a colour chart).
     """
     if paper not in PAPERS_MM:
         raise ValueError(f"unknown paper {paper!r}; choose one of {', '.join(PAPERS_MM)}")

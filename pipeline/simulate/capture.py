@@ -56,6 +56,7 @@ from pipeline.simulate.scene import (
     render_scene,
     sheet_surfaces,
 )
+from pipeline.simulate.smear import pair_layers, pair_truth, smear_pairs
 from pipeline.simulate.strokes import StrokeGeometry, random_stroke
 
 SCENE_PX_PER_MM = 12.0
@@ -140,6 +141,7 @@ KINDS: dict[str, tuple[str, Callable[..., list[SimulatedExemplar]]]] = {
     "shape": ("shapes", _shape_exemplars),
     "decorative": ("shapes", _decorative_exemplars),
     "chart": ("chart", lambda sheet, medium, rng: []),  # painted cells: simulate.chart
+    "smear": ("pairs", lambda sheet, medium, rng: []),  # painted pairs: simulate.smear
 }
 """Kind of capture → (sheet layout, exemplar generator)."""
 
@@ -171,6 +173,7 @@ def simulate_capture(
     colorchecker: bool = True,
     truth_px_per_mm: float = 10.0,
     chart: ChartRequest | None = None,
+    smear_paints: tuple[str, str] = ("red", "blue"),
 ) -> Path:
     """Render, photograph and write one simulated capture; return the DNG path.
 
@@ -198,10 +201,15 @@ def simulate_capture(
     chart
         For ``kind="chart"``: the paints, N, thickness, chart seed and an optional glare
         cell; ``medium`` is then ignored and the stem carries the thickness name.
+    smear_paints
+        For ``kind="smear"``: the foreground and background paints
+        (:data:`pipeline.simulate.smear.PAINTS`); the stem carries them.
     """
     if kind not in KINDS:
         raise ValueError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
-    if kind == "chart":
+    if kind == "smear":
+        medium = "-".join(smear_paints)
+    elif kind == "chart":
         if chart is None:
             raise ValueError("a chart capture needs a ChartRequest (paints, n, thickness)")
         medium = chart.thickness_name
@@ -215,7 +223,10 @@ def simulate_capture(
     rng_strokes, rng_pose, rng_noise, rng_sheet = (np.random.default_rng(s) for s in seeds)
 
     exemplars = make_exemplars(sheet, MEDIA.get(medium), rng_strokes)
-    painted, chart_truth = [], None
+    painted, chart_truth, pairs = [], None, []
+    if kind == "smear":
+        pairs = smear_pairs(sheet.cells, rng_strokes, *smear_paints)
+        painted = pair_layers(pairs)
     if kind == "chart":
         painted, chart_truth = painted_chart(
             sheet.cells[0],
@@ -337,5 +348,7 @@ def simulate_capture(
     }
     if chart_truth is not None:
         truth["chart"] = chart_truth
+    if pairs:
+        truth["pairs"] = [pair_truth(p, truth_dir, stem, truth_px_per_mm, _mask_png) for p in pairs]
     write_json_atomic(out_dir / f"{stem}.truth.json", truth)
     return dng_path

@@ -123,6 +123,23 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-x))
 
 
+def spine_coordinates(
+    spine: np.ndarray, points: np.ndarray, reach: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance to a dense spine, index of the nearest spine point and side (±1) per point.
+
+    Points beyond ``reach`` get distance ``2 reach`` and index 0 (outside any stroke).
+    """
+    dist, idx = cKDTree(spine).query(points, distance_upper_bound=reach)
+    far = ~np.isfinite(dist)  # beyond reach: outside the stroke whatever its texture
+    dist[far], idx[far] = 2 * reach, 0
+    tangent = np.gradient(spine, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    rel = points - spine[idx]
+    side = np.sign(tangent[idx, 0] * rel[:, 1] - tangent[idx, 1] * rel[:, 0])
+    return dist, idx, side
+
+
 def render_stroke(
     stroke: StrokeGeometry, medium: Medium, seed: int, px_per_mm: float, window: Rect
 ) -> StrokeRaster:
@@ -146,13 +163,7 @@ def render_stroke(
     ri = np.nonzero((cy >= lo[1]) & (cy <= hi[1]))[0]
     gx, gy = np.meshgrid(cx[ci], cy[ri])
     points = np.stack([gx.ravel(), gy.ravel()], axis=1)
-    dist, idx = cKDTree(spine).query(points, distance_upper_bound=reach)
-    far = ~np.isfinite(dist)  # beyond reach: outside the stroke whatever its texture
-    dist[far], idx[far] = 2 * reach, 0
-    tangent = np.gradient(spine, axis=0)
-    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-    rel = points - spine[idx]
-    side = np.sign(tangent[idx, 0] * rel[:, 1] - tangent[idx, 1] * rel[:, 0])
+    dist, idx, side = spine_coordinates(spine, points, reach)
     half = stroke.half_width_mm[idx]
     n_s = len(spine)
     t = idx / max(n_s - 1, 1)

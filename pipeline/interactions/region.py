@@ -1,0 +1,182 @@
+"""The interaction region of a smear pair and its eight polylines (dissertation §3.7.3).
+
+- Ω = F ∩ B: B's hidden part under F is the convex hull of the B pixels touching F (the
+  two faces where F cuts B; B is locally straight there), intersected with F;
+- Ψ: the components of F \\ Ω whose mean u is beyond Ω's (u along F in the direction the
+  brush moved — the side the background paint was dragged to);
+- Π = Ω ∪ Ψ, outlined by eight polylines between the key points p1…p7 (§3.7.3, case a):
+  p5 and p6 where F's spine enters and leaves Ω, p1/p2 and p3/p4 where Ω's entry and exit
+  edges meet F's left/right boundary, p7 the end of Ψ on the spine. In this order:
+  ``p1→p5, p5→p2, p2→p4, p4→p6, p6→p3, p3→p1`` (Ω's contour) and ``p3→p7, p4→p7`` (Ψ's
+  sides); ``p1→p5→p2→p4→p7→p3→p1`` is Π's contour.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+POLYLINE_NAMES = ("p1-p5", "p5-p2", "p2-p4", "p4-p6", "p6-p3", "p3-p1", "p3-p7", "p4-p7")
+
+
+class RegionError(ValueError):
+    """A pair whose interaction region cannot be made out."""
+
+
+def overlap_region(foreground: np.ndarray, background: np.ndarray, reach_px: float) -> np.ndarray:
+    """Ω: F ∩ the convex hull of B's pixels within ``reach_px`` of F.
+
+    Raises
+    ------
+    RegionError
+        B does not come near F (the strokes do not overlap).
+    """
+    distance = ndimage.distance_transform_edt(~foreground)
+    near = background & (distance <= reach_px)
+    if near.sum() < 10:
+        raise RegionError("the strokes do not overlap (no background paint next to the foreground)")
+    ys, xs = np.nonzero(near)
+    hull = cv2.convexHull(np.stack([xs, ys], axis=1).astype(np.int32))
+    filled = cv2.fillPoly(np.zeros(foreground.shape, np.uint8), [hull], 1).astype(bool)
+    omega = foreground & filled
+    labels, n = ndimage.label(omega)
+    if n == 0 or omega.sum() < 20:
+        raise RegionError(
+            "the strokes do not overlap (the foreground does not cross the background)"
+        )
+    return labels == 1 + int(np.argmax(np.bincount(labels.ravel())[1:]))
+
+
+def trailing_region(foreground: np.ndarray, omega: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Ψ: components of F \\ Ω whose mean u exceeds Ω's (§3.7.3)."""
+    u_omega = float(np.nanmean(u[omega]))
+    labels, n = ndimage.label(foreground & ~omega)
+    psi = np.zeros_like(omega)
+    for k in range(1, n + 1):
+        part = labels == k
+        if float(np.nanmean(u[part])) > u_omega:
+            psi |= part
+    return psi
+
+
+@dataclass(frozen=True)
+class KeyPoints:
+    """p1…p7 (x, y) and the eight polylines between them."""
+
+    points: dict[str, list[float]]
+    polylines: dict[str, np.ndarray]
+
+
+def _runs(flags: np.ndarray) -> list[tuple[int, int, bool]]:
+    """Circular runs ``(start, length, value)`` of a boolean sequence (tiny runs merged)."""
+    n = len(flags)
+    change = np.nonzero(flags != np.roll(flags, 1))[0]
+    if len(change) == 0:
+        return [(0, n, bool(flags[0]))]
+    runs = [
+        (int(a), int((b - a) % n or n), bool(flags[a]))
+        for a, b in zip(change, np.roll(change, -1), strict=True)
+    ]
+    while len(runs) > 4 and min(r[1] for r in runs) < 4:
+        k = min(range(len(runs)), key=lambda i: runs[i][1])
+        _, length, _ = runs.pop(k)
+        prev = (k - 1) % len(runs)
+        s, ln, v = runs[prev]
+        runs[prev] = (s, ln + length, v)
+        # Neighbours of the same value now touch: merge them too.
+        nxt = (prev + 1) % len(runs)
+        if len(runs) > 1 and runs[nxt][2] == runs[prev][2]:
+            _, ln2, _ = runs.pop(nxt)
+            prev = prev if nxt > prev else prev - 1
+            s, ln, v = runs[prev]
+            runs[prev] = (s, ln + ln2, v)
+    return runs
+
+
+def _arc(contour: np.ndarray, a: int, b: int) -> np.ndarray:
+    """Contour points from index a to b going forward (inclusive)."""
+    n = len(contour)
+    return contour[[(a + k) % n for k in range(((b - a) % n) + 1)]]
+
+
+def key_points(
+    omega: np.ndarray,
+    foreground: np.ndarray,
+    uv: np.ndarray,
+    spine: np.ndarray,
+    left: np.ndarray,
+    right: np.ndarray,
+    u_samples: np.ndarray,
+    psi: np.ndarray,
+) -> KeyPoints:
+    """The seven key points and eight polylines of a crossing (case a of §3.7.3).
+
+    Raises
+    ------
+    RegionError
+        Ω does not cut F in two (its contour is not two F-boundary runs and two edges).
+    """
+    contours, _ = cv2.findContours(omega.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    contour = max(contours, key=len).reshape(-1, 2).astype(np.float64)
+    outside = cv2.dilate((~foreground).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    ix = contour.astype(int)
+    on_side = outside[ix[:, 1], ix[:, 0]]
+    runs = _runs(on_side)
+    sides = [r for r in runs if r[2]]
+    edges = [r for r in runs if not r[2]]
+    if len(sides) != 2 or len(edges) != 2:
+        raise RegionError(
+            f"the overlap does not cut the foreground in two ({len(sides)} boundary and "
+            f"{len(edges)} edge runs on its contour)"
+        )
+    u = np.nan_to_num(uv[..., 0][ix[:, 1], ix[:, 0]], nan=0.5)
+    v = np.nan_to_num(uv[..., 1][ix[:, 1], ix[:, 0]], nan=0.0)
+
+    def run_indices(run):
+        return np.array([(run[0] + k) % len(contour) for k in range(run[1])])
+
+    entry, exit_ = sorted(edges, key=lambda r: float(u[run_indices(r)].mean()))
+    points = {}
+    for name, run in (("entry", entry), ("exit", exit_)):
+        idx = run_indices(run)
+        mid = idx[int(np.argmin(np.abs(v[idx])))]
+        ends = (idx[0], idx[-1])
+        left_end = ends[0] if v[ends[0]] > v[ends[1]] else ends[1]
+        right_end = ends[1] if left_end == ends[0] else ends[0]
+        if name == "entry":
+            points.update(p5=mid, p1=left_end, p2=right_end)
+        else:
+            points.update(p6=mid, p3=left_end, p4=right_end)
+    n = len(contour)
+    ring = ["p1", "p5", "p2", "p4", "p6", "p3"]
+    seen = sorted(ring, key=lambda k: (points[k] - points["p1"]) % n)
+    if seen == [ring[0], *ring[:0:-1]]:  # the contour runs the other way round
+        contour = contour[::-1]
+        points = {k: n - 1 - i for k, i in points.items()}
+    elif seen != ring:
+        raise RegionError(f"the overlap's key points are out of order ({', '.join(seen)})")
+    polylines = {}
+    for name in POLYLINE_NAMES[:6]:
+        a, b = name.split("-")
+        polylines[name] = _arc(contour, points[a], points[b])
+    # p7: the spine's last point in Ψ; Ψ's sides follow F's rib ends to it.
+    if psi.any():
+        sx = np.clip(np.round(spine).astype(int), 0, np.array(psi.shape[::-1]) - 1)
+        in_psi = np.nonzero(psi[sx[:, 1], sx[:, 0]])[0]
+        last = int(in_psi.max()) if len(in_psi) else len(spine) - 1
+    else:
+        last = int(np.argmin(np.abs(u_samples - float(u[points["p6"]]))))
+    p7 = spine[last]
+    xy = {k: contour[i] for k, i in points.items()}
+    u3, u4 = float(u[points["p3"]]), float(u[points["p4"]])
+    for name, rib, start, u_start in (
+        ("p3-p7", left, xy["p3"], u3),
+        ("p4-p7", right, xy["p4"], u4),
+    ):
+        between = (u_samples > u_start) & (np.arange(len(u_samples)) < last)
+        polylines[name] = np.vstack([start, rib[between], p7])
+    xy["p7"] = p7
+    return KeyPoints({k: np.round(v_, 3).tolist() for k, v_ in sorted(xy.items())}, polylines)

@@ -65,6 +65,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             truth_px_per_mm=args.truth_px_per_mm,
             chart=chart,
             smear_paints=tuple(args.smear_paints.split(",")),
+            smudge_state=args.smudge_state,
+            pose_seed=args.pose_seed,
+            exposure=args.exposure,
         )
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -245,6 +248,26 @@ def _cmd_interactions(args: argparse.Namespace) -> int:
     return run_interactions(inputs, args.out, load_params("vectorize"), inset)
 
 
+def _cmd_smudges(args: argparse.Namespace) -> int:
+    from pipeline.interactions.smudge import run_smudges
+    from pipeline.params import load_params
+
+    if len(args.inputs) == 1 and args.inputs[0].is_dir():
+        befores = sorted(args.inputs[0].glob("*-before.dng"))
+        pairs = [(b, b.with_name(b.name.replace("-before.dng", "-after.dng"))) for b in befores]
+    elif len(args.inputs) % 2 == 0:
+        pairs = list(zip(args.inputs[::2], args.inputs[1::2], strict=True))
+    else:
+        print(
+            "error: give BEFORE AFTER pairs of photos, or one folder of *-before/-after",
+            file=sys.stderr,
+        )
+        return 2
+    ppm = float(load_params("decode")["px_per_mm"])
+    inset = float(load_params("mask")["cell_inset_mm"])
+    return run_smudges(pairs, args.decoded, args.out, ppm, inset)
+
+
 def _cmd_precompute(args: argparse.Namespace) -> int:
     from pipeline.params import load_params
     from pipeline.precompute.stage import run_precompute
@@ -418,6 +441,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--glare-sigma", type=float, default=1.2, help="chart: glare size, mm")
     p.add_argument("--missing-cells", help="chart: ROW,COL;ROW,COL of cells left unpainted")
     p.add_argument("--smear-paints", default="red,blue", help="smear: FOREGROUND,BACKGROUND")
+    p.add_argument("--smudge-state", choices=["before", "after"], default="before")
+    p.add_argument("--pose-seed", type=int, help="another camera pose for the same sheet")
+    p.add_argument("--exposure", type=float, default=0.85, help="share of the sensor's range")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=_cmd_simulate)
 
@@ -482,6 +508,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", type=Path, help="decoded .exr files or folders")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=_cmd_interactions)
+
+    p = sub.add_parser("smudges", help="smudge pairs: register before/after, smudging operator")
+    p.add_argument("inputs", nargs="+", type=Path, help="BEFORE AFTER raw photos, or a folder")
+    p.add_argument("--decoded", type=Path, required=True, help="where the photos were decoded")
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=_cmd_smudges)
 
     p = sub.add_parser("precompute", help="SDF, pyramids, orientation, neighbourhoods, features")
     p.add_argument("mask_dir")

@@ -57,6 +57,8 @@ from pipeline.simulate.scene import (
     sheet_surfaces,
 )
 from pipeline.simulate.smear import pair_layers, pair_truth, smear_pairs
+from pipeline.simulate.smudge import DensityLayer, smudge_pairs
+from pipeline.simulate.smudge import pair_truth as smudge_truth
 from pipeline.simulate.strokes import StrokeGeometry, random_stroke
 
 SCENE_PX_PER_MM = 12.0
@@ -142,6 +144,7 @@ KINDS: dict[str, tuple[str, Callable[..., list[SimulatedExemplar]]]] = {
     "decorative": ("shapes", _decorative_exemplars),
     "chart": ("chart", lambda sheet, medium, rng: []),  # painted cells: simulate.chart
     "smear": ("pairs", lambda sheet, medium, rng: []),  # painted pairs: simulate.smear
+    "smudge": ("pairs", lambda sheet, medium, rng: []),  # painted pairs: simulate.smudge
 }
 """Kind of capture → (sheet layout, exemplar generator)."""
 
@@ -174,6 +177,9 @@ def simulate_capture(
     truth_px_per_mm: float = 10.0,
     chart: ChartRequest | None = None,
     smear_paints: tuple[str, str] = ("red", "blue"),
+    smudge_state: str = "before",
+    pose_seed: int | None = None,
+    exposure: float = EXPOSURE,
 ) -> Path:
     """Render, photograph and write one simulated capture; return the DNG path.
 
@@ -204,11 +210,20 @@ def simulate_capture(
     smear_paints
         For ``kind="smear"``: the foreground and background paints
         (:data:`pipeline.simulate.smear.PAINTS`); the stem carries them.
+    smudge_state
+        For ``kind="smudge"``: ``"before"`` or ``"after"`` the smudge (the stem ends so).
+    pose_seed, exposure
+        Another camera pose (default: from ``seed``) and exposure for the same sheet — the
+        second photo of a before/after pair.
     """
     if kind not in KINDS:
         raise ValueError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
     if kind == "smear":
         medium = "-".join(smear_paints)
+    elif kind == "smudge":
+        if smudge_state not in ("before", "after"):
+            raise ValueError(f"smudge_state must be before or after, not {smudge_state!r}")
+        medium = smear_paints[1]
     elif kind == "chart":
         if chart is None:
             raise ValueError("a chart capture needs a ChartRequest (paints, n, thickness)")
@@ -221,12 +236,19 @@ def simulate_capture(
     sheet = sheet_layout(paper, layout_name)
     seeds = np.random.SeedSequence(seed).spawn(4)
     rng_strokes, rng_pose, rng_noise, rng_sheet = (np.random.default_rng(s) for s in seeds)
+    if pose_seed is not None:  # the same sheet from another pose (and with other noise)
+        _, pose, noise, _ = np.random.SeedSequence(pose_seed).spawn(4)
+        rng_pose, rng_noise = np.random.default_rng(pose), np.random.default_rng(noise)
 
     exemplars = make_exemplars(sheet, MEDIA.get(medium), rng_strokes)
     painted, chart_truth, pairs = [], None, []
     if kind == "smear":
         pairs = smear_pairs(sheet.cells, rng_strokes, *smear_paints)
         painted = pair_layers(pairs)
+    elif kind == "smudge":
+        pairs = smudge_pairs(sheet.cells, rng_strokes, smear_paints[1])
+        after = smudge_state == "after"
+        painted = [DensityLayer(p, after, paper_reflectance()) for p in pairs]
     if kind == "chart":
         painted, chart_truth = painted_chart(
             sheet.cells[0],
@@ -270,7 +292,7 @@ def simulate_capture(
     table_rgb = flat_reflectance(TABLE_REFLECTANCE) @ weights
     image = project_scene(scene, SCENE_PX_PER_MM, H, sensor, table_rgb)
     image *= illumination_falloff(rng_pose, sensor)[..., None]
-    mosaic = expose_and_mosaic(image, sensor, rng_noise, EXPOSURE)
+    mosaic = expose_and_mosaic(image, sensor, rng_noise, exposure)
 
     cc = reflectances_colorchecker()
     xyz_to_camera = dng_colour_matrix(cc @ camera_weights(camera, "D65"), cc @ xyz_weights_d65())
@@ -279,6 +301,8 @@ def simulate_capture(
 
     out_dir = Path(out_dir)
     stem = capture_stem(kind, medium, camera, illuminant, seed)
+    if kind == "smudge":
+        stem = f"{stem}-{smudge_state}"
     dng_path = out_dir / f"{stem}.dng"
     write_dng(
         dng_path,
@@ -334,7 +358,7 @@ def simulate_capture(
             "black_level": sensor.black_level,
             "white_level": sensor.white_level,
             "cfa": CFA_PATTERN,
-            "exposure": EXPOSURE,
+            "exposure": exposure,
         },
         "pose": {k: round(v, 6) for k, v in pose.items()},
         "homography_mm_to_capture": np.round(H, 12).tolist(),
@@ -349,6 +373,7 @@ def simulate_capture(
     if chart_truth is not None:
         truth["chart"] = chart_truth
     if pairs:
-        truth["pairs"] = [pair_truth(p, truth_dir, stem, truth_px_per_mm, _mask_png) for p in pairs]
+        record = smudge_truth if kind == "smudge" else pair_truth
+        truth["pairs"] = [record(p, truth_dir, stem, truth_px_per_mm, _mask_png) for p in pairs]
     write_json_atomic(out_dir / f"{stem}.truth.json", truth)
     return dng_path

@@ -1,0 +1,133 @@
+"""Smudge pairs for the capture simulator (dissertation §3.5.2, §3.7.6).
+
+Per cell of the ``pairs`` sheet a background stroke of one paint is laid down; a clean
+tool (a finger) then smudges across it, moving pigment along its direction: inside the
+tool's footprint the pigment density becomes ``D1 = (1 − m) D0 + m D0(x − δ d)`` (a share
+``m`` of the pigment picked up and set down ``δ`` further along ``d``). The sheet is
+photographed *before* and *after* the smudge, the camera moved in between (another pose
+and exposure). The truth holds the density before and after and the moved pigment
+``D1 − D0`` per pixel (cell px at the truth resolution).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.capture.sheet import Rect
+from pipeline.colorimetry.spectra import reflectances_colorchecker
+from pipeline.simulate.smear import PAINTS, _background_stroke, _footprint, _pixel_points
+from pipeline.simulate.strokes import SPINE_STEP_MM, StrokeGeometry
+
+DENSITY_LEVELS = np.linspace(0.0, 1.0, 21)
+
+
+@dataclass(frozen=True)
+class SmudgePair:
+    """A background stroke and the smudge across it."""
+
+    cell: int
+    cell_rect: Rect
+    background: StrokeGeometry
+    tool: StrokeGeometry
+    strength: float
+    drag_mm: float
+    paint: str
+
+    def density(self, points_mm: np.ndarray, after: bool) -> np.ndarray:
+        """Pigment density (0 paper … 1 the full stroke) at points, before or after."""
+        d0, _, _ = _footprint(self.background, points_mm)
+        if not after:
+            return d0
+        tool, s, _ = _footprint(self.tool, points_mm)
+        spine = self.tool.spine_mm
+        k = np.clip(np.round(s / SPINE_STEP_MM).astype(int), 0, len(spine) - 1)
+        direction = np.gradient(spine, axis=0)[k]
+        direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-9)
+        source, _, _ = _footprint(self.background, points_mm - self.drag_mm * direction)
+        m = self.strength * tool
+        return (1.0 - m) * d0 + m * source
+
+
+@dataclass(frozen=True)
+class DensityLayer:
+    """A pair's paint at its density (a :class:`pipeline.simulate.scene.PaintedPatch`)."""
+
+    pair: SmudgePair
+    after: bool
+    paper: np.ndarray = field(repr=False)
+    scales: np.ndarray = field(default_factory=lambda: DENSITY_LEVELS, repr=False)
+
+    @property
+    def rect_mm(self) -> Rect:
+        return self.pair.cell_rect
+
+    @property
+    def spectra(self) -> np.ndarray:
+        paint = reflectances_colorchecker()[PAINTS[self.pair.paint]]
+        t = DENSITY_LEVELS[:, None]
+        return self.paper[None] ** (1 - t) * paint[None] ** t
+
+    def fields(
+        self, window: tuple[slice, slice], cover: np.ndarray, px_per_mm: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        density = self.pair.density(_pixel_points(window, px_per_mm), self.after).reshape(
+            cover.shape
+        )
+        # Where there is no pigment the paper (and its texture) shows untouched.
+        return density, np.clip(density * 50.0, 0.0, 1.0) * (cover > 0)
+
+
+def smudge_pairs(cells: tuple[Rect, ...], rng: np.random.Generator, paint: str = "blue"):
+    """One smudge per cell: a background stroke and a tool path across its middle."""
+    pairs = []
+    for k, cell in enumerate(cells):
+        background = _background_stroke(rng, cell)
+        spine = background.spine_mm
+        mid = spine[len(spine) // 2]
+        tangent = spine[len(spine) // 2 + 5] - spine[len(spine) // 2 - 5]
+        tangent /= np.linalg.norm(tangent)
+        angle = np.deg2rad(rng.uniform(30.0, 90.0)) * rng.choice([-1.0, 1.0])
+        c, s = np.cos(angle), np.sin(angle)
+        d = np.array([c * tangent[0] - s * tangent[1], s * tangent[0] + c * tangent[1]])
+        t = np.arange(-10.0, 10.0 + SPINE_STEP_MM / 2, SPINE_STEP_MM)
+        tool = StrokeGeometry(mid + t[:, None] * d, np.ones(len(t)), float(rng.uniform(6.0, 10.0)))
+        pairs.append(
+            SmudgePair(
+                k + 1,
+                cell,
+                background,
+                tool,
+                float(rng.uniform(0.4, 0.8)),
+                float(rng.uniform(3.0, 7.0)),
+                paint,
+            )
+        )
+    return pairs
+
+
+def pair_truth(pair: SmudgePair, truth_dir, stem: str, px_per_mm: float, write_png) -> dict:
+    """Write a pair's true densities and moved pigment (cell px); return its record."""
+    x0, y0, x1, y1 = pair.cell_rect
+    window = (
+        slice(round(y0 * px_per_mm), round(y1 * px_per_mm)),
+        slice(round(x0 * px_per_mm), round(x1 * px_per_mm)),
+    )
+    shape = (window[0].stop - window[0].start, window[1].stop - window[1].start)
+    points = _pixel_points(window, px_per_mm)
+    before = pair.density(points, False).reshape(shape)
+    after = pair.density(points, True).reshape(shape)
+    names = {}
+    for key, values in (("before", before), ("after", after), ("moved", (after - before + 1) / 2)):
+        names[key] = f"{stem}.truth/pair{pair.cell:02d}.{key}.png"
+        write_png(truth_dir / f"pair{pair.cell:02d}.{key}.png", values)
+    return {
+        "cell": pair.cell,
+        "origin_px": [window[1].start, window[0].start],
+        "masks": names,
+        "moved_encoding": "png value v: moved = 2 v - 1",
+        "strength": round(pair.strength, 6),
+        "drag_mm": round(pair.drag_mm, 6),
+        "paint": pair.paint,
+    }

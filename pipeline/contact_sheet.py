@@ -5,8 +5,13 @@ A grid of labelled thumbnails, each carrying the stage's overlays; deterministic
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import cv2
 import numpy as np
+
+from pipeline.image_io import write_png
 
 
 def thumbnail(image: np.ndarray, size: int) -> np.ndarray:
@@ -54,3 +59,14 @@ def contact_sheet(
                 cv2.LINE_AA,
             )
     return sheet
+
+
+def finish_stage(
+    out_dir, tiles: list[tuple[np.ndarray, list[str]]], summary: str, failed: int, columns: int = 3
+) -> int:
+    """Write a stage's ``contact_sheet.png`` (when it made tiles), print its one-line summary
+    (with the failures) to stderr, and return its exit status (2 when any input failed)."""
+    if tiles:
+        write_png(Path(out_dir) / "contact_sheet.png", contact_sheet(tiles, columns=columns))
+    print(summary + (f"; {failed} failed" if failed else ""), file=sys.stderr)
+    return 2 if failed else 0

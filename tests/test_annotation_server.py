@@ -21,6 +21,9 @@ from conftest import ServerProcess, run_pipeline
 from pipeline.annotation.model import load_annotation
 from pipeline.image_io import read_grey, write_png
 
+# Runs in one test worker with the other users of its session fixture (./run test).
+pytestmark = pytest.mark.xdist_group("matrix")
+
 
 def _url(library: str, exemplar_id: str, tail: str = "annotation") -> str:
     return f"/api/libraries/{library}/exemplars/{exemplar_id}/{tail}"

@@ -15,6 +15,9 @@ from conftest import REPO, ServerProcess
 from pipeline.annotation.model import load_annotation
 from pipeline.evaluation.spine_eval import spine_distance
 
+# Runs in one test worker with the other users of its session fixture (./run test).
+pytestmark = pytest.mark.xdist_group("matrix")
+
 CHROMIUM = Path("/usr/bin/chromium")
 SHOTS = REPO / "processed" / "ui-screenshots"
 ARGS = [

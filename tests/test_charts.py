@@ -142,7 +142,7 @@ def test_real_colorchecker_as_a_one_row_chart(tmp_path):
     assert de.mean() <= 3.5
 
 
-def test_bad_charts_name_the_cells(charts, simulated_matrix, tmp_path):
+def test_bad_charts_name_the_cells(charts, tmp_path):
     """Wrong grid size, missing cells, fully clipped cells, no chart: one clear line each."""
     root = charts["root"]
     _simulate(
@@ -157,13 +157,19 @@ def test_bad_charts_name_the_cells(charts, simulated_matrix, tmp_path):
     assert "9×9 cells (N = 8 paints), not 7×7" in wrong_n.stderr and "--n 8" in wrong_n.stderr
 
     clipped = next((tmp_path / "decoded").glob("*s21.exr"))
-    shapes = next(simulated_matrix[1].glob("shape-*.exr"))
-    result = run_pipeline("charts", clipped, shapes, good, "--out", tmp_path / "o2")
+    result = run_pipeline("charts", clipped, good, "--out", tmp_path / "o2")
     assert result.returncode == 2
     lines = [ln for ln in result.stderr.splitlines() if ln.startswith("error:")]
-    assert len(lines) == 2, result.stderr
+    assert len(lines) == 1, result.stderr
     assert "cannot measure cell(s) r2c5 (clipped)" in lines[0]
-    assert "not decoded on the chart sheet" in lines[1]
+    # A photo not decoded on the chart sheet cannot use the sheet's grid.
+    dng = next((root / "raw").glob("*A-s12.dng"))
+    decoded = run_pipeline("decode", dng, "--out", tmp_path / "nosheet", "--no-sheet")
+    assert decoded.returncode == 0
+    other = run_pipeline(
+        "charts", tmp_path / "nosheet" / f"{dng.stem}.exr", "--grid", "sheet", "--out", tmp_path
+    )
+    assert other.returncode == 2 and "not decoded on the chart sheet" in other.stderr
     bare = run_pipeline("charts", next((tmp_path / "decoded").glob("*s22.exr")), "--out", tmp_path)
     assert bare.returncode == 2 and "no paint in cell(s) r2c3, r4c1" in bare.stderr
     assert (tmp_path / "o2" / good.stem / "chart.json").is_file()  # the good one still done

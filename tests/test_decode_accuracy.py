@@ -8,6 +8,9 @@ import pytest
 
 from tests.conftest import CAPTURE_MATRIX, run_pipeline
 
+# Runs in one test worker with the other users of its session fixture (./run test).
+pytestmark = pytest.mark.xdist_group("matrix")
+
 
 @pytest.fixture(scope="module")
 def evaluation(simulated_matrix):

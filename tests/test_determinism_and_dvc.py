@@ -5,8 +5,13 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import pytest
+
 from pipeline.simulate.capture import simulate_capture
 from tests.conftest import dvc
+
+# Runs in one test worker with the other users of its session fixture (./run test).
+pytestmark = pytest.mark.xdist_group("builds")
 
 
 def _hashes(folder: Path) -> dict[str, str]:

@@ -100,11 +100,11 @@ def test_bad_smear_input_is_named(smears, tmp_path):
     )
     with pytest.raises(InteractionError, match="only one paint colour"):
         extract_smear(one, np.zeros((300, 300), bool), params, "one colour")
-    # A capture of another sheet: one clear line, nothing written.
-    shapes = next((smears["red,blue"]["raw"].parent / "decoded").glob("*.exr"))
-    other = run_pipeline("simulate", "--kind", "shape", "--seed", "3", "--out", tmp_path / "raw")
-    assert other.returncode == 0
-    assert run_pipeline("decode", tmp_path / "raw", "--out", tmp_path / "dec").returncode == 0
-    result = run_pipeline("interactions", tmp_path / "dec", shapes, "--out", tmp_path / "out")
+    # A photo not decoded on the pairs sheet: one clear line, the other captures still done.
+    run = smears["red,blue"]
+    dng = next(run["raw"].glob("*.dng"))
+    assert run_pipeline("decode", dng, "--out", tmp_path / "dec", "--no-sheet").returncode == 0
+    decoded = next((run["raw"].parent / "decoded").glob("*.exr"))
+    result = run_pipeline("interactions", tmp_path / "dec", decoded, "--out", tmp_path / "out")
     assert result.returncode == 2 and "not decoded on the pairs sheet" in result.stderr
-    assert len(list((tmp_path / "out").glob("*/interaction.json"))) >= 11  # the others done
+    assert len(list((tmp_path / "out").glob("*/interaction.json"))) == 12  # the others done

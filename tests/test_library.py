@@ -19,6 +19,9 @@ from pipeline.library.features import END_WEIGHT, matching_features
 from pipeline.precompute.fields import gaussian_pyramid, signed_distance
 from tests.conftest import REPO, dvc
 
+# Runs in one test worker with the other users of its session fixture (./run test).
+pytestmark = pytest.mark.xdist_group("builds")
+
 
 def _files(folder: Path) -> dict[str, str]:
     return {

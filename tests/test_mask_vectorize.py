@@ -23,6 +23,9 @@ from pipeline.image_io import read_grey, read_image
 from pipeline.vectorize.ribs import rib_crossings
 from tests.conftest import run_pipeline
 
+# Runs in one test worker with the other users of its session fixture (./run test).
+pytestmark = pytest.mark.xdist_group("matrix")
+
 MATTE = {"dry_brush": "opaque", "watercolour": "glaze", "charcoal": "opaque", "ink": "opaque"}
 
 

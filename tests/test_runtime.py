@@ -18,6 +18,9 @@ from pipeline.library import LibraryError, load
 from pipeline.runtime import Brush, Canvas, Pigment
 from pipeline.runtime.png import png_bytes
 
+# Runs in one test worker with the other users of its session fixture (./run test).
+pytestmark = pytest.mark.xdist_group("builds")
+
 MASK_THRESHOLD = 0.4  # the mask stage's alpha threshold (params.yaml: mask)
 
 

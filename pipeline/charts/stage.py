@@ -23,7 +23,6 @@ beyond measuring.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import cv2
@@ -44,7 +43,7 @@ from pipeline.charts.extract import (
     sheet_grid,
 )
 from pipeline.colorimetry.colour_science import colour
-from pipeline.contact_sheet import contact_sheet, thumbnail
+from pipeline.contact_sheet import finish_stage, thumbnail
 from pipeline.errors import InputError
 from pipeline.geometry import apply_homography
 from pipeline.image_io import read_image, to_srgb8, write_png
@@ -234,11 +233,6 @@ def run_charts(inputs: list[Path], out_dir: Path, grid: str = "auto", n: int | N
         tiles.append(
             (thumbnail(picture, 420), [Path(path).stem[-40:], f"{len(record['flagged'])} flagged"])
         )
-    if tiles:
-        write_png(out_dir / "contact_sheet.png", contact_sheet(tiles, columns=3))
-    print(
-        f"charts: {len(tiles)} of {len(inputs)} extracted into {out_dir}"
-        + (f"; {failed} failed" if failed else ""),
-        file=sys.stderr,
+    return finish_stage(
+        out_dir, tiles, f"charts: {len(tiles)} of {len(inputs)} extracted into {out_dir}", failed
     )
-    return 2 if failed else 0

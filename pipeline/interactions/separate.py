@@ -58,6 +58,8 @@ def _two_directions(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     centres = np.stack([first, second])
     for _ in range(20):
         label = np.argmax(unit @ centres.T, axis=1)
+        if np.bincount(label, minlength=2).min() == 0:
+            break  # one colour only: said below
         new = np.stack([unit[label == k].mean(axis=0) for k in range(2)])
         new /= np.linalg.norm(new, axis=1, keepdims=True)
         if np.allclose(new, centres):

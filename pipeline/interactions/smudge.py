@@ -15,7 +15,6 @@ same sheet points whatever the camera did between the shots.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import cv2
@@ -24,7 +23,7 @@ import numpy as np
 from pipeline import __version__
 from pipeline.atomic import atomic_dir, write_json_atomic, write_npz_atomic
 from pipeline.capture.sheet import mm_to_px_matrix, rect_to_px_slices, sheet_layout
-from pipeline.contact_sheet import contact_sheet, thumbnail
+from pipeline.contact_sheet import finish_stage, thumbnail
 from pipeline.decode.raw_input import read_linear
 from pipeline.errors import InputError
 from pipeline.image_io import to_srgb8, write_png
@@ -160,11 +159,9 @@ def run_smudges(
                 )
                 write_png(tmp / "contact.png", picture)
             tiles.append((thumbnail(picture, 360), [exemplar_id[-28:]]))
-    if tiles:
-        write_png(out_dir / "contact_sheet.png", contact_sheet(tiles, columns=3))
-    print(
-        f"smudges: {len(pairs) - failed} of {len(pairs)} pairs into {out_dir}"
-        + (f"; {failed} failed" if failed else ""),
-        file=sys.stderr,
+    return finish_stage(
+        out_dir,
+        tiles,
+        f"smudges: {len(pairs) - failed} of {len(pairs)} pairs into {out_dir}",
+        failed,
     )
-    return 2 if failed else 0

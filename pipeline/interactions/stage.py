@@ -19,7 +19,6 @@ is reported on one line; the others go on.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import cv2
@@ -30,7 +29,7 @@ from pipeline import __version__
 from pipeline.atomic import atomic_dir, write_json_atomic, write_npz_atomic
 from pipeline.capture.sheet import rect_to_px_slices, render_ink, sheet_layout
 from pipeline.colorimetry.cielab import f_lab
-from pipeline.contact_sheet import contact_sheet, thumbnail
+from pipeline.contact_sheet import finish_stage, thumbnail
 from pipeline.decode.calibration import XYZ_TO_REC709
 from pipeline.errors import InputError
 from pipeline.image_io import read_image, to_srgb8, write_png
@@ -257,11 +256,9 @@ def run_interactions(inputs: list[Path], out_dir: Path, params: dict, inset_mm: 
                 write_json_atomic(tmp / "interaction.json", record)
                 write_png(tmp / "contact.png", picture)
             tiles.append((thumbnail(picture, 360), [exemplar_id[-28:]]))
-    if tiles:
-        write_png(out_dir / "contact_sheet.png", contact_sheet(tiles, columns=3))
-    print(
-        f"interactions: {len(tiles)} of {total} pairs extracted into {out_dir}"
-        + (f"; {failed} failed" if failed else ""),
-        file=sys.stderr,
+    return finish_stage(
+        out_dir,
+        tiles,
+        f"interactions: {len(tiles)} of {total} pairs extracted into {out_dir}",
+        failed,
     )
-    return 2 if failed else 0

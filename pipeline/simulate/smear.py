@@ -69,6 +69,14 @@ class SmearPair:
         return {"background": c_b, "foreground": c_f, "share": np.clip(share, 0.0, 1.0)}
 
 
+def strokes_rect(cell: Rect, strokes: tuple[StrokeGeometry, ...], extra_mm: float = 0.0) -> Rect:
+    """The part of a cell the strokes can touch (their spines ± half width + 1 mm)."""
+    lo = np.min([g.spine_mm.min(axis=0) - g.width_mm / 2 for g in strokes], axis=0) - 1 - extra_mm
+    hi = np.max([g.spine_mm.max(axis=0) + g.width_mm / 2 for g in strokes], axis=0) + 1 + extra_mm
+    x0, y0, x1, y1 = cell
+    return (max(x0, lo[0]), max(y0, lo[1]), min(x1, hi[0]), min(y1, hi[1]))
+
+
 def _pixel_points(window: tuple[slice, slice], px_per_mm: float) -> np.ndarray:
     rows, cols = window
     ys = (np.arange(rows.start, rows.stop) + 0.5) / px_per_mm
@@ -88,7 +96,7 @@ class PairLayer:
 
     @property
     def rect_mm(self) -> Rect:
-        return self.pair.cell_rect
+        return strokes_rect(self.pair.cell_rect, (self.pair.background, self.pair.foreground))
 
     def fields(
         self, window: tuple[slice, slice], cover: np.ndarray, px_per_mm: float

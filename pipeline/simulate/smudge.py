@@ -17,7 +17,13 @@ import numpy as np
 
 from pipeline.capture.sheet import Rect
 from pipeline.colorimetry.spectra import reflectances_colorchecker
-from pipeline.simulate.smear import PAINTS, _background_stroke, _footprint, _pixel_points
+from pipeline.simulate.smear import (
+    PAINTS,
+    _background_stroke,
+    _footprint,
+    _pixel_points,
+    strokes_rect,
+)
 from pipeline.simulate.strokes import SPINE_STEP_MM, StrokeGeometry
 
 DENSITY_LEVELS = np.linspace(0.0, 1.0, 21)
@@ -61,7 +67,8 @@ class DensityLayer:
 
     @property
     def rect_mm(self) -> Rect:
-        return self.pair.cell_rect
+        pair = self.pair
+        return strokes_rect(pair.cell_rect, (pair.background, pair.tool), pair.drag_mm)
 
     @property
     def spectra(self) -> np.ndarray:

@@ -563,7 +563,8 @@ canvas.addEventListener("pointerdown", (event) => {
     draw();
     return;
   }
-  drag = { kind: "click", at: image };
+  // A click on the spine itself is kept for double-click insertion, not a new point.
+  drag = hitSegment(screen) >= 0 ? { kind: "segment" } : { kind: "click", at: image };
 });
 
 canvas.addEventListener("pointermove", (event) => {

@@ -261,3 +261,40 @@ def test_keyboard_only(browser, served):
     assert badges[1:4] == ["done", "rejected", "flagged"]
     page.screenshot(path=SHOTS / "keyboard.png")
     assert not errors, errors
+
+
+def test_realbrush_rough_spine_insert_delete_foreground_autosave(browser, served):
+    """A rough spine by clicks, a vertex inserted and one removed, the pair's foreground
+    marked — saved by autosave alone."""
+    server, folder, data = served
+    exemplar_id = sorted(data["truth"])[7]
+    page, errors = _page(browser, f"{server.url}/?library=dry_brush&exemplar={exemplar_id}")
+    truth = data["truth"][exemplar_id]
+    clicks = truth[np.linspace(0, len(truth) - 1, 4).round().astype(int)]
+    page.keyboard.press("2")  # RealBrush
+    for point in clicks:
+        _click_image(page, point)
+    _wait(page)
+    state = page.evaluate("() => window.ui.state")
+    assert state["annotation"]["mode"] == "spine" and len(state["annotation"]["spine"]) == 4
+    assert state["geometry"]["solver"]["method"] == "hand_drawn"
+    # Double-click the middle of the second segment: a vertex appears there.
+    middle = (clicks[1] + clicks[2]) / 2
+    x, y = page.evaluate("p => window.ui.toPage(p)", middle.tolist())
+    page.mouse.dblclick(x, y)
+    _wait(page)
+    spine = _current(page)["spine"]
+    assert len(spine) == 5 and np.allclose(spine[2], middle, atol=1.0)
+    # Right-click the first vertex: it goes.
+    x, y = page.evaluate("p => window.ui.toPage(p)", spine[0])
+    page.mouse.click(x, y, button="right")
+    _wait(page)
+    assert len(_current(page)["spine"]) == 4
+    page.keyboard.press("b")  # foreground: none -> a
+    page.wait_for_timeout(2500)  # autosave after 1.5 s of quiet
+    _wait(page)
+    saved = load_annotation(folder / f"{exemplar_id}.json")
+    assert saved.mode == "spine" and len(saved.spine) == 4 and saved.foreground == "a"
+    assert np.allclose(saved.spine[1], middle, atol=1.0)
+    page.screenshot(path=SHOTS / "realbrush.png")
+    assert not errors, errors

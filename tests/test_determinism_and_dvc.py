@@ -10,9 +10,6 @@ import pytest
 from pipeline.simulate.capture import simulate_capture
 from tests.conftest import dvc
 
-# Runs in one test worker with the other users of its session fixture (./run test).
-pytestmark = pytest.mark.xdist_group("builds")
-
 
 def _hashes(folder: Path) -> dict[str, str]:
     return {
@@ -42,6 +39,7 @@ def test_another_seed_gives_another_capture(tmp_path):
     assert a.read_bytes() != b.read_bytes()
 
 
+@pytest.mark.xdist_group("builds")  # in the worker that holds the sample builds
 def test_dvc_repro_in_a_fresh_clone(sample_builds):
     """``dvc repro`` in a fresh git clone runs every stage; a second repro runs none."""
     clone, first = sample_builds["a"]

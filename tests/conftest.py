@@ -35,6 +35,18 @@ def require_shared(path: Path) -> Path:
     return path
 
 
+def imported(code: str, modules: tuple[str, ...]) -> list[str]:
+    """Which of ``modules`` a fresh interpreter has loaded after running ``code``."""
+    listing = f"print(json.dumps([m for m in {modules!r} if m in sys.modules]))"
+    probe = f"{code}\nimport json, sys\n{listing}\n"
+    result = subprocess.run(
+        [sys.executable, "-c", probe], cwd=REPO, capture_output=True, text=True, check=True
+    )
+    import json
+
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
 def run_pipeline(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
     """Run ``python -m pipeline ARGS`` as a user would; capture its output."""
     env = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -133,6 +145,7 @@ def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str]]:
 
     Returns ``{"a": (clone, repro stdout), "b": (...)}``.
     """
+    require_shared(SHARED_DATA / "pigments" / "golden_acrylic_KS.csv")  # the sample's chart
     root = tmp_path_factory.mktemp("builds")
     clones = {k: fresh_clone(root / k) for k in ("a", "b")}
     runs = {

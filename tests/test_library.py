@@ -6,8 +6,6 @@ import hashlib
 import json
 import re
 import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -17,7 +15,7 @@ import pytest
 from pipeline.library import LibraryError, load
 from pipeline.library.features import END_WEIGHT, matching_features
 from pipeline.precompute.fields import gaussian_pyramid, signed_distance
-from tests.conftest import REPO, dvc
+from tests.conftest import REPO, dvc, imported
 
 # Runs in one test worker with the other users of its session fixture (./run test).
 pytestmark = pytest.mark.xdist_group("builds")
@@ -164,16 +162,11 @@ def test_reader_refuses_tampered_incomplete_or_unknown_libraries(sample_builds, 
 def test_reader_imports_no_build_side_library(sample_builds):
     release = _release(sample_builds["a"][0], "decorative")
     code = (
-        "import sys, pipeline.library as L\n"
-        f"lib = L.load({str(release)!r})\n"
-        "e = lib.exemplars[0]; e.features; e.array('sdf_0'); e.uv\n"
-        "print(sorted(m for m in ('cv2', 'rawpy', 'OpenImageIO', 'pycolmap', 'skimage', 'dvc',"
-        " 'numba', 'scipy') if m in sys.modules))\n"
+        f"import pipeline.library as L\nlib = L.load({str(release)!r})\n"
+        "e = lib.exemplars[0]; e.features; e.array('sdf_0'); e.uv"
     )
-    result = subprocess.run(
-        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True
-    )
-    assert result.stdout.strip() == "[]", result.stdout + result.stderr
+    build_side = ("cv2", "rawpy", "OpenImageIO", "pycolmap", "skimage", "dvc", "numba", "scipy")
+    assert imported(code, build_side) == []
 
 
 def test_orientation_follows_the_true_spine(sample_builds):

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, run_pipeline
+from conftest import imported, run_pipeline
 
 from pipeline.colorimetry.colour_science import colour
 from pipeline.evaluation.mask_eval import true_exemplar
@@ -179,12 +177,5 @@ def test_render_command(libraries, tmp_path):
 
 
 def test_runtime_imports_nothing_from_the_build_side():
-    code = (
-        "import sys, pipeline.runtime\n"
-        "print(sorted(m for m in ('cv2', 'rawpy', 'OpenImageIO', 'pycolmap', 'skimage', 'dvc',"
-        " 'colour', 'numba', 'fastapi') if m in sys.modules))\n"
-    )
-    result = subprocess.run(
-        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True
-    )
-    assert result.stdout.strip() == "[]", result.stdout + result.stderr
+    build_side = ("cv2", "rawpy", "OpenImageIO", "pycolmap", "skimage", "dvc", "colour", "numba")
+    assert imported("import pipeline.runtime", (*build_side, "fastapi")) == []

@@ -18,11 +18,10 @@ import numpy as np
 from pipeline.capture.chart_grid import chart_cells_mm, chart_pitch_mm, unit_cell_points
 from pipeline.capture.sheet import mm_to_px
 from pipeline.colorimetry.spectra import XYZ_to_Lab_d65
-from pipeline.decode.calibration import XYZ_TO_REC709
+from pipeline.decode.calibration import REC709_TO_XYZ
 from pipeline.decode.colorchecker import find_colorchecker
 from pipeline.geometry import apply_homography
 
-REC709_TO_XYZ = np.linalg.inv(XYZ_TO_REC709)
 CLIP_Y = 1.0
 """Luminance above a perfect white diffuser: glare or a saturated sensor, not paint."""
 CLIPPED_FLAG = 0.02

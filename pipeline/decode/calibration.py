@@ -22,6 +22,7 @@ from pipeline.colorimetry.colour_science import colour
 from pipeline.colorimetry.correction import CORRECTION_METHODS, ColourCorrection
 
 XYZ_TO_REC709 = np.asarray(colour.RGB_COLOURSPACES["sRGB"].matrix_XYZ_to_RGB)
+REC709_TO_XYZ = np.linalg.inv(XYZ_TO_REC709)
 
 
 def patch_mean(

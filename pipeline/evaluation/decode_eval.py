@@ -33,12 +33,14 @@ from pipeline.colorimetry.spectra import (
     flat_reflectance,
     xyz_weights_d65,
 )
-from pipeline.decode.calibration import XYZ_TO_REC709, dng_matrix_correction, patch_mean
+from pipeline.decode.calibration import (
+    REC709_TO_XYZ,
+    dng_matrix_correction,
+    patch_mean,
+)
 from pipeline.decode.raw_input import dng_colour_matrix
 from pipeline.geometry import apply_homography
 from pipeline.image_io import read_image
-
-REC709_TO_XYZ = np.linalg.inv(XYZ_TO_REC709)
 
 
 def _delta_e(Lab_a: np.ndarray, Lab_b: np.ndarray) -> np.ndarray:

@@ -21,12 +21,12 @@ import cv2
 import numpy as np
 
 from pipeline import __version__
-from pipeline.atomic import atomic_dir, write_json_atomic, write_npz_atomic
+from pipeline.atomic import write_json_atomic
 from pipeline.capture.sheet import mm_to_px_matrix, rect_to_px_slices, sheet_layout
 from pipeline.contact_sheet import finish_stage, thumbnail
 from pipeline.decode.raw_input import read_linear
 from pipeline.errors import InputError
-from pipeline.image_io import to_srgb8, write_png
+from pipeline.image_io import to_srgb8
 from pipeline.interactions.registration import (
     MIN_PAINT_IOU,
     RegistrationError,
@@ -35,6 +35,7 @@ from pipeline.interactions.registration import (
     paint_agreement,
     register,
 )
+from pipeline.interactions.stage import write_pair
 from pipeline.progress import progress, report
 
 
@@ -141,23 +142,23 @@ def run_smudges(
         for number, window, arrays, rgb in cells:
             exemplar_id = f"{stem}-{number:02d}"
             picture = _picture(rgb, arrays)
-            with atomic_dir(out_dir / exemplar_id) as tmp:
-                write_npz_atomic(tmp / "arrays.npz", arrays)
-                write_json_atomic(
-                    tmp / "smudge.json",
-                    {
-                        "id": exemplar_id,
-                        "kind": "smudge",
-                        "pipeline_version": __version__,
-                        "cell": number,
-                        "origin_px": [int(window[1].start), int(window[0].start)],
-                        "px_per_mm": ppm,
-                        "before": Path(before).name,
-                        "after": Path(after).name,
-                        "registration": record,
-                    },
-                )
-                write_png(tmp / "contact.png", picture)
+            write_pair(
+                out_dir / exemplar_id,
+                arrays,
+                "smudge.json",
+                {
+                    "id": exemplar_id,
+                    "kind": "smudge",
+                    "pipeline_version": __version__,
+                    "cell": number,
+                    "origin_px": [int(window[1].start), int(window[0].start)],
+                    "px_per_mm": ppm,
+                    "before": Path(before).name,
+                    "after": Path(after).name,
+                    "registration": record,
+                },
+                picture,
+            )
             tiles.append((thumbnail(picture, 360), [exemplar_id[-28:]]))
     return finish_stage(
         out_dir,

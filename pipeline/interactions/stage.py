@@ -28,9 +28,9 @@ from scipy import ndimage
 from pipeline import __version__
 from pipeline.atomic import atomic_dir, write_json_atomic, write_npz_atomic
 from pipeline.capture.sheet import rect_to_px_slices, render_ink, sheet_layout
-from pipeline.colorimetry.cielab import f_lab
+from pipeline.colorimetry.cielab import XYZ_to_Lab, f_lab
 from pipeline.contact_sheet import finish_stage, thumbnail
-from pipeline.decode.calibration import XYZ_TO_REC709
+from pipeline.decode.calibration import REC709_TO_XYZ
 from pipeline.errors import InputError
 from pipeline.image_io import read_image, to_srgb8, write_png
 from pipeline.interactions.region import (
@@ -44,7 +44,6 @@ from pipeline.interactions.separate import SeparationError, separate
 from pipeline.progress import progress, report
 from pipeline.vectorize.stage import Vectorized, VectorizeError, vectorize_exemplar
 
-REC709_TO_XYZ = np.linalg.inv(XYZ_TO_REC709)
 POLYLINE_COLOURS = [
     (255, 60, 60), (255, 160, 0), (255, 255, 0), (0, 200, 255),
     (60, 120, 255), (200, 0, 255), (255, 0, 140), (0, 255, 120),
@@ -97,10 +96,15 @@ def _vector_json(v: Vectorized) -> dict:
 
 def _paint_Lab(paper_rgb: np.ndarray, absorbance: np.ndarray) -> list[float]:
     rgb = paper_rgb * np.exp(-absorbance)
-    XYZ = rgb @ REC709_TO_XYZ.T
-    white = np.array([0.95047, 1.0, 1.08883])
-    fx, fy, fz = f_lab(XYZ / white)
-    return np.round([116 * fy - 16, 500 * (fx - fy), 200 * (fy - fz)], 3).tolist()
+    return np.round(XYZ_to_Lab(rgb @ REC709_TO_XYZ.T, REC709_TO_XYZ.sum(axis=1)), 3).tolist()
+
+
+def write_pair(folder: Path, arrays: dict, record_name: str, record: dict, picture) -> None:
+    """One interaction exemplar's folder, atomically: ``arrays.npz``, its JSON, ``contact.png``."""
+    with atomic_dir(folder) as tmp:
+        write_npz_atomic(tmp / "arrays.npz", arrays)
+        write_json_atomic(tmp / record_name, record)
+        write_png(tmp / "contact.png", picture)
 
 
 def extract_smear(rgb: np.ndarray, ignore: np.ndarray, params: dict, where: str) -> dict:
@@ -251,10 +255,7 @@ def run_interactions(inputs: list[Path], out_dir: Path, params: dict, inset_mm: 
                 **result["record"],
             }
             picture = contact_picture(rgb, result)
-            with atomic_dir(out_dir / exemplar_id) as tmp:
-                write_npz_atomic(tmp / "arrays.npz", result["arrays"])
-                write_json_atomic(tmp / "interaction.json", record)
-                write_png(tmp / "contact.png", picture)
+            write_pair(out_dir / exemplar_id, result["arrays"], "interaction.json", record, picture)
             tiles.append((thumbnail(picture, 360), [exemplar_id[-28:]]))
     return finish_stage(
         out_dir,

@@ -163,9 +163,13 @@ def test_killing_the_server_mid_save_leaves_a_whole_file(annotation_data, tmp_pa
                     if r.status_code == 200:
                         acked = r.json()["annotation"]["revision"]
 
+        start = acked
         thread = threading.Thread(target=hammer)
         thread.start()
-        time.sleep(0.5 + rng.random())
+        deadline = time.monotonic() + 60  # a loaded machine: wait for this round's first save
+        while acked == start and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.2 + rng.random())
         server.stop(kill=True)
         stop.set()
         thread.join()

@@ -120,3 +120,73 @@ stages:
         - charts
       outs:
         - processed/libraries/${key}/${item.version}
+  interactions:
+    foreach: ${smears}
+    do:
+      cmd: >-
+        python -m pipeline interactions processed/decode/${item.captures}-*.exr
+        --out processed/interactions/${key}
+      deps:
+        - processed/decode
+        - pipeline/interactions
+        - pipeline/vectorize
+        - pipeline/capture/sheet.py
+      params:
+        - vectorize
+        - mask.cell_inset_mm
+        - smears.${key}
+      outs:
+        - processed/interactions/${key}
+  smudges:
+    foreach: ${smudges}
+    do:
+      # Each before photo is registered to its after photo (raw), rectified by its decode.
+      cmd: >-
+        python -m pipeline smudges raw/sample/${item.captures}-*-before.dng
+        --decoded processed/decode --out processed/smudges/${key}
+      deps:
+        - raw/sample
+        - processed/decode
+        - pipeline/interactions
+        - pipeline/vectorize
+        - pipeline/decode/raw_input.py
+      params:
+        - vectorize
+        - interactions
+        - decode.px_per_mm
+        - mask.cell_inset_mm
+        - smudges.${key}
+      outs:
+        - processed/smudges/${key}
+  release_smear:
+    foreach: ${smears}
+    do:
+      cmd: python -m pipeline release --kind smear --name ${key} --version ${item.version}
+      deps:
+        - processed/interactions/${key}
+        - pipeline/release
+        - pipeline/library
+      params:
+        - smears.${key}
+        - decode
+        - mask
+        - vectorize
+        - interactions
+      outs:
+        - processed/libraries/${key}/${item.version}
+  release_smudge:
+    foreach: ${smudges}
+    do:
+      cmd: python -m pipeline release --kind smudge --name ${key} --version ${item.version}
+      deps:
+        - processed/smudges/${key}
+        - pipeline/release
+        - pipeline/library
+      params:
+        - smudges.${key}
+        - decode
+        - mask
+        - vectorize
+        - interactions
+      outs:
+        - processed/libraries/${key}/${item.version}

@@ -11,6 +11,12 @@ sample:
   # painted from measured paints (shared data beside the checkout, never copied in).
   charts: [thin]
   paints: ../shared/data/pigments/golden_acrylic_KS.csv
+  # Smear pairs (§3.5.2): pairs sheets of red strokes dragged over blue ones; smudge pairs:
+  # pairs sheets of blue strokes photographed before and after a smudge (camera moved).
+  smear_sheets: 1
+  smudge_sheets: 1
+  # Pairs painted per pairs sheet (of its 12 cells; the tests use full sheets).
+  pairs_per_sheet: 4
 
 # Sample libraries: which decoded captures (file-name prefix) each is built from, and its
 # matte (opaque paint or charcoal; glaze for watercolour). dvc.yaml loops over these.
@@ -24,6 +30,13 @@ libraries:
 # Pigment libraries (kind pigment): the chart capture (file-name prefix) they are fitted on.
 pigments:
   acrylic_thin: {captures: chart-thin, version: 0.1.0}
+
+# Interaction libraries (§3.5.2): smear (kind smear) and smudge (kind smudge) pairs, by
+# the file-name prefix of their captures.
+smears:
+  smear: {captures: smear-red-blue, version: 0.1.0}
+smudges:
+  smudge: {captures: smudge-blue, version: 0.1.0}
 
 charts:
   # Base paints per chart: an (N + 1) × (N + 1) grid of cells.
@@ -82,6 +95,11 @@ vectorize:
   min_piece_px: 200
   # Finest MBA lattice spacing for uv.
   mba_finest_px: 2.0
+
+interactions:
+  # Smudges' blending-attenuation mask (§3.5.2): Ω's left, upper and right sides blurred
+  # by a Gaussian of this sigma.
+  attenuation_mm: 1.0
 
 precompute:
   # Gaussian pyramid levels and half size of the oriented neighbourhoods (§4.4.3).

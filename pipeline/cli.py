@@ -15,6 +15,9 @@ from pathlib import Path
 
 from pipeline.errors import InputError
 
+BENCH_STAGES = ("charts", "decode", "interactions", "library", "runtime", "vectorize")
+"""The stages ``bench`` measures (the keys of :data:`pipeline.bench.BENCHMARKS`)."""
+
 
 def _cmd_sheet(args: argparse.Namespace) -> int:
     from pipeline.capture.printing import write_sheet
@@ -68,6 +71,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             smudge_state=args.smudge_state,
             pose_seed=args.pose_seed,
             exposure=args.exposure,
+            pairs_painted=args.pairs,
         )
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -79,7 +83,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_sample(args: argparse.Namespace) -> int:
     from pipeline.params import load_params
     from pipeline.progress import progress
-    from pipeline.simulate.capture import simulate_capture
+    from pipeline.simulate.capture import EXPOSURE, simulate_capture
 
     params = load_params("sample")
     out = Path(args.out)
@@ -126,6 +130,25 @@ def _cmd_sample(args: argparse.Namespace) -> int:
             tilt_max_deg=float(params["tilt_max_deg"]),
             truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
             chart=ChartRequest(paints, n, thickness, chart_seed=first + j),
+        )
+    first += len(charts)
+    pairs = [("smear", "before")] * int(params.get("smear_sheets", 0))
+    pairs += [("smudge", "before"), ("smudge", "after")] * int(params.get("smudge_sheets", 0))
+    for j, (kind, state) in enumerate(progress(pairs, desc="sample", unit="capture")):
+        seed = first + j - (state == "after")  # the after shot: the same sheet
+        simulate_capture(
+            out,
+            kind=kind,
+            seed=seed,
+            illuminant=params["illuminant"],
+            camera=params["camera"],
+            tilt_max_deg=float(params["tilt_max_deg"]),
+            truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
+            smudge_state=state,
+            # The camera moves between the smudge's before and after shots.
+            pose_seed=seed + 1000 if state == "after" else None,
+            exposure=0.7 if state == "after" else EXPOSURE,
+            pairs_painted=int(params["pairs_per_sheet"]),
         )
     print(f"sample session in {out}")
     return 0
@@ -220,7 +243,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
         if args.demo:
             brushes = {name: load(_latest_release(name)) for name in ("dry_brush", "watercolour")}
             pigment = load(_latest_release("acrylic_thin"))
-            canvas = demo_picture(brushes, pigment)
+            smear, smudge = (load(_latest_release(name)) for name in ("smear", "smudge"))
+            canvas = demo_picture(brushes, pigment, smear, smudge)
             out = args.demo
         else:
             if not (args.library and args.path and args.out):
@@ -252,8 +276,12 @@ def _cmd_smudges(args: argparse.Namespace) -> int:
     from pipeline.interactions.smudge import run_smudges
     from pipeline.params import load_params
 
+    befores = None
     if len(args.inputs) == 1 and args.inputs[0].is_dir():
         befores = sorted(args.inputs[0].glob("*-before.dng"))
+    elif all(p.name.endswith("-before.dng") for p in args.inputs):
+        befores = args.inputs
+    if befores is not None:
         pairs = [(b, b.with_name(b.name.replace("-before.dng", "-after.dng"))) for b in befores]
     elif len(args.inputs) % 2 == 0:
         pairs = list(zip(args.inputs[::2], args.inputs[1::2], strict=True))
@@ -263,9 +291,13 @@ def _cmd_smudges(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    ppm = float(load_params("decode")["px_per_mm"])
-    inset = float(load_params("mask")["cell_inset_mm"])
-    return run_smudges(pairs, args.decoded, args.out, ppm, inset)
+    params = {
+        **load_params("vectorize"),
+        **load_params("interactions"),
+        "px_per_mm": float(load_params("decode")["px_per_mm"]),
+        "cell_inset_mm": float(load_params("mask")["cell_inset_mm"]),
+    }
+    return run_smudges(pairs, args.decoded, args.out, params)
 
 
 def _cmd_precompute(args: argparse.Namespace) -> int:
@@ -286,13 +318,27 @@ def _cmd_release(args: argparse.Namespace) -> int:
     from pipeline.params import load_params
     from pipeline.release.assemble import assemble_library
 
-    libraries = load_params("libraries")
-    entry = libraries.get(args.name, {})
-    kind = args.kind or entry.get("kind", "shape")
+    sections = {"smear": "smears", "smudge": "smudges", "pigment": "pigments"}
+    entry, kind = load_params("libraries").get(args.name, {}), args.kind
+    for section_kind, section in sections.items():
+        if args.name in load_params(section):
+            entry, kind = load_params(section)[args.name], kind or section_kind
+    kind = kind or entry.get("kind", "shape")
+    if kind in ("smear", "smudge"):
+        from pipeline.release.interaction import assemble_interaction_library
+
+        stage = Path("processed", "interactions" if kind == "smear" else "smudges", args.name)
+        params = {
+            "library": entry,
+            **{s: load_params(s) for s in ("decode", "mask", "vectorize", "interactions")},
+        }
+        target = assemble_interaction_library(
+            args.name, args.version, kind, args.stage_dir or stage, params, Path(args.out)
+        )
+        return _published(target, args)
     if kind == "pigment":
         from pipeline.release.pigment import assemble_pigment_library
 
-        entry = load_params("pigments").get(args.name, {})
         chart = args.chart or _one_chart(entry.get("captures", args.name))
         params = {"library": entry, "charts": load_params("charts")}
         target = assemble_pigment_library(args.name, args.version, chart, params, Path(args.out))
@@ -444,6 +490,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--smudge-state", choices=["before", "after"], default="before")
     p.add_argument("--pose-seed", type=int, help="another camera pose for the same sheet")
     p.add_argument("--exposure", type=float, default=0.85, help="share of the sensor's range")
+    p.add_argument(
+        "--pairs", type=int, help="smear / smudge: paint only the first N cells (default all)"
+    )
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=_cmd_simulate)
 
@@ -510,7 +559,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_interactions)
 
     p = sub.add_parser("smudges", help="smudge pairs: register before/after, smudging operator")
-    p.add_argument("inputs", nargs="+", type=Path, help="BEFORE AFTER raw photos, or a folder")
+    p.add_argument(
+        "inputs",
+        nargs="+",
+        type=Path,
+        help="BEFORE AFTER raw photos, *-before.dng photos (each with its -after.dng), or a folder",
+    )
     p.add_argument("--decoded", type=Path, required=True, help="where the photos were decoded")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=_cmd_smudges)
@@ -524,10 +578,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_precompute)
 
     p = sub.add_parser("release", help="assemble a versioned library from the stage outputs")
-    p.add_argument("--name", required=True, help="library name (a key of params.yaml: libraries)")
+    p.add_argument(
+        "--name",
+        required=True,
+        help="library name (a key of params.yaml: libraries, smears, smudges or pigments)",
+    )
     p.add_argument("--version", required=True, help="semantic version X.Y.Z")
     p.add_argument("--kind", help="shape | decorative | smear | smudge | pigment")
     p.add_argument("--chart", type=Path, help="pigment: the chart.json to fit the models on")
+    p.add_argument(
+        "--stage-dir",
+        type=Path,
+        help="smear / smudge: the interactions or smudges output (default processed/<stage>/NAME)",
+    )
     p.add_argument("--out", default="processed/libraries")
     p.add_argument("--tag", action="store_true", help="also run git tag and dvc push")
     p.set_defaults(func=_cmd_release)
@@ -547,7 +610,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("bench", help="benchmark a stage against a baseline in the same run")
-    p.add_argument("stage", choices=["decode", "vectorize", "library", "charts", "runtime"])
+    p.add_argument("stage", choices=sorted(BENCH_STAGES))
     p.add_argument("--repeats", type=int, default=5)
     p.set_defaults(func=_cmd_bench)
 

@@ -24,6 +24,8 @@ CAPTURE_MATRIX = [
     ("Sigma SDMerill (NPL)", "FL11"),
 ]
 MEDIA = ("dry_brush", "watercolour", "charcoal")
+PAIRS_IN_CLONES = 2
+"""Smear and smudge pairs painted per sheet in the sample session of a fresh clone."""
 
 
 def require_shared(path: Path) -> Path:
@@ -114,7 +116,8 @@ def dvc(*args: str, cwd: Path) -> str:
 def fresh_clone(target: Path) -> Path:
     """The repo's tracked and unignored files in a new git repo, with a small sample session.
 
-    Two libraries (charcoal, decorative) keep the build short; every stage still runs.
+    Two shape-like libraries (charcoal, decorative) and two pairs per smear and smudge sheet
+    keep the build short; every stage still runs.
     """
     import yaml
 
@@ -129,6 +132,7 @@ def fresh_clone(target: Path) -> Path:
     params = yaml.safe_load((target / "params.yaml").read_text())
     params["sample"]["media"] = ["charcoal"]
     params["sample"]["decorative_sheets"] = 1
+    params["sample"]["pairs_per_sheet"] = PAIRS_IN_CLONES
     params["sample"]["paints"] = str(SHARED_DATA / "pigments" / "golden_acrylic_KS.csv")
     params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "decorative")}
     (target / "params.yaml").write_text(yaml.safe_dump(params))

@@ -53,9 +53,14 @@ def test_dvc_repro_in_a_fresh_clone(sample_builds):
         "release@decorative",
         "charts",
         "release_pigment@acrylic_thin",
+        "interactions@smear",
+        "smudges@smudge",
+        "release_smear@smear",
+        "release_smudge@smudge",
     ):
         assert f"Running stage '{stage}'" in first, stage
-    assert len(list((clone / "processed" / "decode").glob("*.exr"))) == 3  # + the chart
+    # charcoal, decorative, the chart, the smear sheet, the smudge sheet before and after
+    assert len(list((clone / "processed" / "decode").glob("*.exr"))) == 6
     vectors = list((clone / "processed" / "vectorize" / "charcoal").glob("*/vector.json"))
     assert len(vectors) == 16
     second = dvc("repro", cwd=clone)

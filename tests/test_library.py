@@ -15,7 +15,7 @@ import pytest
 from pipeline.library import LibraryError, load
 from pipeline.library.features import END_WEIGHT, matching_features
 from pipeline.precompute.fields import gaussian_pyramid, signed_distance
-from tests.conftest import REPO, dvc, imported
+from tests.conftest import PAIRS_IN_CLONES, REPO, dvc, imported
 
 # Runs in one test worker with the other users of its session fixture (./run test).
 pytestmark = pytest.mark.xdist_group("builds")
@@ -109,12 +109,16 @@ def test_builds_from_scratch_are_byte_identical(sample_builds):
         )
     pigment_a, pigment_b = (_files(_release(c, "acrylic_thin")) for c in (a, b))
     assert pigment_a == pigment_b and "models/km.json" in pigment_a
+    for name in ("smear", "smudge"):  # interaction libraries: 2 pairs in the clones' sample
+        files_a, files_b = _files(_release(a, name)), _files(_release(b, name))
+        assert len(files_a) == 1 + 4 * PAIRS_IN_CLONES + 1, name  # + 4 files per exemplar
+        assert files_a == files_b, name
 
 
 def test_manifest_follows_the_schema(sample_builds):
     jsonschema = pytest.importorskip("jsonschema")
     schema = json.loads((REPO / "docs" / "library.schema.json").read_text())
-    for name in ("charcoal", "decorative"):
+    for name in ("charcoal", "decorative", "acrylic_thin", "smear", "smudge"):
         jsonschema.validate(
             json.loads((_release(sample_builds["a"][0], name) / "library.json").read_text()), schema
         )

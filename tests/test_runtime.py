@@ -13,7 +13,8 @@ from pipeline.colorimetry.colour_science import colour
 from pipeline.evaluation.mask_eval import true_exemplar
 from pipeline.image_io import read_grey
 from pipeline.library import LibraryError, load
-from pipeline.runtime import Brush, Canvas, Pigment
+from pipeline.runtime import Brush, Canvas, Interaction, Pigment
+from pipeline.runtime.interaction import crossings, length_over_width
 from pipeline.runtime.png import png_bytes
 
 # Runs in one test worker with the other users of its session fixture (./run test).
@@ -33,6 +34,8 @@ def libraries(sample_builds) -> dict:
         "clone": clone,
         "charcoal": load(_release(clone, "charcoal")),
         "pigment": load(_release(clone, "acrylic_thin")),
+        "smear": load(_release(clone, "smear")),
+        "smudge": load(_release(clone, "smudge")),
     }
 
 
@@ -136,6 +139,104 @@ def test_km_glaze_beats_plain_alpha(libraries):
     assert errors["km"] < errors["alpha"]
 
 
+BLUE, RED = "#2040c0", "#c02020"
+
+
+def _blue_bar(brush: Brush) -> Canvas:
+    canvas = Canvas(500, 400)
+    canvas.paint(brush.stroke([[250, 30], [250, 370]], width=70, color=BLUE, shading="flat"))
+    return canvas
+
+
+def _window(canvas: Canvas, stroke) -> tuple[slice, slice]:
+    (x0, y0), (h, w) = stroke.origin, stroke.shape
+    assert x0 >= 0 and y0 >= 0 and y0 + h <= canvas.shape[0] and x0 + w <= canvas.shape[1]
+    return slice(y0, y0 + h), slice(x0, x0 + w)
+
+
+def test_smear_drags_the_crossed_paint_along(libraries):
+    """A red stroke across a blue bar (§3.7.5): unchanged before the bar, the warped
+    operator's share of blue inside and behind it, fading behind it as the exemplar does."""
+    brush, smear = Brush(libraries["charcoal"]), Interaction(libraries["smear"])
+    plain, smeared = _blue_bar(brush), _blue_bar(brush)
+    stroke = brush.stroke([[40, 130], [460, 270]], width=50, color=RED, shading="flat")
+    window = _window(plain, stroke)
+    before_Lab, before_cov = plain.Lab[window].copy(), plain.coverage[window].copy()
+    (crossing,) = crossings(stroke.uv, before_cov, before_Lab)
+    alpha, carried, _ = smear.alpha(
+        stroke.coverage, stroke.uv, before_cov, before_Lab,
+        length_over_width(stroke.query.x, stroke.query.thickness),
+    )  # fmt: skip
+    plain.paint(stroke)
+    used = smeared.paint(stroke, smear=smear)
+    assert len(used) == 1
+    op = next(o for o in smear.operators if o.id == used[0])
+    exemplar = libraries["smear"].exemplar(used[0])
+    omega = exemplar.array("omega").astype(bool)
+    u = stroke.uv[..., 0]
+    full = stroke.coverage >= 0.99
+    de = np.linalg.norm(smeared.Lab[window] - plain.Lab[window], axis=-1)
+    ahead = full & (u < crossing.u_in - 0.02)
+    span = crossing.u_out - crossing.u_in
+    behind = [
+        full & (u > crossing.u_out + k * span / 4) & (u <= crossing.u_out + (k + 1) * span / 4)
+        for k in range(2)
+    ]
+    print(
+        f"\nsmear over a blue bar with {used[0]}: ΔE ahead of the bar max {de[ahead].max():.2e}; "
+        f"share of blue in Ω_q {alpha[crossing.omega].mean():.3f} (exemplar's Ω "
+        f"{exemplar.operator[omega].mean():.3f}); behind it {alpha[behind[0]].mean():.3f}, "
+        f"then {alpha[behind[1]].mean():.3f}; ΔE to plain paint behind it "
+        f"{de[behind[0]].mean():.1f}"
+    )
+    assert de[ahead].max() < 1e-6
+    assert abs(alpha[crossing.omega].mean() - exemplar.operator[omega].mean()) <= 0.05
+    assert alpha[behind[0]].mean() > alpha[behind[1]].mean() > 0.0
+    assert de[behind[0]].mean() > 2.0
+    # C_p = α C_b + (1 − α) C_f (flat shading: C_f is solid), laid with the coverage.
+    top = alpha[..., None] * carried + (1 - alpha[..., None]) * stroke.solid
+    expected = before_Lab + stroke.coverage[..., None] * (top - before_Lab)
+    assert np.abs(smeared.Lab[window][full] - expected[full]).max() < 1e-3
+    assert op.u_spans[0] < op.u_spans[1] < op.u_spans[2]
+
+
+def test_smudge_lays_the_crossed_paint_beyond_it(libraries):
+    """A clean tool across a blue bar (§3.7.6): the paper before the bar untouched, blue
+    pigment laid beyond it, faded at the tool's edges by the attenuation mask."""
+    brush, smudge = Brush(libraries["charcoal"]), Interaction(libraries["smudge"])
+    canvas = _blue_bar(brush)
+    paper = canvas.Lab[0, 0].copy()
+    tool = brush.stroke([[60, 150], [440, 250]], width=60)
+    window = _window(canvas, tool)
+    before = canvas.Lab.copy()
+    (crossing,) = crossings(tool.uv, canvas.coverage[window], canvas.Lab[window])
+    alpha, _, _ = smudge.alpha(
+        tool.coverage, tool.uv, canvas.coverage[window], canvas.Lab[window],
+        length_over_width(tool.query.x, tool.query.thickness),
+    )  # fmt: skip
+    used = canvas.smudge(tool, smudge)
+    assert len(used) == 1
+    u, v = tool.uv[..., 0], np.abs(tool.uv[..., 1])
+    changed = np.linalg.norm(canvas.Lab - before, axis=-1)
+    ahead = np.isfinite(u) & (u < crossing.u_in - 0.02)
+    span = crossing.u_out - crossing.u_in
+    beyond = (u > crossing.u_out) & (u < crossing.u_out + span) & (before[window][..., 2] > -5)
+    laid = canvas.Lab[window][beyond & (v < 0.5)]
+    centre, edge = alpha[beyond & (v < 0.5)].mean(), alpha[beyond & (v > 0.9) & (v <= 1)].mean()
+    print(
+        f"\nsmudge across a blue bar with {used[0]}: max change ahead "
+        f"{changed[window][ahead].max():.2e}; "
+        f"beyond the bar b* {laid[:, 2].mean():.1f} (paper {paper[2]:.1f}), alpha at the "
+        f"tool's centre {centre:.3f}, at its edges {edge:.3f}"
+    )
+    assert changed[window][ahead].max() < 1e-6
+    outside = np.ones(canvas.shape, bool)
+    outside[window] = ~np.isfinite(u)
+    assert changed[outside].max() < 1e-6  # nothing off the tool's footprint
+    assert laid[:, 2].mean() < paper[2] - 2.0  # blue pigment (b* < 0) laid on the paper
+    assert edge < 0.7 * centre
+
+
 def test_bad_input_is_refused_clearly(libraries):
     brush = Brush(libraries["charcoal"])
     canvas = Canvas(300, 200)
@@ -159,6 +260,8 @@ def test_bad_input_is_refused_clearly(libraries):
         Brush(libraries["pigment"])
     with pytest.raises(LibraryError, match="holds no pigment models"):
         Pigment(libraries["charcoal"])
+    with pytest.raises(LibraryError, match="has no interaction operators"):
+        Interaction(libraries["charcoal"])
 
 
 def test_render_command(libraries, tmp_path):

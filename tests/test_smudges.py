@@ -5,19 +5,22 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import jsonschema
 import numpy as np
 import pytest
-from conftest import run_pipeline
+from conftest import REPO, run_pipeline
 
 from pipeline.evaluation.smudge_eval import operator_error, registration_error
+from pipeline.interactions.exemplar import ATTENUATED_SIDES
+from pipeline.library import load
 
 STEM = "smudge-blue-nikon5100-D65-s8"
 
 
 @pytest.fixture(scope="module")
 def smudged(tmp_path_factory) -> Path:
-    """One pairs sheet before and after smudging (camera moved, exposure changed); and the
-    after photo of another sheet."""
+    """One pairs sheet before and after smudging (camera moved, exposure changed), its
+    ``smudges`` output in ``out/``; and the after photo of another sheet."""
     root = tmp_path_factory.mktemp("smudge")
     for args in (
         ["--seed", "8"],
@@ -37,14 +40,14 @@ def smudged(tmp_path_factory) -> Path:
         result = run_pipeline("simulate", "--kind", "smudge", *args, *out)
         assert result.returncode == 0, result.stderr
     assert run_pipeline("decode", root / "raw", "--out", root / "decoded").returncode == 0
+    result = run_pipeline(
+        "smudges", root / "raw", "--decoded", root / "decoded", "--out", root / "out"
+    )
+    assert result.returncode == 0, result.stderr
     return root
 
 
 def test_registration_and_operator_against_truth(smudged):
-    result = run_pipeline(
-        "smudges", smudged / "raw", "--decoded", smudged / "decoded", "--out", smudged / "out"
-    )
-    assert result.returncode == 0, result.stderr
     raw = smudged / "raw"
     before = json.loads((raw / f"{STEM}-before.truth.json").read_text())
     after = json.loads((raw / f"{STEM}-after.truth.json").read_text())
@@ -61,6 +64,56 @@ def test_registration_and_operator_against_truth(smudged):
     )
     assert corner <= 1.0 and reg["inlier_rms_px"] <= 0.5
     assert len(errors) == 12 and max(errors) <= 0.05
+
+
+def test_smudge_regions_polylines_and_attenuation(smudged):
+    """Every cell: Ω on the stroke, Ψ off it beyond Ω, the polylines closing Π, and the
+    attenuation mask 0.5 on Ω's left, upper and right sides, whole at its exit (p6)."""
+    folders = sorted(p.parent for p in (smudged / "out").glob("*/smudge.json"))
+    assert len(folders) == 12
+    for folder in folders:
+        record = json.loads((folder / "smudge.json").read_text())
+        with np.load(folder / "arrays.npz") as npz:
+            a = {k: npz[k].astype(np.float32) for k in npz.files}
+        omega, psi, stroke = (a[k].astype(bool) for k in ("omega", "psi", "background"))
+        # Ω holds the pigment taken from the stroke, Ψ the pigment left on the paper.
+        taken, left = a["operator"] < -0.1, (a["operator"] > 0.1) & ~stroke
+        assert (taken & omega).sum() >= 0.9 * taken.sum(), folder.name
+        assert (left & psi).sum() >= 0.9 * left.sum(), folder.name
+        lines = {k: np.array(v) for k, v in record["polylines"].items()}
+        chain = [lines[k] for k in ("p1-p5", "p5-p2", "p2-p4", "p4-p7")]
+        chain += [lines["p3-p7"][::-1], lines["p3-p1"]]
+        for first, then in zip(chain, chain[1:] + chain[:1], strict=True):
+            assert np.allclose(first[-1], then[0]), folder.name
+        fade = a["attenuation"]
+        for name in ATTENUATED_SIDES:
+            x, y = np.round(lines[name][len(lines[name]) // 2]).astype(int)
+            assert 0.3 <= fade[y, x] <= 0.7, (folder.name, name, fade[y, x])
+        x, y = np.round(record["key_points"]["p6"]).astype(int)
+        assert fade[y, x] >= 0.95, (folder.name, fade[y, x])
+        # u runs the way the tool moved: from where it took pigment to where it left it.
+        u = np.nan_to_num(a["u"], nan=0.0)
+        assert u[left].mean() > u[taken].mean(), folder.name
+
+
+def test_smudge_library_release(smudged, tmp_path):
+    result = run_pipeline(
+        "release", "--kind", "smudge", "--name", "smudge", "--version", "1.0.0",
+        "--stage-dir", smudged / "out", "--out", tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    library = load(tmp_path / "smudge" / "1.0.0")
+    jsonschema.validate(
+        library.manifest, json.loads((REPO / "docs" / "library.schema.json").read_text())
+    )
+    assert library.kind == "smudge" and len(library.exemplars) == 12
+    assert {s["capture"] for s in library.manifest["sources"]} == {
+        f"{STEM}-before",
+        f"{STEM}-after",
+    }
+    exemplar = library.exemplars[0]
+    assert exemplar.array("attenuation").shape == exemplar.operator.shape
+    assert exemplar.details["registration"]["inliers"] > 100
 
 
 def test_photos_of_different_sheets_do_not_register(smudged):

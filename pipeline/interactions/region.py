@@ -26,6 +26,31 @@ class RegionError(ValueError):
     """A pair whose interaction region cannot be made out."""
 
 
+class EmptyCell(ValueError):
+    """A cell of the pairs sheet without paint: left empty, skipped (not an error)."""
+
+
+def largest_piece(mask: np.ndarray) -> np.ndarray | None:
+    """The largest 4-connected piece of a mask (None when it is empty)."""
+    labels, n = ndimage.label(mask)
+    if n == 0:
+        return None
+    return labels == 1 + int(np.argmax(np.bincount(labels.ravel())[1:]))
+
+
+def pieces_at_least(mask: np.ndarray, min_px: int) -> np.ndarray:
+    """The mask without its pieces smaller than ``min_px``."""
+    labels, _ = ndimage.label(mask)
+    return np.isin(labels, 1 + np.nonzero(np.bincount(labels.ravel())[1:] >= min_px)[0])
+
+
+def hull_mask(mask: np.ndarray) -> np.ndarray:
+    """The filled convex hull of a mask's pixels."""
+    ys, xs = np.nonzero(mask)
+    hull = cv2.convexHull(np.stack([xs, ys], axis=1).astype(np.int32))
+    return cv2.fillPoly(np.zeros(mask.shape, np.uint8), [hull], 1).astype(bool)
+
+
 def overlap_region(foreground: np.ndarray, background: np.ndarray, reach_px: float) -> np.ndarray:
     """Ω: F ∩ the convex hull of B's pixels within ``reach_px`` of F.
 
@@ -38,16 +63,12 @@ def overlap_region(foreground: np.ndarray, background: np.ndarray, reach_px: flo
     near = background & (distance <= reach_px)
     if near.sum() < 10:
         raise RegionError("the strokes do not overlap (no background paint next to the foreground)")
-    ys, xs = np.nonzero(near)
-    hull = cv2.convexHull(np.stack([xs, ys], axis=1).astype(np.int32))
-    filled = cv2.fillPoly(np.zeros(foreground.shape, np.uint8), [hull], 1).astype(bool)
-    omega = foreground & filled
-    labels, n = ndimage.label(omega)
-    if n == 0 or omega.sum() < 20:
+    omega = foreground & hull_mask(near)
+    if omega.sum() < 20:
         raise RegionError(
             "the strokes do not overlap (the foreground does not cross the background)"
         )
-    return labels == 1 + int(np.argmax(np.bincount(labels.ravel())[1:]))
+    return largest_piece(omega)
 
 
 def trailing_region(foreground: np.ndarray, omega: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -104,7 +125,7 @@ def _arc(contour: np.ndarray, a: int, b: int) -> np.ndarray:
 
 def key_points(
     omega: np.ndarray,
-    foreground: np.ndarray,
+    beside: np.ndarray,
     uv: np.ndarray,
     spine: np.ndarray,
     left: np.ndarray,
@@ -114,6 +135,9 @@ def key_points(
 ) -> KeyPoints:
     """The seven key points and eight polylines of a crossing (case a of §3.7.3).
 
+    Ω's contour splits into its two sides (next to ``beside``: off F, where B goes on)
+    and its entry and exit edges (the rest), told apart by u.
+
     Raises
     ------
     RegionError
@@ -121,7 +145,7 @@ def key_points(
     """
     contours, _ = cv2.findContours(omega.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     contour = max(contours, key=len).reshape(-1, 2).astype(np.float64)
-    outside = cv2.dilate((~foreground).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    outside = cv2.dilate(beside.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     ix = contour.astype(int)
     on_side = outside[ix[:, 1], ix[:, 0]]
     runs = _runs(on_side)

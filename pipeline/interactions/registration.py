@@ -73,13 +73,13 @@ def grey8(rgb_linear: np.ndarray) -> np.ndarray:
     return np.round(np.sqrt(np.clip(grey / max(top, 1e-9), 0, 1)) * 255).astype(np.uint8)
 
 
-def register(first: np.ndarray, second: np.ndarray) -> Registration:
-    """Homography from ``first`` to ``second`` (8-bit grey photos).
+def matched_points(first: np.ndarray, second: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """SIFT matches between two 8-bit grey photos passing Lowe's ratio test, ``(n, 2)`` each.
 
     Raises
     ------
     RegistrationError
-        Too few features or matches, or too few matches agreeing on one homography.
+        Too few features or matches.
     """
     sift = cv2.SIFT_create(nfeatures=8000)
     k1, d1 = sift.detectAndCompute(first, None)
@@ -92,19 +92,41 @@ def register(first: np.ndarray, second: np.ndarray) -> Registration:
         raise RegistrationError(f"only {len(good)} feature matches between the photos")
     p1 = np.array([k1[m.queryIdx].pt for m in good], np.float64)
     p2 = np.array([k2[m.trainIdx].pt for m in good], np.float64)
+    return p1, p2
+
+
+def register(first: np.ndarray, second: np.ndarray) -> Registration:
+    """Homography from ``first`` to ``second`` (8-bit grey photos): pycolmap LO-RANSAC.
+
+    Raises
+    ------
+    RegistrationError
+        Too few features or matches, or too few matches agreeing on one homography.
+    """
+    return estimate_homography(*matched_points(first, second))
+
+
+def estimate_homography(p1: np.ndarray, p2: np.ndarray) -> Registration:
+    """pycolmap LO-RANSAC homography mapping matched points ``p1`` to ``p2``.
+
+    Raises
+    ------
+    RegistrationError
+        Too few matches agreeing on one homography.
+    """
     pycolmap.logging.minloglevel = 2
     options = pycolmap.RANSACOptions(max_error=MAX_ERROR_PX)
     found = pycolmap.estimate_homography_matrix(p1, p2, options)
     inliers = 0 if found is None else int(found["num_inliers"])
     if found is None or inliers < MIN_INLIERS:
         raise RegistrationError(
-            f"only {inliers} of {len(good)} feature matches agree on one homography "
+            f"only {inliers} of {len(p1)} feature matches agree on one homography "
             f"(need {MIN_INLIERS})"
         )
     H = np.asarray(found["H"], np.float64)
     mask = np.asarray(found["inlier_mask"], bool)
     residual = np.linalg.norm(apply_homography(H, p1[mask]) - p2[mask], axis=1)
-    return Registration(H / H[2, 2], len(good), inliers, float(np.sqrt(np.mean(residual**2))))
+    return Registration(H / H[2, 2], len(p1), inliers, float(np.sqrt(np.mean(residual**2))))
 
 
 def paint_agreement(before: np.ndarray, after: np.ndarray, cells: np.ndarray) -> float:

@@ -1,8 +1,10 @@
 """Foreground and background paint of a smear pair, told apart by colour (§3.5.2).
 
 In a cell the paper's colour is the median (paper is most of a cell). Per pixel the
-paint's absorbance ``A = −log(rgb / paper)`` is decomposed on the two paints' pure
-absorbances, ``A ≈ x a_f + y a_b`` (x, y ≥ 0): subtractive mixing is linear in
+paint's absorbance ``A = −log(rgb / paper)`` — in the narrow-band primaries of Adobe Wide
+Gamut RGB, where band-integrated absorbance stays nearly linear in the paint share (in
+Rec. 709 an orange/cyan pair reads 0.3 at a true share of 0.55) — is decomposed on the
+two paints' pure absorbances, ``A ≈ x a_f + y a_b`` (x, y ≥ 0): subtractive mixing is linear in
 absorbance, so ``β = y / (x + y)`` is the share of background paint in the pixel's paint
 — the smearing operator where the foreground lies. The two pure paints are the two main
 directions of the painted pixels' absorbance; the foreground is the warmer one (the
@@ -16,6 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from pipeline.colorimetry.colour_science import colour
+from pipeline.decode.calibration import REC709_TO_XYZ
+from pipeline.interactions.region import EmptyCell, largest_piece, pieces_at_least
+
+ABSORBANCE_BASIS = colour.RGB_COLOURSPACES["Adobe Wide Gamut RGB"].matrix_XYZ_to_RGB @ REC709_TO_XYZ
+"""Linear Rec. 709 → Adobe Wide Gamut RGB primaries (no adaptation: only the primaries
+matter, absorbance is relative to the paper). Every real paint is positive there."""
 PAINTED = 0.5
 """x + y above this: paint (a pure paint at full coverage is 1)."""
 FOREGROUND_SHARE = 0.25
@@ -38,11 +47,20 @@ class Separation:
     a_bg: np.ndarray
 
 
-def absorbance(rgb: np.ndarray, ignore: np.ndarray | None = None) -> np.ndarray:
-    """``−log(rgb / paper)`` per pixel, paper = the cell's median colour."""
+def absorbance(rgb: np.ndarray, paper: np.ndarray) -> np.ndarray:
+    """``−log(rgb / paper)`` per pixel in :data:`ABSORBANCE_BASIS`.
+
+    ``rgb`` and ``paper`` are linear Rec. 709 (the decode stage's output; negative where
+    out of gamut).
+    """
+    wide, paper_wide = rgb @ ABSORBANCE_BASIS.T, ABSORBANCE_BASIS @ paper
+    return -np.log(np.clip(wide / np.maximum(paper_wide, 1e-6), 1e-3, None))
+
+
+def cell_absorbance(rgb: np.ndarray, ignore: np.ndarray | None = None) -> np.ndarray:
+    """:func:`absorbance` against the cell's paper (its median colour); 0 where ignored."""
     usable = np.ones(rgb.shape[:2], bool) if ignore is None else ~ignore
-    paper = np.median(rgb[usable], axis=0)
-    A = -np.log(np.clip(rgb / np.maximum(paper, 1e-6), 1e-3, None))
+    A = absorbance(rgb, np.median(rgb[usable], axis=0))
     if ignore is not None:
         A[ignore] = 0.0
     return A
@@ -52,10 +70,13 @@ def _two_directions(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The two main absorbance directions of painted pixels (2-means on unit vectors)."""
     norm = np.linalg.norm(A, axis=1)
     unit = A / norm[:, None]
-    # Start from the most atypical direction and the one most unlike it.
-    first = unit[np.argmin(unit @ unit.mean(axis=0))]
-    second = unit[np.argmin(unit @ first)]
-    centres = np.stack([first, second])
+    # Start from the two ends of the directions' main axis (robust to stray pixels).
+    centred = unit - unit.mean(axis=0)
+    axis = np.linalg.svd(centred[:: max(1, len(unit) // 20000)], full_matrices=False)[2][0]
+    along = centred @ axis
+    low, high = np.percentile(along, [10, 90])
+    centres = np.stack([unit[along <= low].mean(axis=0), unit[along >= high].mean(axis=0)])
+    centres /= np.linalg.norm(centres, axis=1, keepdims=True)
     for _ in range(20):
         label = np.argmax(unit @ centres.T, axis=1)
         if np.bincount(label, minlength=2).min() == 0:
@@ -107,14 +128,16 @@ def separate(rgb: np.ndarray, ignore: np.ndarray | None, min_px: int) -> Separat
 
     Raises
     ------
+    EmptyCell
+        (Almost) no paint in the cell.
     SeparationError
-        Too little paint, or only one paint colour in the cell.
+        Only one paint colour in the cell.
     """
-    A = absorbance(rgb, ignore)
+    A = cell_absorbance(rgb, ignore)
     amount_guess = np.linalg.norm(A, axis=2)
     painted_guess = amount_guess > 0.25
     if painted_guess.sum() < 2 * min_px:
-        raise SeparationError("the cell holds (almost) no paint")
+        raise EmptyCell("the cell holds (almost) no paint")
     a, b = _two_directions(A[painted_guess])
     cos = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
     if cos > 0.97:
@@ -131,10 +154,12 @@ def separate(rgb: np.ndarray, ignore: np.ndarray | None, min_px: int) -> Separat
     share = y / np.maximum(amount, 1e-6)
     foreground = painted & (share <= 1 - FOREGROUND_SHARE)
     foreground = ndimage.binary_fill_holes(ndimage.binary_closing(foreground, iterations=2))
-    labels, n = ndimage.label(foreground)
-    if n == 0:
+    foreground = largest_piece(foreground)
+    if foreground is None:
         raise SeparationError("no foreground stroke found")
-    sizes = np.bincount(labels.ravel())[1:]
-    foreground = labels == 1 + int(np.argmax(sizes))
-    background = painted & ~foreground & (share >= FOREGROUND_SHARE)
+    # B's visible paint: its pieces beside F, without the slivers a paint-laden F edge leaves.
+    background = pieces_at_least(
+        ndimage.binary_opening(painted & ~foreground & (share >= FOREGROUND_SHARE), iterations=2),
+        min_px,
+    )
     return Separation(foreground, background, np.where(foreground, share, 0.0), amount, a, b)

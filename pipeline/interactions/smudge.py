@@ -19,14 +19,25 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from pipeline import __version__
+from pipeline.annotation.model import Annotation
 from pipeline.atomic import write_json_atomic
 from pipeline.capture.sheet import mm_to_px_matrix, rect_to_px_slices, sheet_layout
 from pipeline.contact_sheet import finish_stage, thumbnail
 from pipeline.decode.raw_input import read_linear
 from pipeline.errors import InputError
+from pipeline.hashing import sha256_file
 from pipeline.image_io import to_srgb8
+from pipeline.interactions.exemplar import (
+    attenuation_mask,
+    interaction_region,
+    region_arrays,
+    region_overlay,
+    region_record,
+)
+from pipeline.interactions.region import EmptyCell, RegionError, hull_mask, largest_piece
 from pipeline.interactions.registration import (
     MIN_PAINT_IOU,
     RegistrationError,
@@ -37,6 +48,12 @@ from pipeline.interactions.registration import (
 )
 from pipeline.interactions.stage import write_pair
 from pipeline.progress import progress, report
+from pipeline.vectorize.stage import VectorizeError
+
+EMPTY_ABSORBANCE = 0.2
+"""A cell whose darkest pixels absorb less than this (vs its paper) holds no paint."""
+MOVED = 0.1
+"""A pixel whose pigment density changed by more than this is part of the tool's trace."""
 
 
 class SmudgeError(InputError):
@@ -99,29 +116,102 @@ def extract_smudges(before: Path, after: Path, meta: dict, ppm: float, inset_mm:
     out = []
     for k, cell in enumerate(sheet.cells):
         window = rect_to_px_slices(cell, ppm, inset_mm)
-        d0, paint = density(rect_before[window])
-        d1, _ = density(rect_after[window], paint)
-        arrays = {
-            "before": d0.astype(np.float16),
-            "after": d1.astype(np.float16),
-            "operator": (d1 - d0).astype(np.float16),
-        }
-        out.append((k + 1, window, arrays, rect_before[window]))
+        out.append((k + 1, window, rect_before[window], rect_after[window]))
     return record, out
 
 
-def _picture(rgb: np.ndarray, arrays: dict) -> np.ndarray:
+def motion_ends(trace: np.ndarray, operator: np.ndarray, where: str) -> Annotation:
+    """The tool's entry and exit on its trace: the trace's two ends along the motion.
+
+    The tool moved from where it took pigment (operator < 0) to where it left it (> 0).
+    """
+    taken, left = np.argwhere(operator < -MOVED), np.argwhere(operator > MOVED)
+    if len(taken) == 0 or len(left) == 0:
+        raise SmudgeError(where, "no pigment was moved along the stroke", "smudge across it")
+    d = left.mean(axis=0) - taken.mean(axis=0)
+    d /= max(float(np.linalg.norm(d)), 1e-9)
+    yx = np.argwhere(trace)
+    rel = yx - yx.mean(axis=0)
+    along, across = rel @ d, rel @ np.array([-d[1], d[0]])
+    axis = np.abs(across) <= 2.0
+    (y0, x0), (y1, x1) = yx[axis][np.argmin(along[axis])], yx[axis][np.argmax(along[axis])]
+    return Annotation("trace", "smudge", start=(float(x0), float(y0)), end=(float(x1), float(y1)))
+
+
+def smudge_exemplar(before_rgb: np.ndarray, after_rgb: np.ndarray, params: dict, where: str):
+    """Densities, operator, regions and attenuation of one registered smudge cell (§3.5.2).
+
+    F is the tool's trace — the convex hull of where pigment was taken or left (inside
+    uniform paint the tool moves pigment onto pigment and leaves no trace); B is the
+    stroke before the smudge, Ω = F ∩ B, Ψ the trace beyond B.
+
+    Raises
+    ------
+    EmptyCell
+        Neither paint nor a smudge in the cell.
+    SmudgeError
+        Nothing was moved in the cell, or the trace does not cross the stroke.
+    """
+    d0, paint = density(before_rgb)
+    if float(np.linalg.norm(paint)) < EMPTY_ABSORBANCE:
+        raise EmptyCell("the cell holds no paint")
+    d1, _ = density(after_rgb, paint)
+    operator = d1 - d0
+    moved = ndimage.binary_opening(np.abs(operator) > MOVED, iterations=2)
+    stroke = largest_piece(d0 >= 0.5)
+    small = int(params["min_piece_px"])
+    if stroke is None or stroke.sum() < small:
+        if moved.sum() < small:
+            raise EmptyCell("the cell holds no paint")
+        raise SmudgeError(where, "no stroke before the smudge", "paint the stroke first")
+    if moved.sum() < small:
+        raise SmudgeError(where, "nothing was smudged here", "smudge across the stroke")
+    trace = hull_mask(moved)
+    omega = largest_piece(trace & stroke)
+    if omega is None:
+        raise SmudgeError(where, "the smudge does not touch the stroke", "smudge across it")
+    # The trace is a mask without an edge in the photo: its own blur is what is vectorised.
+    lightness = 100.0 - 60.0 * ndimage.gaussian_filter(trace.astype(np.float64), 2.0)
+    try:
+        region = interaction_region(
+            lightness, trace.astype(np.float64), trace, omega, ~trace & stroke,
+            np.clip(operator, 0.0, None), params, where, motion_ends(trace, operator, where),
+        )  # fmt: skip
+    except (RegionError, VectorizeError) as exc:
+        raise SmudgeError(where, str(exc), "smudge across the stroke, from one side") from exc
+    sigma = float(params["attenuation_mm"]) * float(params["px_per_mm"])
+    arrays = {
+        "before": d0.astype(np.float16),
+        "after": d1.astype(np.float16),
+        "operator": operator.astype(np.float16),
+        "foreground": trace.astype(np.uint8),
+        "background": stroke.astype(np.uint8),
+        **region_arrays(region),
+        "attenuation": attenuation_mask(region, sigma).astype(np.float16),
+    }
+    return arrays, region_record(region)
+
+
+def _picture(rgb: np.ndarray, arrays: dict, vectors: dict) -> np.ndarray:
+    """Before photo with Ω, Ψ and the polylines; the operator; the attenuation mask."""
+    photo = to_srgb8(np.clip(rgb / np.percentile(rgb, 99), 0, 1))
     op = arrays["operator"].astype(np.float32)
     heat = np.zeros((*op.shape, 3), np.uint8)
     heat[..., 0] = np.round(np.clip(op, 0, 1) * 255)  # pigment arrived: red
     heat[..., 2] = np.round(np.clip(-op, 0, 1) * 255)  # pigment taken: blue
-    return np.hstack([to_srgb8(np.clip(rgb / np.percentile(rgb, 99), 0, 1)), heat])
+    fade = np.round(arrays["attenuation"].astype(np.float32) * 255).astype(np.uint8)
+    return np.hstack(
+        [region_overlay(photo, arrays, vectors["polylines"]), heat, np.dstack([fade] * 3)]
+    )
 
 
-def run_smudges(
-    pairs: list[tuple[Path, Path]], decoded: Path, out_dir: Path, ppm: float, inset_mm: float
-) -> int:
-    """Every before/after pair; one line per failure; exit status."""
+def run_smudges(pairs: list[tuple[Path, Path]], decoded: Path, out_dir: Path, params: dict) -> int:
+    """Every before/after pair; one line per failure (a pair, or one cell); exit status.
+
+    ``params``: the vectorize params plus ``px_per_mm``, ``cell_inset_mm`` and
+    ``attenuation_mm``.
+    """
+    ppm, inset_mm = float(params["px_per_mm"]), float(params["cell_inset_mm"])
     out_dir.mkdir(parents=True, exist_ok=True)
     failed, tiles = 0, []
     for before, after in progress(pairs, desc="smudges", unit="pair"):
@@ -139,9 +229,21 @@ def run_smudges(
             failed += 1
             continue
         write_json_atomic(out_dir / f"{stem}.registration.json", record)
-        for number, window, arrays, rgb in cells:
+        sources = [
+            {"capture": Path(photo).stem, "file": Path(photo).name, "sha256": sha256_file(photo)}
+            for photo in (before, after)
+        ]
+        for number, window, rgb, rgb_after in cells:
             exemplar_id = f"{stem}-{number:02d}"
-            picture = _picture(rgb, arrays)
+            try:
+                arrays, vectors = smudge_exemplar(rgb, rgb_after, params, f"{before} cell {number}")
+            except EmptyCell:
+                continue  # a cell left unpainted
+            except SmudgeError as exc:
+                report(f"error: {exc}")
+                failed += 1
+                continue
+            picture = _picture(rgb, arrays, vectors)
             write_pair(
                 out_dir / exemplar_id,
                 arrays,
@@ -155,7 +257,9 @@ def run_smudges(
                     "px_per_mm": ppm,
                     "before": Path(before).name,
                     "after": Path(after).name,
+                    "sources": sources,
                     "registration": record,
+                    **vectors,
                 },
                 picture,
             )
@@ -163,6 +267,6 @@ def run_smudges(
     return finish_stage(
         out_dir,
         tiles,
-        f"smudges: {len(pairs) - failed} of {len(pairs)} pairs into {out_dir}",
+        f"smudges: {len(tiles)} cells of {len(pairs)} before/after pairs into {out_dir}",
         failed,
     )

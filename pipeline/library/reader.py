@@ -90,6 +90,20 @@ class Exemplar:
         """``(H, W, 2)`` unit stroke orientation (§4.4.3), float32."""
         return self.array("orientation").astype(np.float32)
 
+    @cached_property
+    def details(self) -> dict:
+        """The exemplar's JSON record (``exemplars/<id>.json``; verified with the library).
+
+        For smear and smudge exemplars: ``key_points`` p1…p7, the eight ``polylines`` in
+        ``polyline_order``, the ``foreground`` (and ``background``) vectors.
+        """
+        return json.loads((self.path.parent.parent / self.record["record"]).read_text())
+
+    @property
+    def operator(self) -> np.ndarray:
+        """Smear: share of background paint; smudge: moved pigment (−1…1); float32."""
+        return self.array("operator").astype(np.float32)
+
 
 @dataclass(frozen=True)
 class Library:

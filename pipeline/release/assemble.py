@@ -25,13 +25,12 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
-from pipeline import __version__
-from pipeline.atomic import atomic_dir, dumps_json, write_bytes_atomic
+from pipeline.atomic import atomic_dir, dumps_json
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
-from pipeline.hashing import sha256_bytes
-from pipeline.image_io import read_grey, read_rgb8, write_png
-from pipeline.library.reader import KINDS, SCHEMA_VERSION
+from pipeline.image_io import png_bytes, read_grey, read_rgb8
+from pipeline.library.reader import KINDS
+from pipeline.release.folder import ReleaseFolder
 
 SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$")
 FIXED_DATETIME = "1980:01:01 00:00:00"
@@ -111,14 +110,10 @@ def assemble_library(
     ids = sorted(p.parent.name for p in Path(stage_dirs["precompute"]).glob("*/arrays.npz"))
     if not ids:
         raise InputError(stage_dirs["precompute"], "no precomputed exemplars", "run dvc repro")
-    files: dict[str, str] = {}
     entries, sources, tiles = [], {}, []
     with atomic_dir(target) as tmp:
-
-        def put(relative: str, data: bytes) -> None:
-            write_bytes_atomic(tmp / relative, data)
-            files[relative] = sha256_bytes(data)
-
+        folder = ReleaseFolder(tmp)
+        put = folder.put
         for exemplar_id in ids:
             mask_dir = Path(stage_dirs["mask"]) / exemplar_id
             vector_dir = Path(stage_dirs["vectorize"]) / exemplar_id
@@ -136,7 +131,7 @@ def assemble_library(
             put(f"previews/{exemplar_id}.spine.png", (vector_dir / "contact.png").read_bytes())
             texture = tmp / "textures" / f"{exemplar_id}.tx.exr"
             write_texture(texture, read_grey(mask_dir / "lightness.png"))
-            files[f"textures/{exemplar_id}.tx.exr"] = sha256_bytes(texture.read_bytes())
+            folder.record(f"textures/{exemplar_id}.tx.exr")
             source = record["source"]
             sources[source["capture"]] = {
                 "capture": source["capture"],
@@ -161,22 +156,10 @@ def assemble_library(
             tiles.append(
                 (thumbnail(read_rgb8(vector_dir / "contact.png"), 220), [exemplar_id[-24:]])
             )
-        sheet = tmp / "contact_sheet.png"
-        write_png(sheet, contact_sheet(tiles, columns=6))
-        files["contact_sheet.png"] = sha256_bytes(sheet.read_bytes())
-        manifest = {
-            "schema_version": SCHEMA_VERSION,
-            "name": name,
-            "version": version,
-            "kind": kind,
-            "pipeline_version": __version__,
-            "params": params,
-            "sources": [sources[k] for k in sorted(sources)],
-            "exemplars": entries,
-            "files": dict(sorted(files.items())),
-        }
-        manifest["manifest_sha256"] = sha256_bytes(dumps_json(manifest).encode())
-        write_bytes_atomic(tmp / "library.json", dumps_json(manifest).encode())
+        put("contact_sheet.png", png_bytes(contact_sheet(tiles, columns=6)))
+        folder.write_manifest(
+            name, version, kind, params, [sources[k] for k in sorted(sources)], entries
+        )
     return target
 
 

@@ -21,17 +21,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline import __version__
-from pipeline.atomic import atomic_dir, dumps_json, write_bytes_atomic
+from pipeline.atomic import atomic_dir, dumps_json
 from pipeline.colorimetry.colour_science import colour
 from pipeline.contact_sheet import contact_sheet
 from pipeline.errors import InputError
-from pipeline.hashing import sha256_bytes
 from pipeline.image_io import png_bytes
-from pipeline.library.reader import SCHEMA_VERSION
 from pipeline.pigment.models import Chart, fit, predict
 from pipeline.pigment.paints import d65_weights
 from pipeline.release.assemble import check_release_target
+from pipeline.release.folder import ReleaseFolder
 
 METHODS = ("alpha", "rbf", "km")
 KM_WAVELENGTHS_NM = np.arange(380.0, 751.0, 10.0)
@@ -99,15 +97,11 @@ def assemble_pigment_library(
         "rbf": fit(chart, "rbf"),
         "km": fit(chart, "km", weights=d65_weights(KM_WAVELENGTHS_NM), k=int(params.get("k", 3))),
     }
-    files: dict[str, str] = {}
     tiles = []
     n = len(chart.B)
     with atomic_dir(target) as tmp:
-
-        def put(relative: str, data: bytes) -> None:
-            write_bytes_atomic(tmp / relative, data)
-            files[relative] = sha256_bytes(data)
-
+        folder = ReleaseFolder(tmp)
+        put = folder.put
         put("chart/chart.json", dumps_json(record).encode())
         measured = chart_picture(chart.B, chart.C, chart.S)
         put("pictures/chart.png", png_bytes(measured))
@@ -125,22 +119,20 @@ def assemble_pigment_library(
             put(f"pictures/{method}.png", png_bytes(picture))
             tiles.append((picture, [f"{method}: training ΔE76 {de:.2f}"]))
         put("contact_sheet.png", png_bytes(contact_sheet(tiles, columns=4)))
-        manifest = {
-            "schema_version": SCHEMA_VERSION,
-            "name": name,
-            "version": version,
-            "kind": "pigment",
-            "pipeline_version": __version__,
-            "params": params,
-            "sources": [
+        folder.write_manifest(
+            name,
+            version,
+            "pigment",
+            params,
+            [
                 {
                     "capture": Path(record.get("source") or "chart").stem,
                     "file": record.get("source") or "",
                     "sha256": record.get("source_sha256") or "",
                 }
             ],
-            "exemplars": [],
-            "pigment": {
+            [],
+            pigment={
                 "chart": "chart/chart.json",
                 "models": {m: f"models/{m}.json" for m in METHODS},
                 "training_de76": errors,
@@ -149,8 +141,5 @@ def assemble_pigment_library(
                 # measured; they are listed so a maintainer can decide to repaint.
                 "flagged": record.get("flagged", []),
             },
-            "files": dict(sorted(files.items())),
-        }
-        manifest["manifest_sha256"] = sha256_bytes(dumps_json(manifest).encode())
-        write_bytes_atomic(tmp / "library.json", dumps_json(manifest).encode())
+        )
     return target

@@ -14,6 +14,7 @@ evaluated by :func:`pipeline.pigment.models.predict`, which is numpy and scipy t
 
 from pipeline.runtime.brush import Brush, Stroke
 from pipeline.runtime.canvas import Canvas, Pigment
+from pipeline.runtime.interaction import Interaction
 from pipeline.runtime.matching import MatchingWeights
 
-__all__ = ["Brush", "Canvas", "MatchingWeights", "Pigment", "Stroke"]
+__all__ = ["Brush", "Canvas", "Interaction", "MatchingWeights", "Pigment", "Stroke"]

@@ -4,7 +4,9 @@ The canvas holds CIELAB per pixel (starting as the paper) and the coverage paint
 far. ``paint(stroke)`` lays the stroke's solid colour over the canvas with its coverage
 (plain alpha compositing), or, with a :class:`Pigment`, asks a pigment library's fitted
 model (``alpha``, ``rbf`` or ``km``, §5.5) what the paint glazed over the canvas colour
-looks like and lays that down with the stroke's coverage.
+looks like and lays that down with the stroke's coverage. With a smear library the stroke
+drags the paint it crosses along (§3.7.5); ``smudge(stroke, library)`` smudges the paint
+along a transparent tool's footprint (§3.7.6).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pipeline.library.reader import Library
 from pipeline.pigment.models import predict
 from pipeline.runtime.brush import Stroke
 from pipeline.runtime.colour import Lab_to_srgb, parse_colour
+from pipeline.runtime.interaction import Interaction, length_over_width
 from pipeline.runtime.png import write_png
 
 MIN_COVERAGE = 0.01
@@ -62,8 +65,25 @@ class Canvas:
         local = (slice(cy0 - y0, cy1 - y0), slice(cx0 - x0, cx1 - x0))
         return canvas, local
 
-    def paint(self, stroke: Stroke, pigment: Pigment | None = None) -> None:
+    def _interaction(self, stroke: Stroke, interaction: Interaction, canvas, local):
+        """The warped operator and carried colour over the window, and the exemplars used."""
+        alpha, carried, used = interaction.alpha(
+            stroke.coverage[local],
+            stroke.uv[local],
+            self.coverage[canvas],
+            self.Lab[canvas],
+            length_over_width(stroke.query.x, stroke.query.thickness),
+        )
+        return alpha, carried, [exemplar for _, exemplar in used]
+
+    def paint(
+        self, stroke: Stroke, pigment: Pigment | None = None, smear: Interaction | None = None
+    ) -> list[str]:
         """Lay a stroke on the canvas (plain alpha compositing, or through ``pigment``).
+
+        With a ``smear`` library, the paint already on the canvas that the stroke crosses
+        is dragged into it (§3.7.5): ``C_p = α C_b + (1 − α) C_f`` with the warped smearing
+        operator α. Returns the smear exemplars used, one per crossing.
 
         Raises
         ------
@@ -75,10 +95,36 @@ class Canvas:
         on = cover >= MIN_COVERAGE
         bg = self.Lab[canvas][on]
         fg = stroke.solid[local][on]
+        used = []
+        if smear is not None:
+            alpha, carried, used = self._interaction(stroke, smear, canvas, local)
+            share = alpha[on][:, None]
+            fg = share * carried[on] + (1.0 - share) * fg
         top = fg if pigment is None else pigment.composite(fg, bg)
         region = self.Lab[canvas]
         region[on] = bg + cover[on][:, None] * (top - bg)
         self.coverage[canvas] = np.maximum(self.coverage[canvas], cover)
+        return used
+
+    def smudge(self, stroke: Stroke, smudge: Interaction) -> list[str]:
+        """Smudge the canvas along a stroke's footprint: the tool is transparent (§3.7.6).
+
+        Where the stroke crosses paint, the warped smudging operator (× the warped
+        blending-attenuation mask) is the alpha with which the crossing's background colour
+        C_b is laid down. Returns the smudge exemplars used, one per crossing.
+
+        Raises
+        ------
+        ValueError
+            A stroke entirely off the canvas.
+        """
+        canvas, local = self._window(stroke)
+        alpha, carried, used = self._interaction(stroke, smudge, canvas, local)
+        on = alpha >= MIN_COVERAGE
+        region = self.Lab[canvas]
+        region[on] += alpha[on][:, None] * (carried[on] - region[on])
+        self.coverage[canvas] = np.maximum(self.coverage[canvas], alpha.astype(np.float32))
+        return used
 
     def srgb8(self) -> np.ndarray:
         """The canvas as 8-bit sRGB."""

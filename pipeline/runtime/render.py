@@ -18,6 +18,7 @@ import numpy as np
 from pipeline.library.reader import Library
 from pipeline.runtime.brush import Brush
 from pipeline.runtime.canvas import Canvas, Pigment
+from pipeline.runtime.interaction import Interaction
 
 MARGIN = 40
 
@@ -71,8 +72,14 @@ def _wave(x0: float, x1: float, y: float, amplitude: float, turns: float, n: int
     return points, pressure
 
 
-def demo_picture(brushes: dict[str, Library], pigment: Library | None) -> Canvas:
-    """A small picture: strokes from two media, then a glaze composited by the KM model.
+def demo_picture(
+    brushes: dict[str, Library],
+    pigment: Library | None,
+    smear: Library | None = None,
+    smudge: Library | None = None,
+) -> Canvas:
+    """A small picture: strokes from two media, a glaze composited by the KM model, a
+    stroke smeared across the others and a smudge.
 
     ``brushes`` maps a name to a stroke library (the first two are used).
     """
@@ -94,4 +101,10 @@ def demo_picture(brushes: dict[str, Library], pigment: Library | None) -> Canvas
             points, np.array([0.8, 1.0, 0.8]), width=150, color=colour, shading="flat"
         )
         canvas.paint(stroke, glaze)
+    if smear is not None:  # a red stroke drags the blue and green waves' paint along
+        points = np.array([[230.0, 60.0], [300.0, 300.0], [330.0, 480.0]])
+        canvas.paint(a.stroke(points, width=55, color="#b3202a"), smear=Interaction(smear))
+    if smudge is not None:  # a finger across the two lower waves
+        points = np.array([[900.0, 420.0], [930.0, 600.0], [950.0, 760.0]])
+        canvas.smudge(a.stroke(points, width=60), Interaction(smudge))
     return canvas

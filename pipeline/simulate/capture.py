@@ -180,6 +180,7 @@ def simulate_capture(
     smudge_state: str = "before",
     pose_seed: int | None = None,
     exposure: float = EXPOSURE,
+    pairs_painted: int | None = None,
 ) -> Path:
     """Render, photograph and write one simulated capture; return the DNG path.
 
@@ -215,6 +216,9 @@ def simulate_capture(
     pose_seed, exposure
         Another camera pose (default: from ``seed``) and exposure for the same sheet — the
         second photo of a before/after pair.
+    pairs_painted
+        For ``smear`` and ``smudge``: paint only the first this many cells (the others stay
+        empty); the pairs painted are the same as on a full sheet of the same seed.
     """
     if kind not in KINDS:
         raise ValueError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
@@ -243,10 +247,10 @@ def simulate_capture(
     exemplars = make_exemplars(sheet, MEDIA.get(medium), rng_strokes)
     painted, chart_truth, pairs = [], None, []
     if kind == "smear":
-        pairs = smear_pairs(sheet.cells, rng_strokes, *smear_paints)
+        pairs = smear_pairs(sheet.cells[:pairs_painted], rng_strokes, *smear_paints)
         painted = pair_layers(pairs)
     elif kind == "smudge":
-        pairs = smudge_pairs(sheet.cells, rng_strokes, smear_paints[1])
+        pairs = smudge_pairs(sheet.cells[:pairs_painted], rng_strokes, smear_paints[1])
         after = smudge_state == "after"
         painted = [DensityLayer(p, after, paper_reflectance()) for p in pairs]
     if kind == "chart":

@@ -14,7 +14,6 @@ from pipeline.evaluation.mask_eval import true_exemplar
 from pipeline.image_io import read_grey
 from pipeline.library import LibraryError, load
 from pipeline.runtime import Brush, Canvas, Interaction, Pigment
-from pipeline.runtime.interaction import crossings, length_over_width
 from pipeline.runtime.png import png_bytes
 
 # Runs in one test worker with the other users of its session fixture (./run test).
@@ -155,49 +154,76 @@ def _window(canvas: Canvas, stroke) -> tuple[slice, slice]:
 
 
 def test_smear_drags_the_crossed_paint_along(libraries):
-    """A red stroke across a blue bar (§3.7.5): unchanged before the bar, the warped
-    operator's share of blue inside and behind it, fading behind it as the exemplar does."""
+    """A red stroke across a blue bar (§3.7.5): blue carried along the stroke's direction
+    beyond the bar — its share measured from the painted colours — and not against it."""
     brush, smear = Brush(libraries["charcoal"]), Interaction(libraries["smear"])
     plain, smeared = _blue_bar(brush), _blue_bar(brush)
-    stroke = brush.stroke([[40, 130], [460, 270]], width=50, color=RED, shading="flat")
+    stroke = brush.stroke([[40, 240], [460, 120]], width=50, color=RED, shading="flat")
     window = _window(plain, stroke)
-    before_Lab, before_cov = plain.Lab[window].copy(), plain.coverage[window].copy()
-    (crossing,) = crossings(stroke.uv, before_cov, before_Lab)
-    alpha, carried, _ = smear.alpha(
-        stroke.coverage, stroke.uv, before_cov, before_Lab,
-        length_over_width(stroke.query.x, stroke.query.thickness),
-    )  # fmt: skip
+    spine = stroke.query.x - [window[1].start, window[0].start]
+    (region,) = smear.regions(stroke.uv, plain.coverage[window], plain.Lab[window], spine)
+    blue = plain.Lab[window][region.crossing.omega & (plain.coverage[window] > 0.99)].mean(0)
     plain.paint(stroke)
     used = smeared.paint(stroke, smear=smear)
-    assert len(used) == 1
-    op = next(o for o in smear.operators if o.id == used[0])
-    exemplar = libraries["smear"].exemplar(used[0])
-    omega = exemplar.array("omega").astype(bool)
+    assert used == [region.exemplar]
     u = stroke.uv[..., 0]
     full = stroke.coverage >= 0.99
-    de = np.linalg.norm(smeared.Lab[window] - plain.Lab[window], axis=-1)
-    ahead = full & (u < crossing.u_in - 0.02)
-    span = crossing.u_out - crossing.u_in
-    behind = [
-        full & (u > crossing.u_out + k * span / 4) & (u <= crossing.u_out + (k + 1) * span / 4)
-        for k in range(2)
-    ]
+    red = plain.Lab[window]
+    # The share of blue in each painted pixel: where its colour lies from red towards blue.
+    towards = blue - red
+    share = ((smeared.Lab[window] - red) * towards).sum(-1) / (towards * towards).sum(-1)
+    c = region.crossing
+    span = c.u_out - c.u_in
+    ahead = full & (u < c.u_in - 0.02)
+    trailing = full & (u > c.u_out) & (u <= c.u_out + span) & (region.alpha > 0)
+    far = full & (u > c.u_out + span)
+    exemplar = libraries["smear"].exemplar(region.exemplar)
+    e_in, e_out, _ = next(o for o in smear.operators if o.id == region.exemplar).u_spans
+    e_u = exemplar.array("u").astype(float)
+    psi = exemplar.array("psi").astype(bool) & (e_u <= e_out + (e_out - e_in))  # as far
     print(
-        f"\nsmear over a blue bar with {used[0]}: ΔE ahead of the bar max {de[ahead].max():.2e}; "
-        f"share of blue in Ω_q {alpha[crossing.omega].mean():.3f} (exemplar's Ω "
-        f"{exemplar.operator[omega].mean():.3f}); behind it {alpha[behind[0]].mean():.3f}, "
-        f"then {alpha[behind[1]].mean():.3f}; ΔE to plain paint behind it "
-        f"{de[behind[0]].mean():.1f}"
+        f"\nsmear over a blue bar with {region.exemplar}: share of blue ahead of the bar "
+        f"max {np.abs(share[ahead]).max():.3f}, in it {share[full & c.omega].mean():.3f}, "
+        f"behind it {share[trailing].mean():.3f} (the exemplar as far behind its Ω "
+        f"{exemplar.operator[psi].mean():.3f}), far behind {np.abs(share[far]).max():.3f}"
     )
-    assert de[ahead].max() < 1e-6
-    assert abs(alpha[crossing.omega].mean() - exemplar.operator[omega].mean()) <= 0.05
-    assert alpha[behind[0]].mean() > alpha[behind[1]].mean() > 0.0
-    assert de[behind[0]].mean() > 2.0
+    assert np.abs(share[ahead]).max() < 1e-6  # not against the stroke's direction
+    assert share[trailing].mean() > 0.1
+    assert abs(share[trailing].mean() - exemplar.operator[psi].mean()) <= 0.05
     # C_p = α C_b + (1 − α) C_f (flat shading: C_f is solid), laid with the coverage.
-    top = alpha[..., None] * carried + (1 - alpha[..., None]) * stroke.solid
-    expected = before_Lab + stroke.coverage[..., None] * (top - before_Lab)
+    before = _blue_bar(brush).Lab[window]
+    top = region.alpha[..., None] * region.colour + (1 - region.alpha[..., None]) * stroke.solid
+    expected = before + stroke.coverage[..., None] * (top - before)
     assert np.abs(smeared.Lab[window][full] - expected[full]).max() < 1e-3
-    assert op.u_spans[0] < op.u_spans[1] < op.u_spans[2]
+
+
+def test_smear_across_two_bars_composites_them_in_u_order(libraries):
+    """Two crossings (blue, then green): two regions in ascending u, each carrying its own
+    bar's colour; behind the second bar its green dominates what the stroke carries."""
+    brush, smear = Brush(libraries["charcoal"]), Interaction(libraries["smear"])
+    canvas = Canvas(600, 300)
+    for x, colour_ in ((180, BLUE), (400, "#20a040")):
+        canvas.paint(brush.stroke([[x, 20], [x, 280]], width=60, color=colour_, shading="flat"))
+    bars = {name: canvas.Lab[150, x].copy() for name, x in (("blue", 180), ("green", 400))}
+    stroke = brush.stroke([[40, 160], [540, 140]], width=50, color=RED, shading="flat")
+    window = _window(canvas, stroke)
+    spine = stroke.query.x - [window[1].start, window[0].start]
+    regions = smear.regions(stroke.uv, canvas.coverage[window], canvas.Lab[window], spine)
+    assert len(regions) == 2 and regions[0].crossing.u_out < regions[1].crossing.u_in
+    carried = [r.colour[r.crossing.omega].mean(axis=0) for r in regions]
+    gaps = [[float(np.linalg.norm(c - bars[b])) for b in ("blue", "green")] for c in carried]
+    print(f"\ncarried colours' ΔE to (blue, green): first region {gaps[0]}, second {gaps[1]}")
+    assert gaps[0][0] < gaps[0][1] and gaps[1][1] < gaps[1][0]
+    plain = Canvas(600, 300)
+    plain.Lab[...], plain.coverage[...] = canvas.Lab, canvas.coverage
+    plain.paint(stroke)
+    canvas.paint(stroke, smear=smear)
+    after = (stroke.uv[..., 0] > regions[1].crossing.u_out + 0.01) & (stroke.coverage >= 0.99)
+    red = plain.Lab[window][after]
+    basis = np.stack([bars["blue"] - red.mean(0), bars["green"] - red.mean(0)], axis=1)
+    shares = np.linalg.lstsq(basis, (canvas.Lab[window][after] - red).mean(0), rcond=None)[0]
+    print(f"behind the green bar: share of blue {shares[0]:.3f}, of green {shares[1]:.3f}")
+    assert shares[1] > shares[0] and shares[1] > 0.05
 
 
 def test_smudge_lays_the_crossed_paint_beyond_it(libraries):
@@ -206,35 +232,31 @@ def test_smudge_lays_the_crossed_paint_beyond_it(libraries):
     brush, smudge = Brush(libraries["charcoal"]), Interaction(libraries["smudge"])
     canvas = _blue_bar(brush)
     paper = canvas.Lab[0, 0].copy()
-    tool = brush.stroke([[60, 150], [440, 250]], width=60)
-    window = _window(canvas, tool)
     before = canvas.Lab.copy()
-    (crossing,) = crossings(tool.uv, canvas.coverage[window], canvas.Lab[window])
-    alpha, _, _ = smudge.alpha(
-        tool.coverage, tool.uv, canvas.coverage[window], canvas.Lab[window],
-        length_over_width(tool.query.x, tool.query.thickness),
-    )  # fmt: skip
-    used = canvas.smudge(tool, smudge)
+    path = np.array([[60.0, 150.0], [440.0, 250.0]])
+    used = canvas.smudge(path, smudge, width=60)
     assert len(used) == 1
-    u, v = tool.uv[..., 0], np.abs(tool.uv[..., 1])
     changed = np.linalg.norm(canvas.Lab - before, axis=-1)
-    ahead = np.isfinite(u) & (u < crossing.u_in - 0.02)
-    span = crossing.u_out - crossing.u_in
-    beyond = (u > crossing.u_out) & (u < crossing.u_out + span) & (before[window][..., 2] > -5)
-    laid = canvas.Lab[window][beyond & (v < 0.5)]
-    centre, edge = alpha[beyond & (v < 0.5)].mean(), alpha[beyond & (v > 0.9) & (v <= 1)].mean()
+    # Along the path: x grows with u; the bar spans x 215..285.
+    rows, cols = np.mgrid[0 : canvas.shape[0], 0 : canvas.shape[1]]
+    d = path[1] - path[0]
+    along = ((cols - path[0][0]) * d[0] + (rows - path[0][1]) * d[1]) / float(d @ d)
+    across = np.abs((cols - path[0][0]) * d[1] - (rows - path[0][1]) * d[0]) / np.hypot(*d)
+    tool = (along >= 0) & (along <= 1) & (across <= 30)
+    ahead = tool & (cols < 200)
+    beyond = tool & (cols > 300) & (cols < 340)
+    laid = canvas.Lab[beyond & (across < 15)]
+    edge = changed[beyond & (across > 26)].mean()
     print(
-        f"\nsmudge across a blue bar with {used[0]}: max change ahead "
-        f"{changed[window][ahead].max():.2e}; "
-        f"beyond the bar b* {laid[:, 2].mean():.1f} (paper {paper[2]:.1f}), alpha at the "
-        f"tool's centre {centre:.3f}, at its edges {edge:.3f}"
+        f"\nsmudge across a blue bar with {used[0]}: max change ahead {changed[ahead].max():.2e}, "
+        f"off the tool {changed[~tool & (before[..., 0] > 99)].max():.2e}; beyond the bar b* "
+        f"{laid[:, 2].mean():.1f} (paper {paper[2]:.1f}); ΔE at the tool's centre "
+        f"{changed[beyond & (across < 15)].mean():.2f}, at its edges {edge:.2f}"
     )
-    assert changed[window][ahead].max() < 1e-6
-    outside = np.ones(canvas.shape, bool)
-    outside[window] = ~np.isfinite(u)
-    assert changed[outside].max() < 1e-6  # nothing off the tool's footprint
+    assert changed[ahead].max() < 1e-6
+    assert changed[~tool & (np.abs(cols - 250) > 45)].max() < 1e-6  # nothing off the tool
     assert laid[:, 2].mean() < paper[2] - 2.0  # blue pigment (b* < 0) laid on the paper
-    assert edge < 0.7 * centre
+    assert edge < 0.7 * changed[beyond & (across < 15)].mean()
 
 
 def test_bad_input_is_refused_clearly(libraries):
@@ -262,6 +284,13 @@ def test_bad_input_is_refused_clearly(libraries):
         Pigment(libraries["charcoal"])
     with pytest.raises(LibraryError, match="has no interaction operators"):
         Interaction(libraries["charcoal"])
+    smudge = Interaction(libraries["smudge"])
+    with pytest.raises(ValueError, match="off the 300×200 canvas"):
+        canvas.smudge([[1000, 1000], [1200, 1100]], smudge, width=40)
+    with pytest.raises(ValueError, match="positive width"):
+        canvas.smudge([[10, 10], [90, 40]], smudge, width=0)
+    with pytest.raises(ValueError, match="NaN"):
+        canvas.smudge([[10, np.nan], [90, 40]], smudge, width=20)
 
 
 def test_render_command(libraries, tmp_path):

@@ -5,8 +5,8 @@ far. ``paint(stroke)`` lays the stroke's solid colour over the canvas with its c
 (plain alpha compositing), or, with a :class:`Pigment`, asks a pigment library's fitted
 model (``alpha``, ``rbf`` or ``km``, §5.5) what the paint glazed over the canvas colour
 looks like and lays that down with the stroke's coverage. With a smear library the stroke
-drags the paint it crosses along (§3.7.5); ``smudge(stroke, library)`` smudges the paint
-along a transparent tool's footprint (§3.7.6).
+drags the paint it crosses along (§3.7.5); ``smudge(points, library, width)`` smudges the
+paint along a transparent tool's path (§3.7.6).
 """
 
 from __future__ import annotations
@@ -17,11 +17,14 @@ from pipeline.library.reader import Library
 from pipeline.pigment.models import predict
 from pipeline.runtime.brush import Stroke
 from pipeline.runtime.colour import Lab_to_srgb, parse_colour
-from pipeline.runtime.interaction import Interaction, length_over_width
+from pipeline.runtime.interaction import Interaction
 from pipeline.runtime.png import write_png
+from pipeline.runtime.query import check_path, make_query, query_pixels
 
 MIN_COVERAGE = 0.01
 """Pixels a stroke covers less than this are left alone."""
+SMUDGE_SPACING_PX = 6.0
+"""Sample spacing of a smudge tool's path (the vectorize stage's spine spacing)."""
 
 
 class Pigment:
@@ -65,25 +68,19 @@ class Canvas:
         local = (slice(cy0 - y0, cy1 - y0), slice(cx0 - x0, cx1 - x0))
         return canvas, local
 
-    def _interaction(self, stroke: Stroke, interaction: Interaction, canvas, local):
-        """The warped operator and carried colour over the window, and the exemplars used."""
-        alpha, carried, used = interaction.alpha(
-            stroke.coverage[local],
-            stroke.uv[local],
-            self.coverage[canvas],
-            self.Lab[canvas],
-            length_over_width(stroke.query.x, stroke.query.thickness),
-        )
-        return alpha, carried, [exemplar for _, exemplar in used]
+    def _regions(self, uv: np.ndarray, query, interaction: Interaction, canvas, origin):
+        """The interaction regions of a stroke's window, in ascending u."""
+        spine = query.x - np.asarray(origin, np.float64)
+        return interaction.regions(uv, self.coverage[canvas], self.Lab[canvas], spine)
 
     def paint(
         self, stroke: Stroke, pigment: Pigment | None = None, smear: Interaction | None = None
     ) -> list[str]:
         """Lay a stroke on the canvas (plain alpha compositing, or through ``pigment``).
 
-        With a ``smear`` library, the paint already on the canvas that the stroke crosses
-        is dragged into it (§3.7.5): ``C_p = α C_b + (1 − α) C_f`` with the warped smearing
-        operator α. Returns the smear exemplars used, one per crossing.
+        With a ``smear`` library the paint the stroke crosses is dragged into it (§3.7.5):
+        per interaction region in ascending u, ``Cⁿ = αₙ C_bⁿ + (1 − αₙ) Cⁿ⁻¹`` from the
+        stroke's own colour ``C⁰ = C_f``. Returns the smear exemplars used, in u order.
 
         Raises
         ------
@@ -97,33 +94,49 @@ class Canvas:
         fg = stroke.solid[local][on]
         used = []
         if smear is not None:
-            alpha, carried, used = self._interaction(stroke, smear, canvas, local)
-            share = alpha[on][:, None]
-            fg = share * carried[on] + (1.0 - share) * fg
+            origin = (canvas[1].start, canvas[0].start)
+            for region in self._regions(stroke.uv[local], stroke.query, smear, canvas, origin):
+                share = region.alpha[on][:, None]
+                fg = share * region.colour[on] + (1.0 - share) * fg
+                used.append(region.exemplar)
         top = fg if pigment is None else pigment.composite(fg, bg)
         region = self.Lab[canvas]
         region[on] = bg + cover[on][:, None] * (top - bg)
         self.coverage[canvas] = np.maximum(self.coverage[canvas], cover)
         return used
 
-    def smudge(self, stroke: Stroke, smudge: Interaction) -> list[str]:
-        """Smudge the canvas along a stroke's footprint: the tool is transparent (§3.7.6).
+    def smudge(self, points, smudge: Interaction, width: float, pressure=None) -> list[str]:
+        """Smudge the canvas along a path with a transparent tool ``width`` px wide (§3.7.6).
 
-        Where the stroke crosses paint, the warped smudging operator (× the warped
-        blending-attenuation mask) is the alpha with which the crossing's background colour
-        C_b is laid down. Returns the smudge exemplars used, one per crossing.
+        Per interaction region in ascending u, the region's integrated background colour
+        C_b is laid onto the canvas with alpha = the warped smudging operator × the warped
+        blending-attenuation mask. Returns the smudge exemplars used, in u order.
 
         Raises
         ------
         ValueError
-            A stroke entirely off the canvas.
+            A bad path, width or pressure, or a path entirely off the canvas.
         """
-        canvas, local = self._window(stroke)
-        alpha, carried, used = self._interaction(stroke, smudge, canvas, local)
-        on = alpha >= MIN_COVERAGE
-        region = self.Lab[canvas]
-        region[on] += alpha[on][:, None] * (carried[on] - region[on])
-        self.coverage[canvas] = np.maximum(self.coverage[canvas], alpha.astype(np.float32))
+        points, pressure = check_path(points, pressure)
+        if not np.isfinite(width) or width <= 0:
+            raise ValueError(f"a smudge needs a positive width in px, not {width!r}")
+        query = make_query(points, pressure, float(width), SMUDGE_SPACING_PX)
+        pixels = query_pixels(query, self.shape)
+        if len(pixels.rows) == 0:
+            raise ValueError(f"the smudge path lies off the {self.shape[1]}×{self.shape[0]} canvas")
+        y0, x0 = int(pixels.rows.min()), int(pixels.cols.min())
+        y1, x1 = int(pixels.rows.max()) + 1, int(pixels.cols.max()) + 1
+        uv = np.full((y1 - y0, x1 - x0, 2), np.nan)
+        uv[pixels.rows - y0, pixels.cols - x0, 0] = pixels.s / max(len(query) - 1, 1)
+        uv[pixels.rows - y0, pixels.cols - x0, 1] = pixels.v
+        canvas = (slice(y0, y1), slice(x0, x1))
+        used = []
+        for region in self._regions(uv, query, smudge, canvas, (x0, y0)):
+            on = region.alpha >= MIN_COVERAGE
+            window = self.Lab[canvas]
+            window[on] += region.alpha[on][:, None] * (region.colour[on] - window[on])
+            self.coverage[canvas] = np.maximum(self.coverage[canvas], region.alpha)
+            used.append(region.exemplar)
         return used
 
     def srgb8(self) -> np.ndarray:

@@ -1,18 +1,23 @@
 """Smears and smudges on the canvas from interaction libraries (dissertation §3.7).
 
-A query stroke that crosses paint already on the canvas has, per crossing, an overlap
-region Ω_q (the stroke over existing paint) and behind it, along the stroke's u, a trailing
-region Ψ_q. For each crossing the exemplar whose overlap is most alike (its length along
-F over F's width, §3.7.2) is warped onto the query through the key points (§3.7.3): its Ω
-span ``[u(p5), u(p6)]`` onto the query's Ω span, its Ψ span ``[u(p6), u(p7)]`` onto as much
-of the query again as its trailing ratio L_Ψ / L_Ω says, v onto v. The warped operator
-gives per pixel
+A query stroke over paint already on the canvas (the canvas is one flattened raster, §3.7.1)
+is binned on its own (u, v). Its **overlap regions** Ω_q are the runs of u where the
+painted canvas (bristle gaps closed) occupies enough of the stroke's width: a dip in that
+occupancy is a cusp, where one connected overlap is cut in two; runs shorter than a few px
+are dropped. Per region:
 
-- smear (§3.7.5): the share α of background paint, ``C_p = α C_b + (1 − α) C_f``;
-- smudge (§3.7.6): the pigment moved there, laid down in the background colour C_b with
-  that alpha, times the warped blending-attenuation mask;
-
-``C_b`` is the canvas colour integrated over the crossing's Ω_q (§3.7.4).
+- **matching** (§3.7.2): the exemplar whose two-channel 50 × 50 feature is nearest (L2) —
+  a square oriented along F's direction through Ω, scaled to hold Ω with padding, sampling
+  the background under F (channel 1) and around it (channel 2);
+- **warping** (§3.7.3): the exemplar's operator, resampled on (u, v) of its Π, is mapped
+  through the key points: its Ω span ``[u(p5), u(p6)]`` onto the region's, its Ψ span
+  ``[u(p6), u(p7)]`` onto ``L_Ψ = L_Ω · L_Ψ,e / L_Ω,e`` beyond it, v onto v;
+- **colour integration** (§3.7.4): ``C_b`` at (u, v) is the mean of the region's painted
+  canvas colours at the same v and smaller u, weighted ``1 / (du + ε)``, ε = 0.06;
+- **compositing** (§3.7.5, §3.7.6), regions in ascending u: a smear blends
+  ``Cⁿ = αₙ C_bⁿ + (1 − αₙ) Cⁿ⁻¹`` from ``C⁰ = C_f``; a smudge (the tool transparent) lays
+  each ``C_bⁿ`` onto the canvas with alpha = the warped smudging operator × the warped
+  blending-attenuation mask.
 """
 
 from __future__ import annotations
@@ -23,30 +28,28 @@ import numpy as np
 from scipy import ndimage
 
 from pipeline.library.reader import Exemplar, Library, LibraryError
+from pipeline.runtime.query import REACH
 
 GRID_U, GRID_V = 64, 16
-"""Resolution of an exemplar's operator resampled on (u, v) of its foreground."""
+"""Resolution of an exemplar's operator resampled on (u, v) of its Π."""
+QUERY_V_BINS = 16
+"""Bins across a query stroke for overlap occupancy and colour integration."""
+QUERY_BIN_PX = 2.0
+"""Length of a query's u bin along its spine."""
 PAINTED = 0.5
-"""Canvas coverage (and stroke coverage) from which a pixel counts as painted."""
-MIN_OVERLAP_PX = 20
+"""Canvas coverage from which a pixel counts as painted."""
 CLOSING_PX = 3
 """Gaps between a dry brush's bristle marks up to about twice this close into its region."""
-
-
-@dataclass(frozen=True)
-class InteractionOperator:
-    """One exemplar's operator on a ``(GRID_U, GRID_V)`` grid over (u, v) of Π.
-
-    ``u_spans`` = (u(p5), u(p6), u(p7)) of the exemplar's foreground; ``grid[i, j]`` is
-    the mean operator at ``u = u(p5) + (i + ½) / GRID_U · (u(p7) − u(p5))`` and
-    ``v = −1 + (j + ½) · 2 / GRID_V``; ``attenuation`` likewise (ones for smears).
-    """
-
-    id: str
-    u_spans: tuple[float, float, float]
-    shape_ratio: float
-    grid: np.ndarray
-    attenuation: np.ndarray
+OCCUPIED = 0.15
+"""An overlap region runs while the paint covers at least this share of the stroke's width."""
+MIN_RUN_PX = 6.0
+"""Overlap regions shorter than this along the spine are dropped (§3.7.1, §3.7.3)."""
+EPSILON = 0.06
+"""ε of the colour integration weights ``1 / (du + ε)`` (§3.7.4)."""
+FEATURE_PX = 50
+"""Side of the matching feature's square (§3.7.2)."""
+FEATURE_PADDING = 1.6
+"""The square's half side over Ω's largest half extent."""
 
 
 def _binned_mean(u: np.ndarray, v: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -64,10 +67,53 @@ def _binned_mean(u: np.ndarray, v: np.ndarray, values: np.ndarray) -> np.ndarray
     return grid[tuple(nearest)]
 
 
-def length_over_width(spine: np.ndarray, thickness: np.ndarray) -> float:
-    """A stroke's length over its median thickness (what :meth:`Interaction.choose` compares)."""
-    length = float(np.linalg.norm(np.diff(spine, axis=0), axis=1).sum())
-    return length / max(float(np.median(thickness)), 1e-6)
+def square_feature(
+    under: np.ndarray, around: np.ndarray, omega: np.ndarray, direction: np.ndarray
+) -> np.ndarray:
+    """The §3.7.2 feature: ``under`` and ``around`` (float masks) sampled on a 50 × 50
+    square centred on Ω, oriented along ``direction`` (x, y), holding Ω with padding."""
+    ys, xs = np.nonzero(omega)
+    centre = np.array([xs.mean(), ys.mean()])
+    d = direction / max(float(np.linalg.norm(direction)), 1e-9)
+    n = np.array([-d[1], d[0]])
+    rel = np.stack([xs, ys], axis=1) - centre
+    half = FEATURE_PADDING * max(float(np.abs(rel @ d).max()), float(np.abs(rel @ n).max()), 2.0)
+    t = (np.arange(FEATURE_PX) + 0.5) / FEATURE_PX * 2 - 1
+    along, across = np.meshgrid(t * half, t * half, indexing="ij")
+    x = centre[0] + along * d[0] + across * n[0]
+    y = centre[1] + along * d[1] + across * n[1]
+    return np.stack(
+        [
+            ndimage.map_coordinates(m.astype(np.float32), [y, x], order=1, cval=0.0)
+            for m in (under, around)
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class InteractionOperator:
+    """One exemplar ready to warp: its operator on a ``(GRID_U, GRID_V)`` grid over Π.
+
+    ``u_spans`` = (u(p5), u(p6), u(p7)) of the exemplar's foreground; ``grid[i, j]`` is the
+    mean operator at ``u = u(p5) + (i + ½) / GRID_U · (u(p7) − u(p5))`` and
+    ``v = −1 + (j + ½) · 2 / GRID_V``; ``attenuation`` likewise (ones for smears);
+    ``feature`` the §3.7.2 matching feature.
+    """
+
+    id: str
+    u_spans: tuple[float, float, float]
+    grid: np.ndarray
+    attenuation: np.ndarray
+    feature: np.ndarray
+
+
+def _spine_direction(samples: np.ndarray, u: np.ndarray, u_in: float, u_out: float):
+    """F's mean direction over ``[u_in, u_out]`` (its samples there, end to end)."""
+    inside = np.nonzero((u >= u_in) & (u <= u_out))[0]
+    if len(inside) < 2:
+        k = int(np.clip(np.searchsorted(u, (u_in + u_out) / 2), 1, len(u) - 1))
+        inside = np.array([k - 1, k])
+    return samples[inside[-1]] - samples[inside[0]]
 
 
 def operator_of(exemplar: Exemplar) -> InteractionOperator:
@@ -89,67 +135,132 @@ def operator_of(exemplar: Exemplar) -> InteractionOperator:
         raise LibraryError(
             exemplar.path, f"key points p5, p6, p7 at u {spans} (not increasing)", "re-release"
         )
-    pi = (exemplar.array("omega") | exemplar.array("psi")).astype(bool) & np.isfinite(u)
+    omega = exemplar.array("omega").astype(bool)
+    pi = (omega | exemplar.array("psi").astype(bool)) & np.isfinite(u)
     at_u = (u[pi] - spans[0]) / (spans[2] - spans[0])
     at_v = (np.clip(v[pi], -1, 1) + 1) / 2
     grid = _binned_mean(at_u, at_v, exemplar.operator[pi].astype(np.float64))
     try:
-        fade = exemplar.array("attenuation").astype(np.float64)[pi]
-        attenuation = _binned_mean(at_u, at_v, fade)
+        attenuation = _binned_mean(at_u, at_v, exemplar.array("attenuation")[pi].astype(float))
     except KeyError:
         attenuation = np.ones((GRID_U, GRID_V))
     fg = details["foreground"]
-    spine = np.asarray(fg["spine"])
-    thickness = np.linalg.norm(np.asarray(fg["left"]) - np.asarray(fg["right"]), axis=1)
-    ratio = length_over_width(spine, thickness)
-    shape_ratio = (spans[1] - spans[0]) * ratio
-    return InteractionOperator(exemplar.id, tuple(spans), shape_ratio, grid, attenuation)
+    direction = _spine_direction(np.asarray(fg["spine"]), np.asarray(fg["u"]), *spans[:2])
+    background = exemplar.array("background").astype(bool)
+    foreground = exemplar.array("foreground").astype(bool)
+    half = np.median(np.linalg.norm(np.asarray(fg["left"]) - np.asarray(fg["right"]), axis=1)) / 2
+    near = ndimage.distance_transform_edt(~foreground) <= (REACH - 1.0) * half + 1.0
+    feature = square_feature(
+        background & foreground, background & ~foreground & near, omega, direction
+    )
+    return InteractionOperator(exemplar.id, tuple(spans), grid, attenuation, feature)
+
+
+@dataclass(frozen=True)
+class QueryBins:
+    """A query stroke's window binned on its (u, v): bin indices per pixel (−1 off it)."""
+
+    iu: np.ndarray
+    iv: np.ndarray
+    n_u: int
+
+    @property
+    def on(self) -> np.ndarray:
+        return self.iu >= 0
+
+
+def query_bins(stroke_uv: np.ndarray, length_px: float) -> QueryBins:
+    """Bins of ``QUERY_BIN_PX`` along u and :data:`QUERY_V_BINS` across |v| ≤ 1."""
+    u, v = stroke_uv[..., 0], stroke_uv[..., 1]
+    n_u = max(8, int(np.ceil(length_px / QUERY_BIN_PX)))
+    on = np.isfinite(u) & (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0)
+    iu = np.where(on, np.clip((np.nan_to_num(u) * n_u).astype(int), 0, n_u - 1), -1)
+    iv = np.where(on, np.clip(((np.nan_to_num(v) + 1) / 2 * QUERY_V_BINS).astype(int), 0, 15), -1)
+    return QueryBins(iu, iv, n_u)
 
 
 @dataclass(frozen=True)
 class Crossing:
-    """One overlap of a query stroke with the canvas paint: its pixels (stroke-window px),
-    u span ``[u_in, u_out]`` of the query, and the integrated background colour C_b."""
+    """One overlap region of a query stroke: its pixels (stroke-window px), its u span, the
+    §3.7.4 integrated background colour per (u, v) bin and its matching feature."""
 
     omega: np.ndarray
     u_in: float
     u_out: float
     background_Lab: np.ndarray
+    feature: np.ndarray
 
 
-def _solid(mask: np.ndarray) -> np.ndarray:
-    """A painted mask with the gaps between bristle marks closed (a stroke's region)."""
-    return ndimage.binary_fill_holes(ndimage.binary_closing(mask, iterations=CLOSING_PX))
+def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` of the runs of True."""
+    edges = np.diff(np.concatenate([[0], flags.astype(np.int8), [0]]))
+    return list(zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0], strict=True))
 
 
-def crossings(stroke_uv: np.ndarray, canvas_coverage: np.ndarray, canvas_Lab) -> list[Crossing]:
-    """The query's overlaps with painted canvas (arrays over the stroke's window).
+def integrated_colour(
+    bins: QueryBins, painted: np.ndarray, canvas_Lab: np.ndarray, run: tuple[int, int]
+) -> np.ndarray:
+    """``(n_u, QUERY_V_BINS, 3)`` C_b (§3.7.4) of one region: per bin, its painted canvas
+    colours at the same v and smaller (or equal) u, weighted ``1 / (du + ε)``."""
+    start, stop = run
+    pick = painted & bins.on & (bins.iu >= start) & (bins.iu < stop)
+    flat = bins.iu[pick] * QUERY_V_BINS + bins.iv[pick]
+    size = bins.n_u * QUERY_V_BINS
+    S = np.stack([np.bincount(flat, canvas_Lab[pick][:, c], size) for c in range(3)], axis=-1)
+    N = np.bincount(flat, minlength=size).astype(np.float64)
+    S, N = S.reshape(bins.n_u, QUERY_V_BINS, 3), N.reshape(bins.n_u, QUERY_V_BINS)
+    du = (np.arange(bins.n_u)[:, None] - np.arange(bins.n_u)[None, :]) / bins.n_u
+    W = np.where(du >= 0, 1.0 / (du + EPSILON), 0.0)  # W[i, k]: bin k feeds bin i
+    weight = W @ N
+    colour = np.einsum("ik,kvc->ivc", W, S) / np.maximum(weight, 1e-12)[..., None]
+    mean = canvas_Lab[pick].mean(axis=0)
+    return np.where(weight[..., None] > 0, colour, mean)
 
-    The query's region is where its (u, v) has |v| ≤ 1; the canvas's, its painted pixels
-    with the gaps closed. Overlapping pieces whose u spans meet are one crossing.
+
+def crossings(
+    bins: QueryBins, canvas_coverage: np.ndarray, canvas_Lab: np.ndarray, spine: np.ndarray
+) -> list[Crossing]:
+    """The query's overlap regions in ascending u (arrays over the stroke's window).
+
+    The matching feature sees the window only: the query region and ``REACH`` of its
+    half-thickness beyond (the exemplars' is cut to the same reach).
+
+    Parameters
+    ----------
+    spine
+        The query's samples (window px), u running from the first to the last.
     """
-    u, v = stroke_uv[..., 0], stroke_uv[..., 1]
-    region = np.isfinite(u) & (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0)
-    omega = region & _solid(canvas_coverage >= PAINTED)
-    labels, n = ndimage.label(omega)
-    spans = []
-    for k in range(1, n + 1):
-        part = labels == k
-        if part.sum() >= MIN_OVERLAP_PX:
-            lo, hi = np.percentile(u[part], [1, 99])
-            spans.append([float(lo), float(hi), part])
-    merged: list[list] = []
-    for lo, hi, part in sorted(spans, key=lambda s: s[0]):
-        if merged and lo <= merged[-1][1]:
-            merged[-1][1] = max(merged[-1][1], hi)
-            merged[-1][2] = merged[-1][2] | part
-        else:
-            merged.append([lo, hi, part])
-    return [
-        Crossing(part, lo, hi, canvas_Lab[part & (canvas_coverage >= PAINTED)].mean(axis=0))
-        for lo, hi, part in merged
-        if hi - lo > 1e-3
-    ]
+    length = float(np.linalg.norm(np.diff(spine, axis=0), axis=1).sum())
+    solid = ndimage.binary_fill_holes(
+        ndimage.binary_closing(canvas_coverage >= PAINTED, iterations=CLOSING_PX)
+    )
+    present = np.zeros((bins.n_u, QUERY_V_BINS), bool)
+    region = np.zeros_like(present)
+    present[bins.iu[bins.on & solid], bins.iv[bins.on & solid]] = True
+    region[bins.iu[bins.on], bins.iv[bins.on]] = True
+    occupancy = present.sum(axis=1) / np.maximum(region.sum(axis=1), 1)
+    painted = canvas_coverage >= PAINTED
+    u_samples = np.linspace(0.0, 1.0, len(spine))
+    found = []
+    for start, stop in _runs(occupancy >= OCCUPIED):
+        if (stop - start) * length / bins.n_u < MIN_RUN_PX:
+            continue
+        omega = bins.on & solid & (bins.iu >= start) & (bins.iu < stop)
+        if not (omega & painted).any():
+            continue
+        u_in, u_out = start / bins.n_u, stop / bins.n_u
+        direction = _spine_direction(spine, u_samples, u_in, u_out)
+        feature = square_feature(solid & bins.on, solid & ~bins.on, omega, direction)
+        found.append(
+            Crossing(
+                omega,
+                u_in,
+                u_out,
+                integrated_colour(bins, painted, canvas_Lab, (start, stop)),
+                feature,
+            )
+        )
+    return found
 
 
 def warp_operator(
@@ -166,15 +277,26 @@ def warp_operator(
     )
     at_u = (e_u - e_in) / (e_end - e_in) * GRID_U - 0.5
     at_v = (np.clip(v, -1, 1) + 1) / 2 * GRID_V - 0.5
-    inside = np.isfinite(u) & (u >= q_in) & (u <= q_end)
+    inside = np.isfinite(u) & (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0)
+    inside &= (u >= q_in) & (u <= q_end)
     values = ndimage.map_coordinates(
         grid, [np.nan_to_num(at_u), np.nan_to_num(at_v)], order=1, mode="nearest"
     )
     return np.where(inside, values, 0.0)
 
 
+@dataclass(frozen=True)
+class Region:
+    """One interaction region as the canvas composites it: alpha and C_b per pixel."""
+
+    crossing: Crossing
+    exemplar: str
+    alpha: np.ndarray
+    colour: np.ndarray
+
+
 class Interaction:
-    """A smear or smudge library ready to apply: every exemplar's operator on (u, v)."""
+    """A smear or smudge library ready to apply: every exemplar's operator and feature."""
 
     def __init__(self, library: Library):
         if library.kind not in ("smear", "smudge"):
@@ -185,29 +307,31 @@ class Interaction:
             )
         self.kind = library.kind
         self.operators = tuple(operator_of(e) for e in library.exemplars)
+        self._features = np.stack([o.feature.ravel() for o in self.operators])
 
-    def choose(self, crossing: Crossing, length_over_width: float) -> InteractionOperator:
-        """The exemplar whose overlap length over width is nearest the crossing's (§3.7.2)."""
-        query = (crossing.u_out - crossing.u_in) * length_over_width
-        return min(self.operators, key=lambda o: (abs(np.log(o.shape_ratio / query)), o.id))
+    def choose(self, crossing: Crossing) -> InteractionOperator:
+        """The exemplar whose §3.7.2 feature is nearest the crossing's (L2; ties by id)."""
+        distance = np.linalg.norm(self._features - crossing.feature.ravel(), axis=1)
+        return self.operators[int(np.argmin(distance))]
 
-    def alpha(
-        self, stroke_coverage, stroke_uv, canvas_coverage, canvas_Lab, length_over_width: float
-    ) -> tuple[np.ndarray, np.ndarray, list[tuple[Crossing, str]]]:
-        """Per pixel of the stroke's window: the warped operator (× attenuation for a
-        smudge) and the background colour it carries; the crossings and exemplars used."""
+    def regions(
+        self,
+        stroke_uv: np.ndarray,
+        canvas_coverage: np.ndarray,
+        canvas_Lab: np.ndarray,
+        spine: np.ndarray,
+    ) -> list[Region]:
+        """The stroke's interaction regions in ascending u, each with its warped operator
+        (× the attenuation mask for a smudge) and integrated background colour."""
         u, v = stroke_uv[..., 0], stroke_uv[..., 1]
-        alpha = np.zeros(stroke_coverage.shape)
-        colour = np.zeros((*stroke_coverage.shape, 3))
-        used = []
-        for crossing in crossings(stroke_uv, canvas_coverage, canvas_Lab):
-            op = self.choose(crossing, length_over_width)
-            a = warp_operator(op, op.grid, u, v, crossing)
+        bins = query_bins(stroke_uv, float(np.linalg.norm(np.diff(spine, axis=0), axis=1).sum()))
+        out = []
+        for crossing in crossings(bins, canvas_coverage, canvas_Lab, spine):
+            op = self.choose(crossing)
+            alpha = warp_operator(op, op.grid, u, v, crossing)
             if self.kind == "smudge":
-                a = np.clip(a, 0.0, 1.0) * warp_operator(op, op.attenuation, u, v, crossing)
-            a = np.clip(a, 0.0, 1.0)
-            later = a > alpha  # a later crossing takes over where it carries more
-            alpha = np.where(later, a, alpha)
-            colour[later] = crossing.background_Lab
-            used.append((crossing, op.id))
-        return alpha, colour, used
+                alpha = np.clip(alpha, 0.0, 1.0) * warp_operator(op, op.attenuation, u, v, crossing)
+            colour = np.zeros((*u.shape, 3))
+            colour[bins.on] = crossing.background_Lab[bins.iu[bins.on], bins.iv[bins.on]]
+            out.append(Region(crossing, op.id, np.clip(alpha, 0.0, 1.0), colour))
+        return out

@@ -106,5 +106,5 @@ def demo_picture(
         canvas.paint(a.stroke(points, width=55, color="#b3202a"), smear=Interaction(smear))
     if smudge is not None:  # a finger across the two lower waves
         points = np.array([[900.0, 420.0], [930.0, 600.0], [950.0, 760.0]])
-        canvas.smudge(a.stroke(points, width=60), Interaction(smudge))
+        canvas.smudge(points, Interaction(smudge), width=60)
     return canvas

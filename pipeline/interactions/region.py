@@ -19,6 +19,8 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+BAND_BIN_PX = 2.0
+"""Cross-sections of B along its axis, for :func:`band_model`."""
 POLYLINE_NAMES = ("p1-p5", "p5-p2", "p2-p4", "p4-p6", "p6-p3", "p3-p1", "p3-p7", "p4-p7")
 
 
@@ -51,8 +53,51 @@ def hull_mask(mask: np.ndarray) -> np.ndarray:
     return cv2.fillPoly(np.zeros(mask.shape, np.uint8), [hull], 1).astype(bool)
 
 
+def band_model(background: np.ndarray, distance_to_f: np.ndarray, reach_px: float) -> np.ndarray:
+    """B continued under F as a band: its visible cross-sections' centre and width along its
+    main axis, fitted and extended over B's whole length (its ends may lie under F).
+
+    Cross-sections whose pixels come within ``reach_px`` of F are cut by it and not fitted,
+    nor are the narrow ones at B's round ends. When the whole cross-sections span most of B
+    (it is seen on both sides of F) the centre is quadratic and the width linear in the
+    position along the axis; else the centre is linear and the width their median. Empty
+    when fewer than 8 cross-sections are whole.
+    """
+    ys, xs = np.nonzero(background)
+    points = np.stack([xs, ys], axis=1).astype(np.float64)
+    centre = points.mean(axis=0)
+    axis = np.linalg.svd(points - centre, full_matrices=False)[2][0]
+    normal = np.array([-axis[1], axis[0]])
+    t, s = (points - centre) @ axis, (points - centre) @ normal
+    k = np.floor((t - t.min()) / BAND_BIN_PX).astype(int)
+    n = k.max() + 1
+    lo, hi = np.full(n, np.inf), np.full(n, -np.inf)
+    np.minimum.at(lo, k, s)
+    np.maximum.at(hi, k, s)
+    cut = np.zeros(n, bool)
+    np.logical_or.at(cut, k, distance_to_f[ys, xs] <= reach_px)
+    width = hi - lo
+    whole = ~cut & np.isfinite(width)
+    if whole.sum() < 8:
+        return np.zeros(background.shape, bool)
+    whole &= width >= 0.8 * np.median(width[whole])  # not B's round ends
+    bins_t = t.min() + (np.arange(n) + 0.5) * BAND_BIN_PX
+    tw, cw, ww = bins_t[whole], (lo + hi)[whole] / 2, width[whole]
+    degree = 2 if np.ptp(tw) >= 0.6 * np.ptp(t) else 1
+    centre_fit = np.polyfit(tw, cw, degree)
+    width_fit = np.polyfit(tw, ww, 1) if np.ptp(tw) >= 0.6 * np.ptp(t) else [0.0, np.median(ww)]
+    gy, gx = np.mgrid[0 : background.shape[0], 0 : background.shape[1]]
+    rel = np.stack([gx, gy], axis=-1) - centre
+    pt, ps = rel @ axis, rel @ normal
+    half = np.polyval(width_fit, pt) / 2
+    return (pt >= t.min()) & (pt <= t.max()) & (np.abs(ps - np.polyval(centre_fit, pt)) <= half)
+
+
 def overlap_region(foreground: np.ndarray, background: np.ndarray, reach_px: float) -> np.ndarray:
-    """Ω: F ∩ the convex hull of B's pixels within ``reach_px`` of F.
+    """Ω: F ∩ (the convex hull of B's pixels within ``reach_px`` of F ∪ B's band model).
+
+    The hull spans B's hidden part where B is locally straight and re-emerges whole; the
+    band (:func:`band_model`) adds what it misses when B bends or ends under F.
 
     Raises
     ------
@@ -63,7 +108,7 @@ def overlap_region(foreground: np.ndarray, background: np.ndarray, reach_px: flo
     near = background & (distance <= reach_px)
     if near.sum() < 10:
         raise RegionError("the strokes do not overlap (no background paint next to the foreground)")
-    omega = foreground & hull_mask(near)
+    omega = foreground & (hull_mask(near) | band_model(background, distance, reach_px))
     if omega.sum() < 20:
         raise RegionError(
             "the strokes do not overlap (the foreground does not cross the background)"

@@ -208,9 +208,10 @@ def integrated_colour(
     size = bins.n_u * QUERY_V_BINS
     S = np.stack([np.bincount(flat, canvas_Lab[pick][:, c], size) for c in range(3)], axis=-1)
     N = np.bincount(flat, minlength=size).astype(np.float64)
-    S, N = S.reshape(bins.n_u, QUERY_V_BINS, 3), N.reshape(bins.n_u, QUERY_V_BINS)
-    du = (np.arange(bins.n_u)[:, None] - np.arange(bins.n_u)[None, :]) / bins.n_u
-    W = np.where(du >= 0, 1.0 / (du + EPSILON), 0.0)  # W[i, k]: bin k feeds bin i
+    S = S.reshape(bins.n_u, QUERY_V_BINS, 3)[start:stop]
+    N = N.reshape(bins.n_u, QUERY_V_BINS)[start:stop]
+    du = (np.arange(bins.n_u)[:, None] - np.arange(start, stop)[None, :]) / bins.n_u
+    W = np.where(du >= 0, 1.0 / (du + EPSILON), 0.0)  # W[i, k]: the region's bin k feeds i
     weight = W @ N
     colour = np.einsum("ik,kvc->ivc", W, S) / np.maximum(weight, 1e-12)[..., None]
     mean = canvas_Lab[pick].mean(axis=0)
@@ -270,19 +271,19 @@ def warp_operator(
     e_in, e_out, e_end = op.u_spans
     q_in, q_out = crossing.u_in, crossing.u_out
     q_end = q_out + (q_out - q_in) * (e_end - e_out) / (e_out - e_in)  # L_Ψ / L_Ω kept
-    e_u = np.where(
-        u <= q_out,
-        e_in + (u - q_in) / (q_out - q_in) * (e_out - e_in),
-        e_out + (u - q_out) / max(q_end - q_out, 1e-9) * (e_end - e_out),
-    )
-    at_u = (e_u - e_in) / (e_end - e_in) * GRID_U - 0.5
-    at_v = (np.clip(v, -1, 1) + 1) / 2 * GRID_V - 0.5
+    with np.errstate(invalid="ignore"):  # NaN u off the stroke
+        e_u = np.where(
+            u <= q_out,
+            e_in + (u - q_in) / (q_out - q_in) * (e_out - e_in),
+            e_out + (u - q_out) / max(q_end - q_out, 1e-9) * (e_end - e_out),
+        )
     inside = np.isfinite(u) & (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0)
-    inside &= (u >= q_in) & (u <= q_end)
-    values = ndimage.map_coordinates(
-        grid, [np.nan_to_num(at_u), np.nan_to_num(at_v)], order=1, mode="nearest"
-    )
-    return np.where(inside, values, 0.0)
+    inside &= (np.nan_to_num(u, nan=-1.0) >= q_in) & (np.nan_to_num(u, nan=2.0) <= q_end)
+    at_u = (e_u[inside] - e_in) / (e_end - e_in) * GRID_U - 0.5
+    at_v = (v[inside] + 1) / 2 * GRID_V - 0.5
+    out = np.zeros(u.shape)
+    out[inside] = ndimage.map_coordinates(grid, [at_u, at_v], order=1, mode="nearest")
+    return out
 
 
 @dataclass(frozen=True)

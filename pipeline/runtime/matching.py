@@ -127,6 +127,33 @@ class Match:
         return float(np.mean([b - a + 1 for a, b in self.segments]))
 
 
+def _continuations(
+    D: np.ndarray,
+    prev_flat: np.ndarray,
+    prev_valid: np.ndarray,
+    flat: np.ndarray,
+    sample: np.ndarray,
+    w: MatchingWeights,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(K, L)`` best continuation cost into each candidate and run length, and from which
+    previous candidate (the lowest index on ties, as a dense argmin would pick)."""
+    keys = np.where(prev_valid, prev_flat, -1)
+    order = np.argsort(keys, kind="stable")
+    sorted_keys = keys[order]
+    best = np.full(D.shape, np.inf)
+    best_p = np.zeros(D.shape, dtype=np.int64)
+    for d, cost in ((1, 0.0), (0, w.C_r), (2, w.C_s)):
+        target = flat - d
+        at = np.minimum(np.searchsorted(sorted_keys, target), len(keys) - 1)
+        found = (sorted_keys[at] == target) & (sample - d >= 0)
+        p = order[at]
+        option = np.where(found[:, None], D[p] + cost, np.inf)
+        take = (option < best) | ((option == best) & (p[:, None] < best_p) & found[:, None])
+        best = np.where(take, option, best)
+        best_p = np.where(take, p[:, None], best_p)
+    return best, best_p
+
+
 def optimal_sequence(
     index: LibraryIndex,
     query_features: np.ndarray,
@@ -153,14 +180,10 @@ def optimal_sequence(
         p_ex, p_s, q_ex, q_s = ex[i - 1], smp[i - 1], ex[i], smp[i]
         same = p_ex[:, None] == q_ex[None, :]
         delta = q_s[None, :] - p_s[:, None]
-        cont = np.full((K, K), np.inf)
-        cont[same & (delta == 1)] = 0.0
-        cont[same & (delta == 0)] = w.C_r
-        cont[same & (delta == 2)] = w.C_s
-        # Continuations: run length r -> min(r + 1, L).
-        through = D[:, None, :] + cont[:, :, None]  # (p, q, r)
-        best_p = np.argmin(through, axis=0)  # (q, r)
-        best_cont = np.take_along_axis(through, best_p[None], axis=0)[0]  # (q, r)
+        # Continuations (run length r -> min(r + 1, L)) come from at most three candidates
+        # of the previous sample: the same exemplar's sample 1 (step), 0 (repeat) or 2 (skip)
+        # before; a flat index minus d is that sample when it stays in the exemplar.
+        best_cont, best_p = _continuations(D, safe[i - 1], valid[i - 1], safe[i], q_s, w)
         new = np.full((K, L), np.inf)
         arg_p = np.zeros((K, L), dtype=np.int32)
         arg_r = np.zeros((K, L), dtype=np.int32)

@@ -98,14 +98,22 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
         x1, y1 = min(x1, shape[1] - 1), min(y1, shape[0] - 1)
         if x1 < x0 or y1 < y0:
             return QueryPixels(*(np.zeros(0, int),) * 2, np.zeros(0), np.zeros(0))
-    # Only the band along the path is looked at (a bounding box is mostly empty): a square
-    # of the local reach around every sample, plus half the sample step, covers it.
-    band = np.zeros((y1 - y0 + 1, x1 - x0 + 1), bool)
+    # Only the band along the path is looked at (a bounding box is mostly empty): a disc of
+    # the local reach around every sample, plus half the sample step (+1 px of rounding),
+    # covers it.
+    H, W = y1 - y0 + 1, x1 - x0 + 1
+    band = np.zeros((H, W), bool)
     step = float(np.max(np.linalg.norm(np.diff(x, axis=0), axis=1)))
+    discs: dict[int, np.ndarray] = {}
     for (cx, cy), r in zip(
-        np.round(x - [x0, y0]).astype(int), np.ceil(reach + step / 2).astype(int), strict=True
+        np.round(x - [x0, y0]).astype(int), np.ceil(reach + step / 2 + 1).astype(int), strict=True
     ):
-        band[max(cy - r, 0) : cy + r + 1, max(cx - r, 0) : cx + r + 1] = True
+        if r not in discs:
+            yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+            discs[r] = xx * xx + yy * yy <= r * r
+        ya, yb, xa, xb = max(cy - r, 0), min(cy + r + 1, H), max(cx - r, 0), min(cx + r + 1, W)
+        if ya < yb and xa < xb:
+            band[ya:yb, xa:xb] |= discs[r][ya - cy + r : yb - cy + r, xa - cx + r : xb - cx + r]
     rows, cols = np.nonzero(band)
     pixels = np.stack([cols + x0, rows + y0], axis=1).astype(np.float64)
     _, nearest = cKDTree(x).query(pixels)

@@ -71,6 +71,7 @@ stages:
         - processed/mask/${key}
         - processed/vectorize/${key}
         - pipeline/precompute
+        - pipeline/library/features.py
       params:
         - precompute
         - libraries.${key}.sdf

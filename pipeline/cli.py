@@ -429,7 +429,7 @@ def _cmd_demo_summary(args: argparse.Namespace) -> int:
     for exr in sorted(decoded.glob("*.exr")):
         print(f"decoded: {exr}  (preview {exr.with_suffix('.preview.png')})")
     print(f"contact sheet: {(decoded / 'contact_sheet.png').resolve()}")
-    for stage in ("mask", "vectorize"):
+    for stage in ("mask", "vectorize", "interactions", "smudges"):
         for sheet in sorted(Path("processed", stage).glob("*/contact_sheet.png")):
             count = len(list(sheet.parent.glob("*/")))
             print(

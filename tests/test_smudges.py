@@ -80,6 +80,7 @@ def test_smudge_regions_polylines_and_attenuation(smudged):
         taken, left = a["operator"] < -0.1, (a["operator"] > 0.1) & ~stroke
         assert (taken & omega).sum() >= 0.9 * taken.sum(), folder.name
         assert (left & psi).sum() >= 0.9 * left.sum(), folder.name
+        assert len(record["background"]["spine"]) >= 30, folder.name  # B vectorised too
         lines = {k: np.array(v) for k, v in record["polylines"].items()}
         chain = [lines[k] for k in ("p1-p5", "p5-p2", "p2-p4", "p4-p7")]
         chain += [lines["p3-p7"][::-1], lines["p3-p1"]]

@@ -20,7 +20,7 @@ from pipeline.annotation.model import Annotation
 from pipeline.colorimetry.cielab import f_lab
 from pipeline.decode.calibration import REC709_TO_XYZ
 from pipeline.interactions.region import POLYLINE_NAMES, KeyPoints, key_points, trailing_region
-from pipeline.vectorize.stage import Vectorized, vectorize_exemplar
+from pipeline.vectorize.stage import Vectorized, VectorizeError, vectorize_exemplar
 
 POLYLINE_COLOURS = [
     (255, 60, 60), (255, 160, 0), (255, 255, 0), (0, 200, 255),
@@ -83,6 +83,17 @@ def vector_json(v: Vectorized) -> dict:
         "right": r(v.right),
         "u": r(u_of_samples(v.samples)),
     }
+
+
+def background_vectors(
+    lightness_L: np.ndarray, alpha: np.ndarray, mask: np.ndarray, params: dict, where: str
+) -> dict:
+    """B vectorised by the vectorize stage's code (:func:`vector_json`), or why it could not
+    be (an ``error`` entry: B is context for matching, not needed to apply the operator)."""
+    try:
+        return vector_json(vectorize_exemplar(lightness_L, alpha, mask, None, params, where))
+    except VectorizeError as exc:
+        return {"error": str(exc)}
 
 
 def _median_in(values: np.ndarray, where: np.ndarray) -> float:

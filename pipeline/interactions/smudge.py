@@ -32,7 +32,9 @@ from pipeline.hashing import sha256_file
 from pipeline.image_io import to_srgb8
 from pipeline.interactions.exemplar import (
     attenuation_mask,
+    background_vectors,
     interaction_region,
+    lightness_of,
     region_arrays,
     region_overlay,
     region_record,
@@ -189,7 +191,9 @@ def smudge_exemplar(before_rgb: np.ndarray, after_rgb: np.ndarray, params: dict,
         **region_arrays(region),
         "attenuation": attenuation_mask(region, sigma).astype(np.float16),
     }
-    return arrays, region_record(region)
+    L = lightness_of(before_rgb)
+    stroke_vectors = background_vectors(L, np.clip(d0, 0.0, 1.0), stroke, params, where)
+    return arrays, {**region_record(region), "background": stroke_vectors}
 
 
 def _picture(rgb: np.ndarray, arrays: dict, vectors: dict) -> np.ndarray:

@@ -32,12 +32,12 @@ from pipeline.decode.calibration import REC709_TO_XYZ
 from pipeline.errors import InputError
 from pipeline.image_io import read_image, to_srgb8, write_png
 from pipeline.interactions.exemplar import (
+    background_vectors,
     interaction_region,
     lightness_of,
     region_arrays,
     region_overlay,
     region_record,
-    vector_json,
 )
 from pipeline.interactions.region import EmptyCell, RegionError, overlap_region
 from pipeline.interactions.separate import (
@@ -46,7 +46,7 @@ from pipeline.interactions.separate import (
     separate,
 )
 from pipeline.progress import progress, report
-from pipeline.vectorize.stage import VectorizeError, vectorize_exemplar
+from pipeline.vectorize.stage import VectorizeError
 
 CUT_REACH_PX = 3.0
 """B's pixels this close to F are where F cuts B; their hull spans B's hidden part."""
@@ -90,13 +90,9 @@ def extract_smear(rgb: np.ndarray, ignore: np.ndarray, params: dict, where: str)
         raise InteractionError(
             where, str(exc), "check the pair: two colours, F crossing B"
         ) from exc
-    try:
-        bg = vectorize_exemplar(
-            L, np.clip(sep.amount, 0, 1), sep.background_visible | omega, None, params, where
-        )
-        bg_json = vector_json(bg)
-    except VectorizeError as exc:
-        bg_json = {"error": str(exc)}
+    bg_json = background_vectors(
+        L, np.clip(sep.amount, 0, 1), sep.background_visible | omega, params, where
+    )
     try:
         region = interaction_region(
             L, np.clip(sep.amount, 0, 1), sep.foreground, omega, ~sep.foreground, sep.share,

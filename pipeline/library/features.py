@@ -46,28 +46,54 @@ def thickness(samples: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.nd
     return np.linalg.norm(samples - left, axis=1) + np.linalg.norm(samples - right, axis=1)
 
 
-def _tap_weights(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Weights ``(n, 15, n)``: tap j of sample i as a weighted average of samples k."""
+def _tap_kernels() -> list[tuple[int, np.ndarray]]:
+    """Per tap: its first offset from the sample and its triangle weights over the offsets.
+
+    Tap t is centred ``c_t`` samples from the sample (−18 … 18, 15 taps) and weighs sample
+    ``k`` by a triangle rising from the previous tap's centre and falling to the next one's.
+    """
     centres = np.concatenate([-OFFSETS[:0:-1], OFFSETS])  # -18..18, 15 taps
     lo = np.concatenate([[centres[0] - (centres[1] - centres[0])], centres[:-1]])
     hi = np.concatenate([centres[1:], [centres[-1] + (centres[-1] - centres[-2])]])
-    # d[i, t, k] = k - (i + c_t): where sample k sits relative to tap t's centre.
-    d = (np.arange(n)[None, None, :] - np.arange(n)[:, None, None] - centres[None, :, None]).astype(
-        np.float64
-    )
-    rise = np.clip(1 + d / np.maximum(centres - lo, 1)[None, :, None], 0, 1) * (d <= 0)
-    fall = np.clip(1 - d / np.maximum(hi - centres, 1)[None, :, None], 0, 1) * (d > 0)
-    weights = rise + fall
-    total = weights.sum(axis=2, keepdims=True)
-    return np.where(total > 0, weights / np.maximum(total, 1e-12), 0.0), centres
+    kernels = []
+    for c, a, b in zip(centres, lo, hi, strict=True):
+        d = np.arange(a - c, b - c + 1, dtype=np.float64)  # offsets from the tap's centre
+        rise = np.clip(1 + d / max(c - a, 1), 0, 1) * (d <= 0)
+        fall = np.clip(1 - d / max(b - c, 1), 0, 1) * (d > 0)
+        kernels.append((int(a), rise + fall))
+    return kernels
+
+
+TAP_KERNELS = _tap_kernels()
+
+
+def tap_filter(values: np.ndarray) -> np.ndarray:
+    """``(n, 15)``: per sample, each tap's triangle-weighted average of ``values`` (§3.6.1).
+
+    Samples beyond the stroke's ends do not exist: each average is normalised by the
+    weights of the samples that do (a tap wholly beyond an end is 0).
+    """
+    n = len(values)
+    out = np.zeros((n, len(TAP_KERNELS)))
+    for t, (first, kernel) in enumerate(TAP_KERNELS):
+        width = len(kernel)
+        pad = np.zeros(n + 2 * (abs(first) + width))
+        ones = np.zeros_like(pad)
+        origin = abs(first) + width
+        pad[origin : origin + n], ones[origin : origin + n] = values, 1.0
+        # out[i] = Σ_j kernel[j] · values[i + first + j]
+        start = origin + first
+        windows = np.lib.stride_tricks.sliding_window_view(pad[start:], width)[:n]
+        counts = np.lib.stride_tricks.sliding_window_view(ones[start:], width)[:n]
+        total = counts @ kernel
+        out[:, t] = np.where(total > 0, (windows @ kernel) / np.maximum(total, 1e-12), 0.0)
+    return out
 
 
 def matching_features(samples: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
     """``(n, 32)`` float64: 15 filtered turning angles, 15 filtered thicknesses, 2 end features."""
-    n = len(samples)
-    weights, _ = _tap_weights(n)
-    theta = weights @ turning_angles(samples)
-    lam = weights @ thickness(samples, left, right)
+    theta = tap_filter(turning_angles(samples))
+    lam = tap_filter(thickness(samples, left, right))
     step = np.linalg.norm(np.diff(samples, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(step)])
     window = OFFSETS[-1] * (np.median(step) if len(step) else 1.0)

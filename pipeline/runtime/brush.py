@@ -157,20 +157,24 @@ class Brush:
         h, w = int(pixels.rows.max()) - y0 + 1, int(pixels.cols.max()) - x0 + 1
         rows, cols = pixels.rows - y0, pixels.cols - x0
         cov = np.zeros((h, w), np.float32)
-        L = np.full((h, w), 100.0)
         uv = np.full((h, w, 2), np.nan, np.float32)
-        cov[rows, cols], L[rows, cols] = coverage, 100.0 * lightness
+        cov[rows, cols] = coverage
         uv[rows, cols, 0] = pixels.s / max(len(query) - 1, 1)
         uv[rows, cols, 1] = pixels.v
+        # Off the stroke's pixels both colours are the paper (no paint, nothing to lay).
+        Lab = np.broadcast_to(PAPER_LAB, (h, w, 3)).copy()
         if shading == "exemplar":
+            solid = Lab.copy()
+            L = 100.0 * lightness
             chroma = (100.0 - L) / 100.0
-            Lab = np.stack([L, chroma * target[1], chroma * target[2]], axis=-1)
-            a = np.maximum(cov, 0.05)[..., None]
-            solid = (Lab - (1.0 - a) * PAPER_LAB) / a
-            solid[..., 0] = np.clip(solid[..., 0], 0.0, 100.0)
+            on = np.stack([L, chroma * target[1], chroma * target[2]], axis=-1)
+            a = np.maximum(coverage, 0.05)[:, None]
+            top = (on - (1.0 - a) * PAPER_LAB) / a
+            top[:, 0] = np.clip(top[:, 0], 0.0, 100.0)
+            Lab[rows, cols], solid[rows, cols] = on, top
         else:
             solid = np.broadcast_to(target, (h, w, 3)).copy()
-            Lab = cov[..., None] * solid + (1.0 - cov[..., None]) * PAPER_LAB
+            Lab[rows, cols] = coverage[:, None] * target + (1.0 - coverage[:, None]) * PAPER_LAB
         segments = tuple(
             {
                 "query_samples": [a, b],

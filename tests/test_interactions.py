@@ -73,9 +73,9 @@ def test_smear_regions_and_operator_against_truth(smears):
     )
     assert len(rows) == 12
     assert mae.max() <= 0.05
-    # Short of the goal on shallow crossings (≤ 26°) where B's end lies hidden under
-    # F and is seen whole on one side only: printed above.
-    assert np.sum(omega >= 0.9) >= 9 and np.sum(psi >= 0.8) >= 11 and omega.mean() >= 0.88
+    # Short of the goal on shallow crossings (23–28°) where B's end lies hidden under
+    # F or its fitted edges overshoot past its end: printed above.
+    assert np.sum(omega >= 0.9) >= 9 and np.sum(psi >= 0.8) >= 11 and omega.mean() >= 0.91
 
 
 def test_operators_are_colour_independent(smears):

@@ -53,15 +53,22 @@ def hull_mask(mask: np.ndarray) -> np.ndarray:
     return cv2.fillPoly(np.zeros(mask.shape, np.uint8), [hull], 1).astype(bool)
 
 
-def band_model(background: np.ndarray, distance_to_f: np.ndarray, reach_px: float) -> np.ndarray:
-    """B continued under F as a band: its visible cross-sections' centre and width along its
-    main axis, fitted and extended over B's whole length (its ends may lie under F).
+def _edge_fit(t: np.ndarray, s: np.ndarray, span: float) -> np.ndarray | None:
+    """Polynomial of one of B's side edges: quadratic when seen over most of B, else a line."""
+    if len(t) < 5:
+        return None
+    return np.polyfit(t, s, 2 if np.ptp(t) >= 0.6 * span else 1)
 
-    Cross-sections whose pixels come within ``reach_px`` of F are cut by it and not fitted,
-    nor are the narrow ones at B's round ends. When the whole cross-sections span most of B
-    (it is seen on both sides of F) the centre is quadratic and the width linear in the
-    position along the axis; else the centre is linear and the width their median. Empty
-    when fewer than 8 cross-sections are whole.
+
+def band_model(background: np.ndarray, distance_to_f: np.ndarray, reach_px: float) -> np.ndarray:
+    """B continued under F as a band between its two side edges, each fitted where it is
+    seen and extended over B's whole length (its ends may lie under F).
+
+    Along B's main axis, per cross-section, the two extreme pixels are points of B's edges
+    unless they lie within ``reach_px`` of F (there F cuts B) or in B's round ends. Each
+    edge is fitted on its own points (quadratic when they span most of B, else a line); an
+    edge seen at fewer than 5 cross-sections runs parallel to the other at B's median width.
+    The band ends round, as a brush stroke does. Empty when neither edge can be fitted.
     """
     ys, xs = np.nonzero(background)
     points = np.stack([xs, ys], axis=1).astype(np.float64)
@@ -70,27 +77,32 @@ def band_model(background: np.ndarray, distance_to_f: np.ndarray, reach_px: floa
     normal = np.array([-axis[1], axis[0]])
     t, s = (points - centre) @ axis, (points - centre) @ normal
     k = np.floor((t - t.min()) / BAND_BIN_PX).astype(int)
-    n = k.max() + 1
-    lo, hi = np.full(n, np.inf), np.full(n, -np.inf)
-    np.minimum.at(lo, k, s)
-    np.maximum.at(hi, k, s)
-    cut = np.zeros(n, bool)
-    np.logical_or.at(cut, k, distance_to_f[ys, xs] <= reach_px)
-    width = hi - lo
-    whole = ~cut & np.isfinite(width)
-    if whole.sum() < 8:
+    order = np.lexsort((s, k))
+    k_sorted = k[order]
+    first = order[np.r_[0, np.nonzero(np.diff(k_sorted))[0] + 1]]
+    last = order[np.r_[np.nonzero(np.diff(k_sorted))[0], len(order) - 1]]
+    free = distance_to_f[ys, xs] > reach_px
+    width = s[last] - s[first]
+    both = free[first] & free[last]
+    if not both.any():
         return np.zeros(background.shape, bool)
-    whole &= width >= 0.8 * np.median(width[whole])  # not B's round ends
-    bins_t = t.min() + (np.arange(n) + 0.5) * BAND_BIN_PX
-    tw, cw, ww = bins_t[whole], (lo + hi)[whole] / 2, width[whole]
-    degree = 2 if np.ptp(tw) >= 0.6 * np.ptp(t) else 1
-    centre_fit = np.polyfit(tw, cw, degree)
-    width_fit = np.polyfit(tw, ww, 1) if np.ptp(tw) >= 0.6 * np.ptp(t) else [0.0, np.median(ww)]
+    typical = float(np.median(width[both]))
+    bin_t = (t[first] + t[last]) / 2
+    body = (bin_t - t.min() > 0.5 * typical) & (t.max() - bin_t > 0.5 * typical)  # no ends
+    span = float(np.ptp(t))
+    fits = [_edge_fit(bin_t[free[e] & body], s[e][free[e] & body], span) for e in (first, last)]
+    if fits[0] is None and fits[1] is None:
+        return np.zeros(background.shape, bool)
     gy, gx = np.mgrid[0 : background.shape[0], 0 : background.shape[1]]
     rel = np.stack([gx, gy], axis=-1) - centre
     pt, ps = rel @ axis, rel @ normal
-    half = np.polyval(width_fit, pt) / 2
-    return (pt >= t.min()) & (pt <= t.max()) & (np.abs(ps - np.polyval(centre_fit, pt)) <= half)
+    # Round ends like a brush's: beyond half a width from B's ends, within that half width
+    # of the centre line's end.
+    r = typical / 2
+    at = np.clip(pt, t.min() + r, max(t.max() - r, t.min() + r))
+    lo = np.polyval(fits[0], at) if fits[0] is not None else np.polyval(fits[1], at) - typical
+    hi = np.polyval(fits[1], at) if fits[1] is not None else np.polyval(fits[0], at) + typical
+    return (pt - at) ** 2 + (ps - (lo + hi) / 2) ** 2 <= ((hi - lo) / 2) ** 2
 
 
 def overlap_region(foreground: np.ndarray, background: np.ndarray, reach_px: float) -> np.ndarray:

@@ -73,8 +73,8 @@ def test_smear_regions_and_operator_against_truth(smears):
     )
     assert len(rows) == 12
     assert mae.max() <= 0.05
-    # Short of the goal on shallow crossings (23–28°) where B's end lies hidden under
-    # F or its fitted edges overshoot past its end: printed above.
+    # Short of the goal on shallow crossings (23–26°) where B's end lies hidden under
+    # F: printed above.
     assert np.sum(omega >= 0.9) >= 9 and np.sum(psi >= 0.8) >= 11 and omega.mean() >= 0.91
 
 

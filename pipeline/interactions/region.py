@@ -66,9 +66,10 @@ def band_model(background: np.ndarray, distance_to_f: np.ndarray, reach_px: floa
 
     Along B's main axis, per cross-section, the two extreme pixels are points of B's edges
     unless they lie within ``reach_px`` of F (there F cuts B) or in B's round ends. Each
-    edge is fitted on its own points (quadratic when they span most of B, else a line); an
-    edge seen at fewer than 5 cross-sections runs parallel to the other at B's median width.
-    The band ends round, as a brush stroke does. Empty when neither edge can be fitted.
+    edge is fitted on its own points (quadratic when they span most of B, else a line) and
+    used up to two widths past them; beyond, and for an edge seen at fewer than 5
+    cross-sections, the other edge offset by B's median width takes its place. The band
+    ends round, as a brush stroke does. Empty when neither edge can be fitted.
     """
     ys, xs = np.nonzero(background)
     points = np.stack([xs, ys], axis=1).astype(np.float64)
@@ -90,7 +91,8 @@ def band_model(background: np.ndarray, distance_to_f: np.ndarray, reach_px: floa
     bin_t = (t[first] + t[last]) / 2
     body = (bin_t - t.min() > 0.5 * typical) & (t.max() - bin_t > 0.5 * typical)  # no ends
     span = float(np.ptp(t))
-    fits = [_edge_fit(bin_t[free[e] & body], s[e][free[e] & body], span) for e in (first, last)]
+    seen = [free[e] & body for e in (first, last)]
+    fits = [_edge_fit(bin_t[m], s[e][m], span) for e, m in zip((first, last), seen, strict=True)]
     if fits[0] is None and fits[1] is None:
         return np.zeros(background.shape, bool)
     gy, gx = np.mgrid[0 : background.shape[0], 0 : background.shape[1]]
@@ -100,8 +102,25 @@ def band_model(background: np.ndarray, distance_to_f: np.ndarray, reach_px: floa
     # of the centre line's end.
     r = typical / 2
     at = np.clip(pt, t.min() + r, max(t.max() - r, t.min() + r))
-    lo = np.polyval(fits[0], at) if fits[0] is not None else np.polyval(fits[1], at) - typical
-    hi = np.polyval(fits[1], at) if fits[1] is not None else np.polyval(fits[0], at) + typical
+    # Each edge where it was seen (and two widths beyond); elsewhere the other edge offset by
+    # B's width, where that one was seen: an edge's line is not carried far past its points.
+    edges = []
+    for fit, m in zip(fits, seen, strict=True):
+        if fit is None:
+            edges.append((None, np.zeros(at.shape, bool)))
+        else:
+            covered = (at >= bin_t[m].min() - 2 * typical) & (at <= bin_t[m].max() + 2 * typical)
+            edges.append((np.polyval(fit, at), covered))
+    (lo, lo_seen), (hi, hi_seen) = edges
+    if lo is None:
+        lo = hi - typical
+    elif hi is None:
+        hi = lo + typical
+    else:
+        lo, hi = (
+            np.where(~lo_seen & hi_seen, hi - typical, lo),
+            np.where(~hi_seen & lo_seen, lo + typical, hi),
+        )
     return (pt - at) ** 2 + (ps - (lo + hi) / 2) ** 2 <= ((hi - lo) / 2) ** 2
 
 

@@ -17,33 +17,32 @@ from pipeline.library import load
 STEM = "smudge-blue-nikon5100-D65-s8"
 
 
+AFTER = ["--smudge-state", "after", "--pose-seed", "1008", "--exposure", "0.7"]
+GREEN_PAIRS = 6
+"""The green sheet paints the first six pairs (the same pairs as the blue one)."""
+
+
 @pytest.fixture(scope="module")
 def smudged(tmp_path_factory) -> Path:
     """One pairs sheet before and after smudging (camera moved, exposure changed), its
-    ``smudges`` output in ``out/``; and the after photo of another sheet."""
+    ``smudges`` output in ``out/``; its first six pairs again in green (``green/``); and the
+    after photo of another sheet (``other/``)."""
     root = tmp_path_factory.mktemp("smudge")
-    for args in (
-        ["--seed", "8"],
-        ["--seed", "8", "--smudge-state", "after", "--pose-seed", "1008", "--exposure", "0.7"],
-        [
-            "--seed",
-            "9",
-            "--smudge-state",
-            "after",
-            "--pose-seed",
-            "1009",
-            "--out",
-            str(root / "other"),
-        ],
+    green = ["--smear-paints", "red,green", "--pairs", str(GREEN_PAIRS)]
+    for args, folder in (
+        (["--seed", "8"], "raw"),
+        (["--seed", "8", *AFTER], "raw"),
+        (["--seed", "9", "--smudge-state", "after", "--pose-seed", "1009"], "other"),
+        (["--seed", "8", *green], "green/raw"),
+        (["--seed", "8", *AFTER, *green], "green/raw"),
     ):
-        out = [] if "--out" in args else ["--out", str(root / "raw")]
-        result = run_pipeline("simulate", "--kind", "smudge", *args, *out)
+        result = run_pipeline("simulate", "--kind", "smudge", *args, "--out", root / folder)
         assert result.returncode == 0, result.stderr
-    assert run_pipeline("decode", root / "raw", "--out", root / "decoded").returncode == 0
-    result = run_pipeline(
-        "smudges", root / "raw", "--decoded", root / "decoded", "--out", root / "out"
-    )
-    assert result.returncode == 0, result.stderr
+    for base in (root, root / "green"):
+        decoded = base / "decoded"
+        assert run_pipeline("decode", base / "raw", "--out", decoded).returncode == 0
+        result = run_pipeline("smudges", base / "raw", "--decoded", decoded, "--out", base / "out")
+        assert result.returncode == 0, result.stderr
     return root
 
 
@@ -95,6 +94,29 @@ def test_smudge_regions_polylines_and_attenuation(smudged):
         # u runs the way the tool moved: from where it took pigment to where it left it.
         u = np.nan_to_num(a["u"], nan=0.0)
         assert u[left].mean() > u[taken].mean(), folder.name
+
+
+def test_smudging_operator_is_colour_independent(smudged):
+    """The same six smudges in green: operators within 0.05 MAE of the blue ones (where
+    either moved pigment) and within 0.05 of their own truth."""
+    raw = smudged / "green" / "raw"
+    truth = json.loads(next(raw.glob("*-before.truth.json")).read_text())
+    rows = []
+    for folder in sorted((smudged / "green" / "out").glob("*/smudge.json")):
+        twin = smudged / "out" / folder.parent.name.replace("green", "blue")
+        with np.load(folder.parent / "arrays.npz") as a, np.load(twin / "arrays.npz") as b:
+            ours, blue = a["operator"].astype(float), b["operator"].astype(float)
+        moved = (np.abs(ours) > 0.02) | (np.abs(blue) > 0.02)
+        rows.append(
+            (float(np.abs(ours - blue)[moved].mean()), operator_error(folder.parent, raw, truth))
+        )
+    print(
+        "\ngreen vs blue smudging operator MAE per pair: "
+        f"{np.round([r[0] for r in rows], 3).tolist()}; green vs truth "
+        f"{np.round([r[1] for r in rows], 3).tolist()}"
+    )
+    assert len(rows) == GREEN_PAIRS
+    assert max(r[0] for r in rows) <= 0.05 and max(r[1] for r in rows) <= 0.05
 
 
 def test_smudge_library_release(smudged, tmp_path):

@@ -175,7 +175,8 @@ def query_bins(stroke_uv: np.ndarray, length_px: float) -> QueryBins:
     n_u = max(8, int(np.ceil(length_px / QUERY_BIN_PX)))
     on = np.isfinite(u) & (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0)
     iu = np.where(on, np.clip((np.nan_to_num(u) * n_u).astype(int), 0, n_u - 1), -1)
-    iv = np.where(on, np.clip(((np.nan_to_num(v) + 1) / 2 * QUERY_V_BINS).astype(int), 0, 15), -1)
+    at_v = ((np.nan_to_num(v) + 1) / 2 * QUERY_V_BINS).astype(int)
+    iv = np.where(on, np.clip(at_v, 0, QUERY_V_BINS - 1), -1)
     return QueryBins(iu, iv, n_u)
 
 

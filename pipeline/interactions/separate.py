@@ -47,14 +47,18 @@ class Separation:
     a_bg: np.ndarray
 
 
+def log_ratio(rgb: np.ndarray, paper: np.ndarray) -> np.ndarray:
+    """``−log(rgb / paper)`` per pixel and channel (ratios clipped at 10⁻³)."""
+    return -np.log(np.clip(rgb / np.maximum(paper, 1e-6), 1e-3, None))
+
+
 def absorbance(rgb: np.ndarray, paper: np.ndarray) -> np.ndarray:
-    """``−log(rgb / paper)`` per pixel in :data:`ABSORBANCE_BASIS`.
+    """:func:`log_ratio` in :data:`ABSORBANCE_BASIS`.
 
     ``rgb`` and ``paper`` are linear Rec. 709 (the decode stage's output; negative where
     out of gamut).
     """
-    wide, paper_wide = rgb @ ABSORBANCE_BASIS.T, ABSORBANCE_BASIS @ paper
-    return -np.log(np.clip(wide / np.maximum(paper_wide, 1e-6), 1e-3, None))
+    return log_ratio(rgb @ ABSORBANCE_BASIS.T, ABSORBANCE_BASIS @ paper)
 
 
 def cell_absorbance(rgb: np.ndarray, ignore: np.ndarray | None = None) -> np.ndarray:

@@ -48,6 +48,7 @@ from pipeline.interactions.registration import (
     paint_agreement,
     register,
 )
+from pipeline.interactions.separate import log_ratio
 from pipeline.interactions.stage import write_pair
 from pipeline.progress import progress, report
 from pipeline.vectorize.stage import VectorizeError
@@ -78,7 +79,7 @@ def density(rgb: np.ndarray, paint: np.ndarray | None = None) -> tuple[np.ndarra
     own, so 1 is the full stroke and 0 the paper, in any exposure or white balance.
     """
     paper = np.median(rgb.reshape(-1, 3), axis=0)
-    A = -np.log(np.clip(rgb / np.maximum(paper, 1e-6), 1e-3, None))
+    A = log_ratio(rgb, paper)
     if paint is None:
         norm = np.linalg.norm(A, axis=2)
         strong = norm >= np.percentile(norm, 97)

@@ -17,6 +17,7 @@ Bytes depend only on the stage outputs and params (sorted JSON, fixed ``.npz`` d
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -78,7 +79,7 @@ def assemble_interaction_library(
             folder.put(f"exemplars/{exemplar_id}.npz", arrays)
             folder.put(f"exemplars/{exemplar_id}.json", dumps_json(record).encode())
             folder.put(f"previews/{exemplar_id}.png", (source_dir / "contact.png").read_bytes())
-            with np.load(source_dir / "arrays.npz", allow_pickle=False) as npz:
+            with np.load(io.BytesIO(arrays), allow_pickle=False) as npz:
                 operator = npz["operator"]
                 size = [int(operator.shape[1]), int(operator.shape[0])]
                 folder.put(f"previews/{exemplar_id}.operator.png", _operator_png(operator, kind))

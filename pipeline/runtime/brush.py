@@ -33,7 +33,7 @@ from pipeline.runtime.matching import (
     build_index,
     optimal_sequence,
 )
-from pipeline.runtime.query import Query, check_path, make_query, query_pixels
+from pipeline.runtime.query import Query, check_path, make_query, pixels_uv, query_pixels
 
 STROKE_KINDS = ("shape", "decorative")
 EXTENSION = 3
@@ -157,10 +157,8 @@ class Brush:
         h, w = int(pixels.rows.max()) - y0 + 1, int(pixels.cols.max()) - x0 + 1
         rows, cols = pixels.rows - y0, pixels.cols - x0
         cov = np.zeros((h, w), np.float32)
-        uv = np.full((h, w, 2), np.nan, np.float32)
         cov[rows, cols] = coverage
-        uv[rows, cols, 0] = pixels.s / max(len(query) - 1, 1)
-        uv[rows, cols, 1] = pixels.v
+        uv = pixels_uv(query, pixels, (x0, y0), (h, w))
         # Off the stroke's pixels both colours are the paper (no paint, nothing to lay).
         Lab = np.broadcast_to(PAPER_LAB, (h, w, 3)).copy()
         if shading == "exemplar":

@@ -19,7 +19,7 @@ from pipeline.runtime.brush import Stroke
 from pipeline.runtime.colour import Lab_to_srgb, parse_colour
 from pipeline.runtime.interaction import Interaction
 from pipeline.runtime.png import write_png
-from pipeline.runtime.query import check_path, make_query, query_pixels
+from pipeline.runtime.query import check_path, make_query, pixels_uv, query_pixels
 
 MIN_COVERAGE = 0.01
 """Pixels a stroke covers less than this are left alone."""
@@ -126,9 +126,7 @@ class Canvas:
             raise ValueError(f"the smudge path lies off the {self.shape[1]}×{self.shape[0]} canvas")
         y0, x0 = int(pixels.rows.min()), int(pixels.cols.min())
         y1, x1 = int(pixels.rows.max()) + 1, int(pixels.cols.max()) + 1
-        uv = np.full((y1 - y0, x1 - x0, 2), np.nan)
-        uv[pixels.rows - y0, pixels.cols - x0, 0] = pixels.s / max(len(query) - 1, 1)
-        uv[pixels.rows - y0, pixels.cols - x0, 1] = pixels.v
+        uv = pixels_uv(query, pixels, (x0, y0), (y1 - y0, x1 - x0), np.float64)
         canvas = (slice(y0, y1), slice(x0, x1))
         used = []
         for region in self._regions(uv, query, smudge, canvas, (x0, y0)):

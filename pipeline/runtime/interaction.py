@@ -163,6 +163,7 @@ class QueryBins:
     iu: np.ndarray
     iv: np.ndarray
     n_u: int
+    length_px: float
 
     @property
     def on(self) -> np.ndarray:
@@ -177,7 +178,7 @@ def query_bins(stroke_uv: np.ndarray, length_px: float) -> QueryBins:
     iu = np.where(on, np.clip((np.nan_to_num(u) * n_u).astype(int), 0, n_u - 1), -1)
     at_v = ((np.nan_to_num(v) + 1) / 2 * QUERY_V_BINS).astype(int)
     iv = np.where(on, np.clip(at_v, 0, QUERY_V_BINS - 1), -1)
-    return QueryBins(iu, iv, n_u)
+    return QueryBins(iu, iv, n_u, length_px)
 
 
 @dataclass(frozen=True)
@@ -232,7 +233,7 @@ def crossings(
     spine
         The query's samples (window px), u running from the first to the last.
     """
-    length = float(np.linalg.norm(np.diff(spine, axis=0), axis=1).sum())
+    length = bins.length_px
     solid = ndimage.binary_fill_holes(
         ndimage.binary_closing(canvas_coverage >= PAINTED, iterations=CLOSING_PX)
     )
@@ -266,9 +267,13 @@ def crossings(
 
 
 def warp_operator(
-    op: InteractionOperator, grid: np.ndarray, u: np.ndarray, v: np.ndarray, crossing: Crossing
-) -> np.ndarray:
-    """An exemplar grid sampled at query (u, v) through the key points (0 outside Π_q)."""
+    op: InteractionOperator,
+    grids: tuple[np.ndarray, ...],
+    u: np.ndarray,
+    v: np.ndarray,
+    crossing: Crossing,
+) -> list[np.ndarray]:
+    """Exemplar grids sampled at query (u, v) through the key points (0 outside Π_q)."""
     e_in, e_out, e_end = op.u_spans
     q_in, q_out = crossing.u_in, crossing.u_out
     q_end = q_out + (q_out - q_in) * (e_end - e_out) / (e_out - e_in)  # L_Ψ / L_Ω kept
@@ -280,10 +285,12 @@ def warp_operator(
         )
     inside = np.isfinite(u) & (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0)
     inside &= (np.nan_to_num(u, nan=-1.0) >= q_in) & (np.nan_to_num(u, nan=2.0) <= q_end)
-    at_u = (e_u[inside] - e_in) / (e_end - e_in) * GRID_U - 0.5
-    at_v = (v[inside] + 1) / 2 * GRID_V - 0.5
-    out = np.zeros(u.shape)
-    out[inside] = ndimage.map_coordinates(grid, [at_u, at_v], order=1, mode="nearest")
+    at = [(e_u[inside] - e_in) / (e_end - e_in) * GRID_U - 0.5, (v[inside] + 1) / 2 * GRID_V - 0.5]
+    out = []
+    for grid in grids:
+        values = np.zeros(u.shape)
+        values[inside] = ndimage.map_coordinates(grid, at, order=1, mode="nearest")
+        out.append(values)
     return out
 
 
@@ -330,9 +337,11 @@ class Interaction:
         out = []
         for crossing in crossings(bins, canvas_coverage, canvas_Lab, spine):
             op = self.choose(crossing)
-            alpha = warp_operator(op, op.grid, u, v, crossing)
             if self.kind == "smudge":
-                alpha = np.clip(alpha, 0.0, 1.0) * warp_operator(op, op.attenuation, u, v, crossing)
+                moved, fade = warp_operator(op, (op.grid, op.attenuation), u, v, crossing)
+                alpha = np.clip(moved, 0.0, 1.0) * fade
+            else:
+                (alpha,) = warp_operator(op, (op.grid,), u, v, crossing)
             colour = np.zeros((*u.shape, 3))
             colour[bins.on] = crossing.background_Lab[bins.iu[bins.on], bins.iv[bins.on]]
             out.append(Region(crossing, op.id, np.clip(alpha, 0.0, 1.0), colour))

@@ -82,6 +82,18 @@ class QueryPixels:
     v: np.ndarray
 
 
+def pixels_uv(
+    query: Query, pixels: QueryPixels, origin: tuple[int, int], size, dtype=np.float32
+) -> np.ndarray:
+    """``(h, w, 2)`` u (sample index over the last) and v of query pixels, on a window of
+    ``size`` (h, w) whose top-left is ``origin`` (x, y); NaN off the stroke."""
+    uv = np.full((*size, 2), np.nan, dtype)
+    rows, cols = pixels.rows - origin[1], pixels.cols - origin[0]
+    uv[rows, cols, 0] = pixels.s / max(len(query) - 1, 1)
+    uv[rows, cols, 1] = pixels.v
+    return uv
+
+
 def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
     """(s, v) of every pixel within :data:`REACH` half-thicknesses of the path.
 

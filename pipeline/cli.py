@@ -15,7 +15,7 @@ from pathlib import Path
 
 from pipeline.errors import InputError
 
-BENCH_STAGES = ("charts", "decode", "interactions", "library", "runtime", "vectorize")
+BENCH_STAGES = ("annotation", "charts", "decode", "interactions", "library", "runtime", "vectorize")
 """The stages ``bench`` measures (the keys of :data:`pipeline.bench.BENCHMARKS`)."""
 
 

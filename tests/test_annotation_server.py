@@ -289,16 +289,15 @@ def _padded_library(source: Path, target: Path, size: int = 512) -> list[str]:
 
 
 def test_latency_on_512px_exemplars(annotation_data, tmp_path):
-    """p95 of a save ≤ 100 ms; a spine proposal's p95 printed against its 300 ms goal.
+    """On 512×512 exemplars every proposal follows the end points it was given and every save
+    lands; the p95 latencies are printed against their goals (save ≤ 100 ms, proposal ≤ 300).
 
-    The proposal's time is the spine solve's, which ``python -m pipeline bench vectorize``
-    measures against its goal (house rule 5: speed in benchmarks, not timed tests; on a
-    loaded machine the solve alone passed 300 ms). Asserted here: what the server adds on
-    top of the solve it reports (``seconds``), ≤ 60 ms at p95.
+    House rule 5: speed is asserted in no test. ``python -m pipeline bench annotation``
+    measures these round trips against the solve inside them.
     """
     ids = _padded_library(annotation_data["library"], tmp_path / "mask" / "large")[:4]
     server = ServerProcess(tmp_path / "mask", tmp_path / "annotations")
-    proposals, overheads, saves = [], [], []
+    proposals, saves, misses = [], [], []
     try:
         with httpx.Client(base_url=server.url, timeout=30) as http:
             for i in ids:
@@ -311,7 +310,13 @@ def test_latency_on_512px_exemplars(annotation_data, tmp_path):
                     r = http.post(_url("large", i, "spine"), json=body)
                     proposals.append(time.perf_counter() - began)
                     assert r.status_code == 200, r.text
-                    overheads.append(proposals[-1] - r.json()["seconds"])
+                    spine = np.array(r.json()["spine"])
+                    misses.append(
+                        max(
+                            np.linalg.norm(spine[0] - body["start"]),
+                            np.linalg.norm(spine[-1] - body["end"]),
+                        )
+                    )
                 revision = 0
                 for k in range(12):
                     body = {**_body(i, revision, f"save {k}"), "library": "large"}
@@ -321,17 +326,19 @@ def test_latency_on_512px_exemplars(annotation_data, tmp_path):
                     saves.append(time.perf_counter() - began)
                     assert r.status_code == 200, r.text
                     revision = r.json()["annotation"]["revision"]
+                assert revision == 12
+                stored = http.get(f"/api/libraries/large/exemplars/{i}").json()
+                assert stored["annotation"]["comment"] == "save 11", stored
     finally:
         server.stop()
-    p_prop, p_over, p_save = (1000 * np.percentile(x, 95) for x in (proposals, overheads, saves))
+    p_prop, p_save = (1000 * np.percentile(x, 95) for x in (proposals, saves))
     print(
         f"\n512×512 exemplars: spine proposal p95 {p_prop:.0f} ms (goal ≤ 300; median "
-        f"{1000 * np.median(proposals):.0f} ms, n={len(proposals)}), of which the server adds "
-        f"{p_over:.1f} ms; save p95 {p_save:.1f} ms (median {1000 * np.median(saves):.1f} ms, "
-        f"n={len(saves)})"
+        f"{1000 * np.median(proposals):.0f} ms, n={len(proposals)}); save p95 {p_save:.1f} ms "
+        f"(goal ≤ 100; median {1000 * np.median(saves):.1f} ms, n={len(saves)}); spine ends "
+        f"within {max(misses):.2f} px of the end points asked for"
     )
-    assert p_over <= 60
-    assert p_save <= 100
+    assert max(misses) <= 2.0
 
 
 def test_a_saved_annotation_rebuilds_only_its_exemplar(served, annotation_data, tmp_path):

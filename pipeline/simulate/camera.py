@@ -120,7 +120,9 @@ def project_scene(
 
 def illumination_falloff(rng: np.random.Generator, sensor: SensorSpec) -> np.ndarray:
     """Achromatic vignetting (≈ 18 % at the corners) times a gentle linear light gradient."""
-    y, x = np.mgrid[0 : sensor.height, 0 : sensor.width].astype(np.float32)
+    # A column and a row, broadcast: the same values as a full grid without its memory.
+    y = np.arange(sensor.height, dtype=np.float32)[:, None]
+    x = np.arange(sensor.width, dtype=np.float32)[None, :]
     cx, cy = (sensor.width - 1) / 2, (sensor.height - 1) / 2
     r2 = ((x - cx) ** 2 + (y - cy) ** 2) / (cx**2 + cy**2)
     vignette = 1.0 - 0.18 * r2

@@ -295,7 +295,9 @@ def simulate_capture(
     H, pose = camera_homography(rng_pose, sheet, sensor, tilt_max_deg)
     table_rgb = flat_reflectance(TABLE_REFLECTANCE) @ weights
     image = project_scene(scene, SCENE_PX_PER_MM, H, sensor, table_rgb)
-    image *= illumination_falloff(rng_pose, sensor)[..., None]
+    falloff = illumination_falloff(rng_pose, sensor)
+    for k in range(3):
+        image[..., k] *= falloff
     mosaic = expose_and_mosaic(image, sensor, rng_noise, exposure)
 
     cc = reflectances_colorchecker()

@@ -111,6 +111,18 @@ class PaintedPatch(Protocol):
     ) -> tuple[np.ndarray, np.ndarray]: ...
 
 
+def _blend(target: np.ndarray, cover: np.ndarray, layer: np.ndarray) -> None:
+    """``target += cover · (layer − target)`` in place, one channel at a time.
+
+    ``target`` is ``(h, w, 3)``, ``cover`` ``(h, w)``, ``layer`` ``(3,)`` or ``(h, w, 3)``.
+    Per channel, no temporary is as large as the scene: fresh memory is what a whole-sheet
+    render mostly pays for (page faults), and the values are the same.
+    """
+    for k in range(target.shape[-1]):
+        plane = target[..., k]
+        plane += cover * (layer[..., k] - plane)
+
+
 def render_scene(
     sheet: SheetLayout,
     surfaces: list[Surface],
@@ -145,15 +157,15 @@ def render_scene(
     """
     paper = paper_reflectance()
     rgb_paper = (paper @ weights).astype(np.float32)
-    scene = paper_texture[..., None] * rgb_paper[None, None, :]
-    shape = scene.shape[:2]
+    shape = paper_texture.shape
+    scene = np.empty((*shape, 3), np.float32)
+    for k in range(3):
+        np.multiply(paper_texture, rgb_paper[k], out=scene[..., k])
     for surface in surfaces:
         window, cover = rect_coverage(surface.rect_mm, px_per_mm, shape)
-        rgb = (surface.reflectance @ weights).astype(np.float32)
-        scene[window] += cover[..., None] * (rgb - scene[window])
+        _blend(scene[window], cover, (surface.reflectance @ weights).astype(np.float32))
     ink = render_ink(sheet, px_per_mm)
-    rgb_ink = (flat_reflectance(INK_REFLECTANCE) @ weights).astype(np.float32)
-    scene += ink[..., None] * (rgb_ink - scene)
+    _blend(scene, ink, (flat_reflectance(INK_REFLECTANCE) @ weights).astype(np.float32))
     for raster, window_mm, medium in strokes:
         lut = (medium.layer_reflectance(paper) @ weights).astype(np.float32)
         r0, c0 = round(window_mm[1] * px_per_mm), round(window_mm[0] * px_per_mm)
@@ -164,12 +176,11 @@ def render_scene(
         if medium.glaze:
             # A glaze filters what lies beneath it, paper texture included.
             layer *= scene[r0 : r0 + h, c0 : c0 + w] / rgb_paper
-        alpha = raster.coverage[..., None]
-        scene[r0 : r0 + h, c0 : c0 + w] += alpha * (layer - scene[r0 : r0 + h, c0 : c0 + w])
+        _blend(scene[r0 : r0 + h, c0 : c0 + w], raster.coverage, layer)
     for patch in painted:
         window, cover = rect_coverage(patch.rect_mm, px_per_mm, shape)
         scale, cover = patch.fields(window, cover, px_per_mm)
         lut = (patch.spectra @ weights).astype(np.float32)
         layer = np.stack([np.interp(scale, patch.scales, lut[:, k]) for k in range(3)], axis=-1)
-        scene[window] += cover[..., None] * (layer - scene[window])
+        _blend(scene[window], cover, layer)
     return scene

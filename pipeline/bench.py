@@ -91,7 +91,8 @@ def _bench_exemplar(seed: int = 5):
 
 
 def bench_vectorize(repeats: int = 5) -> int:
-    """Spine solve (ours vs the explicit scipy graph) and the whole vectorize step."""
+    """Spine solve (ours vs the explicit scipy graph and vs scikit-image's MCP on the same
+    band) and the whole vectorize step."""
     import numpy as np
 
     from pipeline.vectorize.etf import edge_tangent_flow
@@ -125,17 +126,34 @@ def bench_vectorize(repeats: int = 5) -> int:
         path = np.array([[n % w, n // w] for n in nodes[::-1]], float)
         fit_polynomial(path)
 
+    def mcp() -> None:
+        # scikit-image's MCP on the same band: node costs only (the direction-free centring
+        # term), since MCP cannot weigh an edge by its alignment with the flow.
+        from skimage.graph import MCP_Geometric
+
+        from pipeline.vectorize.spine import snap_to_band
+
+        graph = spine_graph(mask, tangent)
+        cost = np.where(graph.band, 1.0 + weights.w_d * (1.0 - graph.centred), np.inf)
+        (sx, sy), (ex, ey) = snap_to_band(graph.band, start), snap_to_band(graph.band, end)
+        solver = MCP_Geometric(cost, fully_connected=True)
+        solver.find_costs([(sy, sx)], [(ey, ex)])
+        solver.traceback((ey, ex))
+
     def whole() -> None:
         vectorize_exemplar(lightness_L, alpha, mask, None, params)
 
-    ours(), baseline(), whole()  # warm-up (numba compiles or loads its cache)
+    ours(), baseline(), mcp(), whole()  # warm-up (numba compiles or loads its cache)
     t_ours, t_base = _median_seconds(ours, repeats), _median_seconds(baseline, repeats)
+    t_mcp = _median_seconds(mcp, repeats)
     t_whole = _median_seconds(whole, repeats)
     t_etf = _median_seconds(lambda: edge_tangent_flow(lightness_L / 100.0), repeats)
     print(f"vectorize bench: 512 x 512 exemplar, {int(mask.sum())} stroke px, median of {repeats}")
     print(f"  spine solve, ours (band + numba Dijkstra + quartic): {t_ours:.3f} s (goal <= 0.3)")
     print(f"  spine solve, baseline (numpy CSR graph + scipy):     {t_base:.3f} s")
     print(f"  ratio baseline / ours:                               {t_base / t_ours:.1f}x")
+    print(f"  scikit-image MCP_Geometric, node costs only:         {t_mcp:.3f} s")
+    print(f"  ratio MCP / ours:                                    {t_mcp / t_ours:.1f}x")
     print(f"  edge tangent flow alone:                             {t_etf:.3f} s")
     print(f"  whole vectorize step per exemplar:                   {t_whole:.3f} s (goal <= 1.0)")
     return 0

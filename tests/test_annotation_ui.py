@@ -140,14 +140,16 @@ def test_annotate_by_end_points_drag_undo_redo_save_reload(browser, served):
     page.keyboard.press("Control+s")
     _wait(page)
     on_disk = load_annotation(folder / f"{ids[2]}.json")
-    assert on_disk.mode == "spine" and on_disk.revision == 2
+    # Accepting saved revision 1; an autosave may land between the drag and Ctrl+S when a
+    # step outlasts the 1.5 s autosave delay, so only "saved after the accept" is certain.
+    assert on_disk.mode == "spine" and on_disk.revision >= 2
     assert np.allclose(on_disk.spine[len(vertices) // 2], moved)
 
     page.reload()
     page.wait_for_function("() => window.ui && window.ui.state.geometry && window.ui.idle")
     state = page.evaluate("() => window.ui.state")
     assert state["exemplar"]["id"] == ids[2]
-    assert state["base"] == 2 and state["annotation"]["mode"] == "spine"
+    assert state["base"] == on_disk.revision and state["annotation"]["mode"] == "spine"
     assert np.allclose(state["annotation"]["spine"][len(vertices) // 2], moved)
     assert page.locator("#progress").text_content().startswith("3 of 16 done")
     assert page.locator("#state").text_content() == "done"

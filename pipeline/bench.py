@@ -517,21 +517,25 @@ def bench_interactions(repeats: int = 3) -> int:
 
 
 def _bench_masks(root: Path, count: int) -> list[str]:
-    """``count`` 512 × 512 exemplars of :func:`_bench_exemplar` as a mask folder's library."""
+    """``count`` 512 × 512 exemplars of :func:`_bench_exemplar` as a mask folder's library,
+    written by the mask stage's own writer."""
     import numpy as np
 
-    from pipeline.image_io import write_png
+    from pipeline.masking.stage import MaskedExemplar, write_exemplar
 
     ids = []
     for k in range(count):
         lightness_L, alpha, mask, _ = _bench_exemplar(seed=5 + k)
-        folder = root / "bench" / f"e{k:02d}"
-        folder.mkdir(parents=True)
-        for name, values in (("lightness", lightness_L / 100.0), ("alpha", alpha)):
-            write_png(folder / f"{name}.png", np.round(values * 65535).astype(np.uint16))
-        write_png(folder / "mask.png", mask.astype(np.uint8) * 255)
-        (folder / "exemplar.json").write_text(json.dumps({"size_px": list(mask.shape[::-1])}))
-        ids.append(folder.name)
+        exemplar = MaskedExemplar(
+            f"e{k:02d}",
+            rgb=np.full((*mask.shape, 3), 0.05, np.float32),
+            alpha=alpha,
+            lightness_L=lightness_L,
+            mask=mask,
+            record={"size_px": list(mask.shape[::-1])},
+        )
+        (root / "bench").mkdir(parents=True, exist_ok=True)
+        ids.append(write_exemplar(root / "bench", exemplar).name)
     return ids
 
 

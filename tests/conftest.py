@@ -33,14 +33,17 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     """Make ``--dist loadgroup`` group again: pytest 9 keeps a node's id in ``_id``, while
     pytest-xdist 3.8 still appends the ``@group`` suffix to the old ``_nodeid``, so every
     ``xdist_group`` was ignored and each worker built the session fixtures (the sample
-    builds, the capture matrix) again. Only in xdist workers running loadgroup."""
+    builds, the capture matrix) again. A test without a group is grouped by its module, so
+    a module-scoped fixture is built in one worker only. Only in xdist workers running
+    loadgroup."""
     if not getattr(config.option, "loadgroup", False):
         return
     from _pytest.nodeid import coerce_node_id
 
     for item in items:
         names = sorted({str(m.args[0]) for m in item.iter_markers("xdist_group") if m.args})
-        if names and "@" not in item.nodeid.rsplit("]", 1)[-1]:
+        names = names or [item.module.__name__.rsplit(".", 1)[-1]]
+        if "@" not in item.nodeid.rsplit("]", 1)[-1]:
             item._id = coerce_node_id(f"{item.nodeid}@{'_'.join(names)}")
 
 

@@ -13,9 +13,6 @@ from pipeline.colorimetry.colour_science import colour
 from pipeline.colorimetry.spectra import COLORIMETER, colorchecker_reference_Lab
 from pipeline.evaluation.chart_extraction_eval import evaluate_chart_capture
 
-# One worker builds the module's fixture (under --dist loadgroup tests spread otherwise).
-pytestmark = pytest.mark.xdist_group("charts")
-
 PAINTS = SHARED_DATA / "pigments" / "golden_acrylic_KS.csv"
 REAL_DNG = SHARED_DATA / "real_raw" / "colorchart_canon550d.dng"
 # (illuminant, seed, extra simulate arguments): tilts up to 25°, one cell under glare; the

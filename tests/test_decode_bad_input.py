@@ -12,9 +12,6 @@ from pipeline.simulate.capture import simulate_capture
 from pipeline.simulate.dng import write_dng
 from tests.conftest import run_pipeline
 
-# One worker builds the module's fixture (under --dist loadgroup tests spread otherwise).
-pytestmark = pytest.mark.xdist_group("bad_input")
-
 
 def _rewrite(src, dst, mosaic):
     """Write a new DNG with ``src``'s colour tags around another mosaic."""

@@ -20,9 +20,6 @@ from pipeline.library import load
 from pipeline.params import load_params
 from pipeline.simulate.smear import PAINTS
 
-# One worker builds the module's fixture (under --dist loadgroup tests spread otherwise).
-pytestmark = pytest.mark.xdist_group("smears")
-
 SEED = 31
 OTHER_PAINTS_PAIRS = 6
 """The orange-over-cyan sheet paints the first six pairs (the same pairs as red over blue)."""

@@ -12,9 +12,6 @@ from pipeline.pigment.km import layer_reflectance
 from pipeline.pigment.models import Chart, fit, predict
 from tests.conftest import SHARED_DATA, require_shared
 
-# One worker builds the module's fixture (under --dist loadgroup tests spread otherwise).
-pytestmark = pytest.mark.xdist_group("pigments")
-
 PAINTS = SHARED_DATA / "pigments" / "golden_acrylic_KS.csv"
 
 

@@ -13,9 +13,6 @@ from pipeline.evaluation.spine_eval import centring_offsets, inside_fraction, pr
 from pipeline.vectorize.stage import closed_region
 from tests.conftest import REPO, SHARED_DATA, require_shared, run_pipeline
 
-# One worker builds the module's fixture (under --dist loadgroup tests spread otherwise).
-pytestmark = pytest.mark.xdist_group("real_scan")
-
 SCAN = SHARED_DATA / "real_scans" / "brushstroke_sheet01_400dpi.jpg"
 # The printed grid of this sheet, read off the scan by a person (px at 10 px/mm after the
 # scan's declared 400 dpi is resampled): row and column lines. Cell k (01–20, row-major)

@@ -14,9 +14,6 @@ from pipeline.evaluation.smudge_eval import operator_error, registration_error
 from pipeline.interactions.exemplar import ATTENUATED_SIDES
 from pipeline.library import load
 
-# One worker builds the module's fixture (under --dist loadgroup tests spread otherwise).
-pytestmark = pytest.mark.xdist_group("smudges")
-
 STEM = "smudge-blue-nikon5100-D65-s8"
 
 

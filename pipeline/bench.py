@@ -165,10 +165,6 @@ def _folder_bytes(folder: Path) -> int:
 
 def bench_library(repeats: int = 5) -> int:
     """Library load, size, precompute speed and the whole sample build from RAW."""
-    import shutil
-    import subprocess
-    import sys
-
     import numpy as np
 
     from pipeline.library import load
@@ -237,47 +233,98 @@ def bench_library(repeats: int = 5) -> int:
         f"{t_loop * 1e6:.0f} us/px per-pixel loop ({t_loop / t_vec:.0f}x)"
     )
 
+    from pipeline.hashing import sha256_tree
+    from pipeline.parallel import jobs
+
     with tempfile.TemporaryDirectory() as tmp:
-        clone = Path(tmp) / "build"
-        files = subprocess.run(
-            ["git", "ls-files", "--cached", "--others", "--exclude-standard"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.splitlines()
-        for name in files:
-            if Path(name).is_file():
-                (clone / name).parent.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(name, clone / name)
-        for args in (
-            ["init", "-q"],
-            ["add", "-A"],
-            ["-c", "user.name=b", "-c", "user.email=b@b", "commit", "-qm", "b"],
-        ):
-            subprocess.run(["git", *args], cwd=clone, check=True, capture_output=True)
-        start = time.perf_counter()
-        env = {
-            **os.environ,
-            "DVC_NO_ANALYTICS": "1",
-            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
-        }
-        run = subprocess.run(
-            [sys.executable, "-m", "dvc", "repro"],
-            cwd=clone,
-            env=env,
-            capture_output=True,
-            text=True,
+        builds = {}
+        for label, n_jobs in (("all cores", jobs()), ("one job", 1)):
+            clone = _sample_clone(Path(tmp) / f"build-{n_jobs}")
+            builds[label] = (clone, n_jobs, *_timed_repro(clone, {"PIPELINE_JOBS": str(n_jobs)}))
+            if builds[label][2] is None:
+                return 2
+        (clone, n_jobs, total, stages), (serial_clone, _, serial_total, serial_stages) = (
+            builds.values()
         )
-        if run.returncode != 0:
-            print(run.stdout[-2000:] + run.stderr[-2000:])
-            return 2
-        total = time.perf_counter() - start
         count = len(list((clone / "processed" / "libraries").glob("*/*/exemplars/*.npz")))
+        identical = all(
+            sha256_tree(clone / d) == sha256_tree(serial_clone / d)
+            for d in ("raw/sample", "processed")
+        )
     print(
         f"  whole sample build, RAW simulation to released libraries: {total:.0f} s for "
-        f"{count} exemplars (goal <= 60 s for ~25)"
+        f"{count} exemplars with {n_jobs} jobs (goal <= 60 s for ~25); one job "
+        f"{serial_total:.0f} s ({serial_total / total:.2f}x); outputs byte-identical: "
+        f"{'yes' if identical else 'NO'}"
     )
-    return 0
+    print("  slowest stages (all cores / one job):")
+    for stage in sorted(stages, key=stages.get, reverse=True)[:8]:
+        print(f"    {stage:32s} {stages[stage]:6.1f} s  {serial_stages.get(stage, 0):6.1f} s")
+    return 0 if identical else 1
+
+
+def _sample_clone(clone: Path) -> Path:
+    """The checkout's tracked and unignored files in a new git repo at ``clone``."""
+    import shutil
+    import subprocess
+
+    import yaml
+
+    files = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.splitlines()
+    for name in files:
+        if Path(name).is_file():
+            (clone / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(name, clone / name)
+    # The chart's measured paints sit beside the checkout, not beside the temporary clone.
+    params = yaml.safe_load((clone / "params.yaml").read_text())
+    params["sample"]["paints"] = str(Path(params["sample"]["paints"]).resolve())
+    (clone / "params.yaml").write_text(yaml.safe_dump(params))
+    for args in (
+        ["init", "-q"],
+        ["add", "-A"],
+        ["-c", "user.name=b", "-c", "user.email=b@b", "commit", "-qm", "b"],
+    ):
+        subprocess.run(["git", *args], cwd=clone, check=True, capture_output=True)
+    return clone
+
+
+def _timed_repro(clone: Path, env: dict[str, str]) -> tuple[float | None, dict[str, float]]:
+    """``dvc repro`` in ``clone``: total seconds (None if it failed) and seconds per stage."""
+    import subprocess
+    import sys
+
+    env = {
+        **os.environ,
+        **env,
+        "DVC_NO_ANALYTICS": "1",
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+    }
+    start = time.perf_counter()
+    run = subprocess.Popen(
+        [sys.executable, "-m", "dvc", "repro"],
+        cwd=clone,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    starts, tail = [], []
+    for line in run.stdout:
+        tail = [*tail[-40:], line]
+        if line.startswith("Running stage '"):
+            starts.append((line.split("'")[1], time.perf_counter()))
+    run.wait()
+    end = time.perf_counter()
+    if run.returncode != 0:
+        print("".join(tail))
+        return None, {}
+    ends = [t for _, t in starts[1:]] + [end]
+    return end - start, {name: e - t for (name, t), e in zip(starts, ends, strict=True)}
 
 
 def bench_charts(repeats: int = 3) -> int:

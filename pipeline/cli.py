@@ -80,76 +80,65 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _simulate(request: dict) -> Path:
+    """One capture of the sample session (module level, so a worker process can run it)."""
+    from pipeline.simulate.capture import simulate_capture
+
+    return simulate_capture(**request)
+
+
 def _cmd_sample(args: argparse.Namespace) -> int:
+    from pipeline.parallel import ordered_map
     from pipeline.params import load_params
-    from pipeline.progress import progress
-    from pipeline.simulate.capture import EXPOSURE, simulate_capture
+    from pipeline.simulate.capture import EXPOSURE, ChartRequest
 
     params = load_params("sample")
     out = Path(args.out)
     if out.exists():
         shutil.rmtree(out)
-    for k, medium in enumerate(progress(params["media"], desc="sample", unit="capture")):
-        simulate_capture(
-            out,
-            kind="shape",
-            medium=medium,
-            seed=int(params["seed"]) + k,
-            illuminant=params["illuminant"],
-            camera=params["camera"],
-            tilt_max_deg=float(params["tilt_max_deg"]),
-            truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
-        )
-    sheets = [("decorative", "ink")] * int(params.get("decorative_sheets", 0))
-    for j, (kind, medium) in enumerate(progress(sheets, desc="sample", unit="capture")):
-        simulate_capture(
-            out,
-            kind=kind,
-            medium=medium,
-            seed=int(params["seed"]) + len(params["media"]) + j,
-            illuminant=params["illuminant"],
-            camera=params["camera"],
-            tilt_max_deg=float(params["tilt_max_deg"]),
-            truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
-        )
-    charts = params.get("charts") or []
-    if charts:
+    common = {
+        "out_dir": out,
+        "illuminant": params["illuminant"],
+        "camera": params["camera"],
+        "tilt_max_deg": float(params["tilt_max_deg"]),
+        "truth_px_per_mm": float(load_params("decode")["px_per_mm"]),
+    }
+    seed = int(params["seed"])
+    requests = []
+    for medium in params["media"]:
+        requests.append({**common, "kind": "shape", "medium": medium, "seed": seed})
+        seed += 1
+    for _ in range(int(params.get("decorative_sheets", 0))):
+        requests.append({**common, "kind": "decorative", "medium": "ink", "seed": seed})
+        seed += 1
+    if params.get("charts"):
         from pipeline.pigment.paints import read_paints
-        from pipeline.simulate.capture import ChartRequest
 
         paints = read_paints(params.get("paints"))
         n = int(load_params("charts")["n"])
-    first = int(params["seed"]) + len(params["media"]) + len(sheets)
-    for j, thickness in enumerate(progress(charts, desc="sample", unit="chart")):
-        simulate_capture(
-            out,
-            kind="chart",
-            seed=first + j,
-            illuminant=params["illuminant"],
-            camera=params["camera"],
-            tilt_max_deg=float(params["tilt_max_deg"]),
-            truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
-            chart=ChartRequest(paints, n, thickness, chart_seed=first + j),
-        )
-    first += len(charts)
+        for thickness in params["charts"]:
+            chart = ChartRequest(paints, n, thickness, chart_seed=seed)
+            requests.append({**common, "kind": "chart", "seed": seed, "chart": chart})
+            seed += 1
     pairs = [("smear", "before")] * int(params.get("smear_sheets", 0))
     pairs += [("smudge", "before"), ("smudge", "after")] * int(params.get("smudge_sheets", 0))
-    for j, (kind, state) in enumerate(progress(pairs, desc="sample", unit="capture")):
-        seed = first + j - (state == "after")  # the after shot: the same sheet
-        simulate_capture(
-            out,
-            kind=kind,
-            seed=seed,
-            illuminant=params["illuminant"],
-            camera=params["camera"],
-            tilt_max_deg=float(params["tilt_max_deg"]),
-            truth_px_per_mm=float(load_params("decode")["px_per_mm"]),
-            smudge_state=state,
-            # The camera moves between the smudge's before and after shots.
-            pose_seed=seed + 1000 if state == "after" else None,
-            exposure=0.7 if state == "after" else EXPOSURE,
-            pairs_painted=int(params["pairs_per_sheet"]),
+    for kind, state in pairs:
+        sheet_seed = seed - (state == "after")  # the after shot: the same sheet
+        requests.append(
+            {
+                **common,
+                "kind": kind,
+                "seed": sheet_seed,
+                "smudge_state": state,
+                # The camera moves between the smudge's before and after shots.
+                "pose_seed": sheet_seed + 1000 if state == "after" else None,
+                "exposure": 0.7 if state == "after" else EXPOSURE,
+                "pairs_painted": int(params["pairs_per_sheet"]),
+            }
         )
+        seed += 1
+    for _ in ordered_map(_simulate, requests, desc="sample", unit="capture"):
+        pass
     print(f"sample session in {out}")
     return 0
 

@@ -18,3 +18,11 @@ def sha256_file(path: Path) -> str:
         for block in iter(lambda: handle.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+def sha256_tree(folder: Path) -> dict[str, str]:
+    """Hex sha256 of every file under ``folder``, keyed by its path relative to it, sorted."""
+    folder = Path(folder)
+    return {
+        str(p.relative_to(folder)): sha256_file(p) for p in sorted(folder.rglob("*")) if p.is_file()
+    }

@@ -13,6 +13,10 @@ import OpenImageIO as oiio
 
 from pipeline.atomic import atomic_path
 
+FIXED_DATETIME = "1980:01:01 00:00:00"
+"""The ``DateTime`` of written EXRs and textures: OpenImageIO stamps the current time into
+EXR and TIFF headers that have none, so the same pixels would give different bytes."""
+
 PNG_COMPRESSION_LEVEL = 3
 """zlib level of written PNGs: 2.5x faster than OpenImageIO's default 6 on a 6 MP preview
 (0.83 s against 2.07 s) for files 9 % larger."""
@@ -47,6 +51,7 @@ def write_exr(path: Path, image: np.ndarray, attributes: dict[str, str | float |
     spec = oiio.ImageSpec(w, h, c, oiio.HALF)
     spec.attribute("compression", "zip")
     spec.attribute("oiio:ColorSpace", "lin_rec709")
+    spec.attribute("DateTime", FIXED_DATETIME)
     for key in sorted(attributes):
         spec.attribute(key, attributes[key])
     _write(path, image, spec)

@@ -11,7 +11,13 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.hashing import sha256_tree
+
 REPO = Path(__file__).resolve().parent.parent
+
+# One job per stage: the suite already runs two pytest workers on two cores. The sample
+# build "a" and tests/test_parallel.py use more, and check the outputs are the same.
+os.environ.setdefault("PIPELINE_JOBS", "1")
 SHARED_DATA = REPO.parent / "shared" / "data"
 
 # Every (camera, illuminant) of the acceptance matrix, each with its own seed and pose.
@@ -163,10 +169,13 @@ def fresh_clone(target: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
-def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str]]:
-    """Two independent fresh clones, each built from scratch by ``dvc repro`` (in parallel).
+def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str, dict[str, dict[str, str]]]]:
+    """Two independent fresh clones, each built from scratch by ``dvc repro`` (in parallel):
+    "a" with two jobs per stage, "b" with one.
 
-    Returns ``{"a": (clone, repro stdout), "b": (...)}``.
+    Returns ``{"a": (clone, repro stdout, digests), "b": (...)}``, ``digests`` the sha256
+    of every file of the sample session and of the stage outputs (by folder, then path),
+    taken before any test runs.
     """
     require_shared(SHARED_DATA / "pigments" / "golden_acrylic_KS.csv")  # the sample's chart
     root = tmp_path_factory.mktemp("builds")
@@ -175,19 +184,22 @@ def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str]]:
         k: subprocess.Popen(
             [sys.executable, "-m", "dvc", "repro"],
             cwd=c,
-            env=_dvc_env(),
+            env={**_dvc_env(), "PIPELINE_JOBS": n_jobs},
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
         )
-        for k, c in clones.items()
+        for (k, c), n_jobs in zip(clones.items(), ("2", "1"), strict=True)
     }
     start = time.perf_counter()
     outputs = {k: p.communicate(timeout=900)[0] for k, p in runs.items()}
     print(f"\ntwo sample builds from scratch (in parallel): {time.perf_counter() - start:.0f} s")
     for k, p in runs.items():
         assert p.returncode == 0, outputs[k][-4000:]
-    return {k: (clones[k], outputs[k]) for k in clones}
+    return {
+        k: (c, outputs[k], {d: sha256_tree(c / d) for d in ("raw/sample", "processed")})
+        for k, c in clones.items()
+    }
 
 
 def free_port() -> int:

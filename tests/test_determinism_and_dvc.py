@@ -2,21 +2,11 @@
 
 from __future__ import annotations
 
-import hashlib
-from pathlib import Path
-
 import pytest
 
+from pipeline.hashing import sha256_tree
 from pipeline.simulate.capture import simulate_capture
 from tests.conftest import dvc
-
-
-def _hashes(folder: Path) -> dict[str, str]:
-    return {
-        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(folder.rglob("*"))
-        if p.is_file()
-    }
 
 
 def test_two_generations_are_byte_identical(tmp_path):
@@ -28,7 +18,7 @@ def test_two_generations_are_byte_identical(tmp_path):
             illuminant="FL2",
             camera="Sigma SDMerill (NPL)",
         )
-    first, second = _hashes(tmp_path / "a"), _hashes(tmp_path / "b")
+    first, second = sha256_tree(tmp_path / "a"), sha256_tree(tmp_path / "b")
     assert len(first) == 2 + 2 * 16  # DNG, truth JSON, mask and alpha per exemplar
     assert first == second
 
@@ -42,7 +32,7 @@ def test_another_seed_gives_another_capture(tmp_path):
 @pytest.mark.xdist_group("builds")  # in the worker that holds the sample builds
 def test_dvc_repro_in_a_fresh_clone(sample_builds):
     """``dvc repro`` in a fresh git clone runs every stage; a second repro runs none."""
-    clone, first = sample_builds["a"]
+    clone, first, _ = sample_builds["a"]
     for stage in (
         "sample",
         "decode",

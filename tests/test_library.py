@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import re
 import shutil
@@ -12,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.hashing import sha256_tree
 from pipeline.library import LibraryError, load
 from pipeline.library.features import END_WEIGHT, matching_features
 from pipeline.precompute.fields import gaussian_pyramid, signed_distance
@@ -19,14 +19,6 @@ from tests.conftest import PAIRS_IN_CLONES, REPO, dvc, imported
 
 # Runs in one test worker with the other users of its session fixture (./run test).
 pytestmark = pytest.mark.xdist_group("builds")
-
-
-def _files(folder: Path) -> dict[str, str]:
-    return {
-        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(folder.rglob("*"))
-        if p.is_file()
-    }
 
 
 def _release(clone: Path, name: str) -> Path:
@@ -97,9 +89,17 @@ def test_features_are_rotation_and_translation_invariant():
 
 
 def test_builds_from_scratch_are_byte_identical(sample_builds):
-    (a, _), (b, _) = sample_builds["a"], sample_builds["b"]
+    (a, _, digests_a), (b, _, digests_b) = sample_builds["a"], sample_builds["b"]
+    # Every file of the session and of every stage, built with two jobs ("a") and one ("b").
+    for folder in ("raw/sample", "processed"):
+        a_files, b_files = digests_a[folder], digests_b[folder]
+        assert len(a_files) > 20, folder
+        assert a_files == b_files, sorted(
+            p for p in a_files.keys() | b_files.keys() if a_files.get(p) != b_files.get(p)
+        )[:20]
+    assert any(p.startswith("decode/") for p in digests_a["processed"])
     for name in ("charcoal", "decorative"):
-        files_a, files_b = _files(_release(a, name)), _files(_release(b, name))
+        files_a, files_b = sha256_tree(_release(a, name)), sha256_tree(_release(b, name))
         assert len(files_a) == 1 + 5 * 16 + 1  # manifest, 5 files per exemplar, contact sheet
         assert files_a == files_b, name
         manifest = json.loads((_release(a, name) / "library.json").read_text())
@@ -107,10 +107,10 @@ def test_builds_from_scratch_are_byte_identical(sample_builds):
             f"\n{name} 0.1.0 manifest_sha256 {manifest['manifest_sha256']}, "
             f"library.json sha256 {files_a['library.json']}"
         )
-    pigment_a, pigment_b = (_files(_release(c, "acrylic_thin")) for c in (a, b))
+    pigment_a, pigment_b = (sha256_tree(_release(c, "acrylic_thin")) for c in (a, b))
     assert pigment_a == pigment_b and "models/km.json" in pigment_a
     for name in ("smear", "smudge"):  # interaction libraries: 2 pairs in the clones' sample
-        files_a, files_b = _files(_release(a, name)), _files(_release(b, name))
+        files_a, files_b = sha256_tree(_release(a, name)), sha256_tree(_release(b, name))
         assert len(files_a) == 1 + 4 * PAIRS_IN_CLONES + 1, name  # + 4 files per exemplar
         assert files_a == files_b, name
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import sys
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -47,7 +48,8 @@ from pipeline.decode.fiducials import SheetDetection, detection_image, locate_sh
 from pipeline.decode.raw_input import LinearCapture, read_linear
 from pipeline.errors import ExposureError, InputError
 from pipeline.image_io import to_srgb8, write_exr, write_png
-from pipeline.progress import progress, report
+from pipeline.parallel import ItemResult, ordered_map
+from pipeline.progress import report
 
 CC_NEUTRAL_FOR_WB = 19
 """ColorChecker patch 20 ("neutral 8"), bright but never clipped: sets WB without a sheet."""
@@ -273,36 +275,53 @@ def write_decoded(decoded: DecodedCapture, out_dir: Path) -> np.ndarray:
     return annotated
 
 
+def decode_one(path: Path, out_dir: Path, params: dict, no_sheet: bool) -> ItemResult:
+    """Decode one input and write its outputs: the lines to report and its contact tile.
+
+    A failure writes nothing and comes back as one ``error:`` line without a tile.
+    """
+    try:
+        decoded = decode_capture(path, params, no_sheet)
+    except InputError as exc:
+        return ItemResult("failed", [f"error: {exc}"])
+    messages = [f"warning: {path}: {message}" for message in decoded.metadata["warnings"]]
+    preview = write_decoded(decoded, out_dir)
+    wb = decoded.metadata["white_balance"]["source"]
+    cc = decoded.metadata["colour_correction"]["source"]
+    tile = (thumbnail(preview, 360), [decoded.stem, f"WB {wb}, colour {cc}"])
+    return ItemResult("done", messages, tile)
+
+
 def run_decode(inputs: list[Path], out_dir: Path, params: dict, no_sheet: bool = False) -> int:
-    """Decode every input; report each failure on one line; return the exit status.
+    """Decode every input, on every core; report each failure on one line; exit status.
 
     Failures do not stop the others; nothing partial is written for a failed input.
     Exit status 0 when all decoded, 2 when any failed.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     failed = 0
-    tiles = []
     seen: dict[str, Path] = {}
-    for path in progress(inputs, desc="decode", unit="capture"):
-        try:
-            if path.stem in seen:
-                raise InputError(
-                    path,
-                    f"same file name as {seen[path.stem]}",
-                    "rename one of them; outputs are named after the file stem",
-                )
-            seen[path.stem] = path
-            decoded = decode_capture(path, params, no_sheet)
-        except InputError as exc:
-            report(f"error: {exc}")
+    todo = []
+    for path in inputs:
+        if path.stem in seen:
+            clash = InputError(
+                path,
+                f"same file name as {seen[path.stem]}",
+                "rename one of them; outputs are named after the file stem",
+            )
+            report(f"error: {clash}")
             failed += 1
             continue
-        for message in decoded.metadata["warnings"]:
-            report(f"warning: {path}: {message}")
-        preview = write_decoded(decoded, out_dir)
-        wb = decoded.metadata["white_balance"]["source"]
-        cc = decoded.metadata["colour_correction"]["source"]
-        tiles.append((thumbnail(preview, 360), [decoded.stem, f"WB {wb}, colour {cc}"]))
+        seen[path.stem] = path
+        todo.append(path)
+    tiles = []
+    work = partial(decode_one, out_dir=out_dir, params=params, no_sheet=no_sheet)
+    for result in ordered_map(work, todo, desc="decode", unit="capture"):
+        for message in result.messages:
+            report(message)
+        failed += result.outcome == "failed"
+        if result.tile is not None:
+            tiles.append(result.tile)
     if tiles:
         write_png(out_dir / "contact_sheet.png", contact_sheet(tiles))
     print(

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import json
 import sys
+from collections import Counter
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -30,13 +32,14 @@ from pipeline.errors import InputError
 from pipeline.image_io import read_grey, read_image
 from pipeline.inputs import inputs_sha256
 from pipeline.library.features import matching_features
+from pipeline.parallel import ItemResult, ordered_map
 from pipeline.precompute.fields import (
     gaussian_pyramid,
     orientation_field,
     oriented_neighbourhoods,
     signed_distance,
 )
-from pipeline.progress import progress, report
+from pipeline.progress import report
 
 MASK_INPUTS = ("lightness.png", "alpha.png", "mask.png", "exemplar.json")
 VECTOR_INPUTS = ("vector.json", "uv.exr")
@@ -112,61 +115,67 @@ def precompute_exemplar(
     return arrays
 
 
+def precompute_one(folder: Path, mask_dir: Path, out_dir: Path, settings: dict) -> ItemResult:
+    """Precompute one vectorised exemplar into ``out_dir`` (skipped when unchanged)."""
+    exemplar_id = folder.name
+    mask_folder = Path(mask_dir) / exemplar_id
+    try:
+        files = [mask_folder / n for n in MASK_INPUTS] + [folder / n for n in VECTOR_INPUTS]
+        for f in files:
+            if not f.is_file():
+                raise InputError(f, "missing", "re-run the mask and vectorize stages")
+        digest = inputs_sha256(files, settings)
+        record_path = out_dir / exemplar_id / "precompute.json"
+        if record_path.is_file() and json.loads(record_path.read_text()).get("inputs_sha256") == (
+            digest
+        ):
+            return ItemResult("unchanged")
+        vector = json.loads((folder / "vector.json").read_text())
+        uv, _ = read_image(folder / "uv.exr")
+        arrays = precompute_exemplar(
+            _read_16bit(mask_folder / "lightness.png"),
+            _read_16bit(mask_folder / "alpha.png"),
+            _read_16bit(mask_folder / "mask.png") > 0,
+            uv,
+            vector,
+            settings["sdf"],
+            int(settings["levels"]),
+            int(settings["neighbourhood_radius"]),
+        )
+    except InputError as exc:
+        return ItemResult("failed", [f"error: {exc}"])
+    with atomic_dir(out_dir / exemplar_id) as tmp:
+        write_npz_atomic(tmp / "arrays.npz", arrays)
+        write_json_atomic(
+            tmp / "precompute.json",
+            {
+                "id": exemplar_id,
+                "inputs_sha256": digest,
+                "params": settings,
+                "pipeline_version": __version__,
+                "shapes": {k: list(v.shape) for k, v in sorted(arrays.items())},
+            },
+        )
+    return ItemResult("done")
+
+
 def run_precompute(
     mask_dir: Path, vector_dir: Path, out_dir: Path, params: dict, sdf: bool = False
 ) -> int:
-    """Precompute every vectorised exemplar; unchanged ones are skipped; exit status."""
+    """Precompute every vectorised exemplar, on every core; unchanged ones are skipped."""
     folders = sorted(p.parent for p in Path(vector_dir).glob("*/vector.json"))
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in remove_stale_dirs(out_dir, {f.name for f in folders}):
         report(f"note: {stale}: no longer vectorised, removed")
-    built, skipped, failed = 0, 0, 0
-    settings = {**params, "sdf": sdf}
-    for folder in progress(folders, desc="precompute", unit="exemplar"):
-        exemplar_id = folder.name
-        mask_folder = Path(mask_dir) / exemplar_id
-        try:
-            files = [mask_folder / n for n in MASK_INPUTS] + [folder / n for n in VECTOR_INPUTS]
-            for f in files:
-                if not f.is_file():
-                    raise InputError(f, "missing", "re-run the mask and vectorize stages")
-            digest = inputs_sha256(files, settings)
-            record_path = out_dir / exemplar_id / "precompute.json"
-            if (
-                record_path.is_file()
-                and json.loads(record_path.read_text()).get("inputs_sha256") == digest
-            ):
-                skipped += 1
-                continue
-            vector = json.loads((folder / "vector.json").read_text())
-            uv, _ = read_image(folder / "uv.exr")
-            arrays = precompute_exemplar(
-                _read_16bit(mask_folder / "lightness.png"),
-                _read_16bit(mask_folder / "alpha.png"),
-                _read_16bit(mask_folder / "mask.png") > 0,
-                uv,
-                vector,
-                sdf,
-                int(params["levels"]),
-                int(params["neighbourhood_radius"]),
-            )
-        except InputError as exc:
-            report(f"error: {exc}")
-            failed += 1
-            continue
-        with atomic_dir(out_dir / exemplar_id) as tmp:
-            write_npz_atomic(tmp / "arrays.npz", arrays)
-            write_json_atomic(
-                tmp / "precompute.json",
-                {
-                    "id": exemplar_id,
-                    "inputs_sha256": digest,
-                    "params": settings,
-                    "pipeline_version": __version__,
-                    "shapes": {k: list(v.shape) for k, v in sorted(arrays.items())},
-                },
-            )
-        built += 1
+    work = partial(
+        precompute_one, mask_dir=mask_dir, out_dir=out_dir, settings={**params, "sdf": sdf}
+    )
+    outcomes = Counter()
+    for result in ordered_map(work, folders, desc="precompute", unit="exemplar"):
+        outcomes[result.outcome] += 1
+        for message in result.messages:
+            report(message)
+    built, skipped, failed = (outcomes[k] for k in ("done", "unchanged", "failed"))
     print(
         f"precomputed {built} exemplars ({skipped} unchanged, {failed} failed) into {out_dir}",
         file=sys.stderr,

@@ -28,13 +28,11 @@ import OpenImageIO as oiio
 from pipeline.atomic import atomic_dir, dumps_json
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
-from pipeline.image_io import png_bytes, read_grey, read_rgb8
+from pipeline.image_io import FIXED_DATETIME, png_bytes, read_grey, read_rgb8
 from pipeline.library.reader import KINDS
 from pipeline.release.folder import ReleaseFolder
 
 SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$")
-FIXED_DATETIME = "1980:01:01 00:00:00"
-"""The ``DateTime`` written into textures (OpenImageIO would stamp the current time)."""
 
 
 def write_texture(path: Path, lightness: np.ndarray) -> None:

@@ -5,7 +5,8 @@ follows coherent edges: each pixel averages the tangents of its neighbours, weig
 magnitude weight ``w_m = (1 + tanh(eta (g(y) - g(x)))) / 2`` (stronger edges lead) and the
 direction weight ``w_d = |t(x) · t(y)|`` with the sign ``phi`` that aligns opposite
 tangents. The filter is applied separably (rows, then columns; Kang et al. 2009), a few
-times over, in compiled code (numba; the numpy version took 0.6 s on a 512² exemplar).
+times over, in compiled code (numba; the numpy version took 0.6 s on a 512² exemplar,
+the first compiled one with a tanh per tap 0.34 s).
 """
 
 from __future__ import annotations
@@ -16,36 +17,35 @@ import numpy as np
 
 
 @numba.njit(cache=True)
-def _etf_pass(tx, ty, g, radius, eta, axis):
-    """One 1-D smoothing pass along ``axis`` (1 = rows, 0 = columns), edges replicated.
+def _etf_rows(tx, ty, lead, radius):
+    """One 1-D smoothing pass along the rows (C-contiguous inputs), edges replicated.
 
     ``t_new(x) ∝ Σ_y (t(x)·t(y)) w_m(x, y) t(y)``: the signed dot product is Kang's
-    ``φ w_d``; ``w_m = (1 + tanh(η (g(y) − g(x)))) / 2``.
+    ``φ w_d``; ``w_m = (1 + tanh(η (g(y) − g(x)))) / 2 = e_y / (e_y + e_x)`` with
+    ``lead = e = exp(2 η g)`` computed once per pixel instead of a tanh per tap.
     """
     h, w = tx.shape
     out_x = np.empty_like(tx)
     out_y = np.empty_like(ty)
     for r in range(h):
         for c in range(w):
+            x0, y0, e0 = tx[r, c], ty[r, c], lead[r, c]
             sx = 0.0
             sy = 0.0
             for k in range(-radius, radius + 1):
-                if axis == 1:
-                    rr, cc = r, min(max(c + k, 0), w - 1)
-                else:
-                    rr, cc = min(max(r + k, 0), h - 1), c
-                dot = tx[r, c] * tx[rr, cc] + ty[r, c] * ty[rr, cc]
-                weight = dot * 0.5 * (1.0 + np.tanh(eta * (g[rr, cc] - g[r, c])))
-                sx += weight * tx[rr, cc]
-                sy += weight * ty[rr, cc]
+                cc = min(max(c + k, 0), w - 1)
+                x1, y1, e1 = tx[r, cc], ty[r, cc], lead[r, cc]
+                weight = (x0 * x1 + y0 * y1) * e1 / (e0 + e1)
+                sx += weight * x1
+                sy += weight * y1
             length = np.sqrt(sx * sx + sy * sy)
             if length > 1e-6:
                 out_x[r, c] = sx / length
                 out_y[r, c] = sy / length
             else:
                 # No oriented neighbour: keep the direction (or its absence) for the next pass.
-                out_x[r, c] = tx[r, c]
-                out_y[r, c] = ty[r, c]
+                out_x[r, c] = x0
+                out_y[r, c] = y0
     return out_x, out_y
 
 
@@ -81,9 +81,13 @@ def edge_tangent_flow(
     # Tangent = gradient rotated by 90°; flat pixels start without a direction.
     t = np.stack([-gy / norm, gx / norm], axis=-1) * (magnitude > 1e-3)[..., None]
     tx, ty = np.ascontiguousarray(t[..., 0]), np.ascontiguousarray(t[..., 1])
-    g = np.ascontiguousarray(magnitude, dtype=np.float32)
+    # The magnitude weight's exponentials, once (g <= 1, so e <= exp(2 eta) stays finite).
+    lead = np.exp(2.0 * eta * magnitude).astype(np.float32)
+    lead_t = np.ascontiguousarray(lead.T)
     for _ in range(iterations):
-        for axis in (1, 0):
-            tx, ty = _etf_pass(tx, ty, g, radius, eta, axis)
+        tx, ty = _etf_rows(tx, ty, lead, radius)
+        # The column pass is the row pass on the transposed (contiguous) fields.
+        tx, ty = _etf_rows(np.ascontiguousarray(tx.T), np.ascontiguousarray(ty.T), lead_t, radius)
+        tx, ty = np.ascontiguousarray(tx.T), np.ascontiguousarray(ty.T)
     t = np.stack([tx, ty], axis=-1)
     return t.astype(np.float32), magnitude.astype(np.float32)

@@ -18,8 +18,9 @@ from __future__ import annotations
 import json
 import shutil
 import sys
+from collections import Counter
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
 
 import cv2
@@ -35,7 +36,8 @@ from pipeline.errors import InputError
 from pipeline.geometry import arc_length
 from pipeline.image_io import read_grey, read_rgb8, write_exr, write_png
 from pipeline.inputs import inputs_sha256
-from pipeline.progress import progress, report
+from pipeline.parallel import ItemResult, ordered_map
+from pipeline.progress import report
 from pipeline.vectorize.etf import edge_tangent_flow
 from pipeline.vectorize.ribs import greedy_ribs, outline_polygon
 from pipeline.vectorize.spine import (
@@ -377,52 +379,57 @@ def write_vectorized(
         write_png(tmp / "contact.png", overlay(lightness_L, v))
 
 
+def vectorize_one(
+    folder: Path, out_dir: Path, params: dict, annotations_dir: Path | None
+) -> ItemResult:
+    """Vectorise one mask folder's exemplar into ``out_dir`` (skipped when unchanged)."""
+    exemplar_id = folder.name
+    try:
+        annotation = None
+        if annotations_dir is not None:
+            path = Path(annotations_dir) / f"{exemplar_id}.json"
+            if path.is_file():
+                annotation = load_annotation(path)
+        if annotation is not None and annotation.status == "rejected":
+            shutil.rmtree(out_dir / exemplar_id, ignore_errors=True)
+            by = annotation.annotator or "annotator"
+            return ItemResult("skipped", [f"note: {exemplar_id}: rejected by {by}"])
+        inputs = [folder / n for n in ("lightness.png", "alpha.png", "mask.png")]
+        if annotation is not None:
+            inputs.append(Path(annotations_dir) / f"{exemplar_id}.json")
+        digest = inputs_sha256(inputs, params)
+        previous = out_dir / exemplar_id / "vector.json"
+        if previous.is_file() and read_vector(previous.parent).get("inputs_sha256") == digest:
+            tile = thumbnail(read_rgb8(previous.parent / "contact.png"), 240)
+            return ItemResult("unchanged", tile=(tile, [exemplar_id[-24:]]))
+        lightness_L, alpha, mask = read_exemplar(folder)
+        v = vectorize_exemplar(lightness_L, alpha, mask, annotation, params, str(folder))
+    except (VectorizeError, AnnotationError) as exc:
+        return ItemResult("failed", [f"error: {exc}"])
+    write_vectorized(out_dir, exemplar_id, lightness_L, v, params, digest)
+    return ItemResult("done", tile=(thumbnail(overlay(lightness_L, v), 240), [exemplar_id[-24:]]))
+
+
 def run_vectorize(
     mask_dir: Path, out_dir: Path, params: dict, annotations_dir: Path | None = None
 ) -> int:
-    """Vectorise every exemplar of a mask folder; one line per failure; exit status."""
+    """Vectorise every exemplar of a mask folder, on every core; one line per failure."""
     folders = sorted(p.parent for p in Path(mask_dir).glob("*/exemplar.json"))
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in remove_stale_dirs(out_dir, {f.name for f in folders}):
         report(f"note: {stale}: no longer in {mask_dir}, removed")
-    failed, skipped, unchanged, tiles = 0, 0, 0, []
-    for folder in progress(folders, desc="vectorize", unit="exemplar"):
-        exemplar_id = folder.name
-        try:
-            annotation = None
-            if annotations_dir is not None:
-                path = Path(annotations_dir) / f"{exemplar_id}.json"
-                if path.is_file():
-                    annotation = load_annotation(path)
-            if annotation is not None and annotation.status == "rejected":
-                skipped += 1
-                report(f"note: {exemplar_id}: rejected by {annotation.annotator or 'annotator'}")
-                shutil.rmtree(out_dir / exemplar_id, ignore_errors=True)
-                continue
-            inputs = [folder / n for n in ("lightness.png", "alpha.png", "mask.png")]
-            if annotation is not None:
-                inputs.append(Path(annotations_dir) / f"{exemplar_id}.json")
-            digest = inputs_sha256(inputs, params)
-            previous = out_dir / exemplar_id / "vector.json"
-            if previous.is_file() and read_vector(previous.parent).get("inputs_sha256") == digest:
-                unchanged += 1
-                tiles.append(
-                    (
-                        thumbnail(read_rgb8(previous.parent / "contact.png"), 240),
-                        [exemplar_id[-24:]],
-                    )
-                )
-                continue
-            lightness_L, alpha, mask = read_exemplar(folder)
-            v = vectorize_exemplar(lightness_L, alpha, mask, annotation, params, str(folder))
-        except (VectorizeError, AnnotationError) as exc:
-            report(f"error: {exc}")
-            failed += 1
-            continue
-        write_vectorized(out_dir, exemplar_id, lightness_L, v, params, digest)
-        tiles.append((thumbnail(overlay(lightness_L, v), 240), [exemplar_id[-24:]]))
+    work = partial(vectorize_one, out_dir=out_dir, params=params, annotations_dir=annotations_dir)
+    outcomes = Counter()
+    tiles = []
+    for result in ordered_map(work, folders, desc="vectorize", unit="exemplar"):
+        outcomes[result.outcome] += 1
+        for message in result.messages:
+            report(message)
+        if result.tile is not None:
+            tiles.append(result.tile)
     if tiles:
         write_png(out_dir / "contact_sheet.png", contact_sheet(tiles, columns=6))
+    unchanged, skipped, failed = (outcomes[k] for k in ("unchanged", "skipped", "failed"))
     print(
         f"vectorized {len(tiles)} of {len(folders)} exemplars into {out_dir}"
         + (f" ({unchanged} unchanged)" if unchanged else "")

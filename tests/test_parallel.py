@@ -1,0 +1,58 @@
+"""Stage work over several processes: results in input order, errors surface, jobs checked."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from pipeline.parallel import jobs, ordered_map
+
+
+def _slow_square(x: int) -> tuple[int, int]:
+    """x², after a pause that makes early items finish last; and the process that ran it."""
+    time.sleep(0.05 * (6 - x))
+    return x * x, os.getpid()
+
+
+def _fail_on_three(x: int) -> int:
+    if x == 3:
+        raise ValueError(f"item {x} is bad")
+    return x
+
+
+def test_results_keep_input_order_across_processes(monkeypatch):
+    monkeypatch.setenv("PIPELINE_JOBS", "3")
+    results = list(ordered_map(_slow_square, range(6), desc="test", unit="item"))
+    assert [r for r, _ in results] == [x * x for x in range(6)]
+    pids = {pid for _, pid in results}
+    assert os.getpid() in pids  # this process takes the items no worker has started
+    assert len(pids) >= 2, "nothing ran in a worker process"
+
+
+def test_one_job_runs_everything_here(monkeypatch):
+    monkeypatch.setenv("PIPELINE_JOBS", "1")
+    results = list(ordered_map(_slow_square, range(3), desc="test", unit="item"))
+    assert {pid for _, pid in results} == {os.getpid()}
+
+
+def test_a_workers_error_is_raised_in_order(monkeypatch):
+    monkeypatch.setenv("PIPELINE_JOBS", "2")
+    seen = []
+    with pytest.raises(ValueError, match="item 3 is bad"):
+        for value in ordered_map(_fail_on_three, range(8), desc="test", unit="item"):
+            seen.append(value)
+    assert seen == [0, 1, 2]
+
+
+@pytest.mark.parametrize("value", ["0", "-2", "two"])
+def test_bad_job_counts_are_refused_by_name(monkeypatch, value):
+    monkeypatch.setenv("PIPELINE_JOBS", value)
+    with pytest.raises(ValueError, match=f"PIPELINE_JOBS='{value}'.*whole number >= 1"):
+        jobs()
+
+
+def test_default_is_the_usable_cores(monkeypatch):
+    monkeypatch.delenv("PIPELINE_JOBS", raising=False)
+    assert jobs() == len(os.sched_getaffinity(0))

@@ -14,7 +14,8 @@ import multiprocessing
 import os
 import sys
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Literal, TypeVar
 
@@ -40,6 +41,29 @@ class ItemResult:
     tile: tuple[np.ndarray, list[str]] | None = None
 
 
+WORKER_ENVIRONMENT = {"PIPELINE_JOBS": "1"}
+"""What worker processes run with: no pools of their own (an item that itself calls
+:func:`ordered_map`, a KM fit inside a chart evaluation, runs its part in its worker).
+Everything else they inherit, the BLAS thread count too: the last bits of a solve depend
+on it, and an item must come out the same whichever process ran it."""
+
+
+@contextmanager
+def _worker_environment() -> Iterator[None]:
+    """Set :data:`WORKER_ENVIRONMENT` while the fork server starts (it, and every worker
+    forked from it, keep the environment of that moment), then restore this process's."""
+    saved = {key: os.environ.get(key) for key in WORKER_ENVIRONMENT}
+    os.environ.update(WORKER_ENVIRONMENT)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
 def jobs() -> int:
     """Worker processes a stage uses: ``PIPELINE_JOBS``, else this process's usable cores."""
     value = os.environ.get("PIPELINE_JOBS", "").strip()
@@ -57,14 +81,15 @@ def jobs() -> int:
 def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str) -> Iterator[R]:
     """``map(func, items)`` over :func:`jobs` processes, with a progress bar.
 
-    Results come back in the order of ``items``. This process is one of the jobs: it
-    takes, front first, every item no worker has started, so it works while the workers
-    start up, and with one job (or one item) everything runs here. Workers are forked from
-    a server that has imported ``func``'s module once, so none inherits this process's
-    threads (OpenImageIO's pool) and none pays the imports again. ``func`` and the items
-    must be picklable (a module-level function, or a :func:`functools.partial` of one); an
-    exception in a worker is raised here when its item's turn comes, and the items not yet
-    started are dropped.
+    Results come back in the order of ``items``. Items are handed out front first, each to
+    whichever process is free: this process is one of the jobs (so it works while the
+    workers start up), and each worker holds one item at a time (so none sits on a queued
+    item while another process idles). With one job, or one item, everything runs here.
+    Workers are forked from a server that has imported ``func``'s module once, so none
+    inherits this process's threads (OpenImageIO's pool) and none pays the imports again.
+    ``func`` and the items must be picklable (a module-level function, or a
+    :func:`functools.partial` of one). An exception is raised here when its item's turn
+    comes; no item after it is started.
     """
     items = list(items)
     n = min(jobs(), len(items))
@@ -82,33 +107,41 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
         dynamic_ncols=True,
         mininterval=0.5,
     )
+    done: dict[int, Future] = {}  # finished items, by index, not yet yielded
+    running: dict[int, Future] = {}  # items in a worker
+    front = 0  # the next item to hand out
+    failed = False  # an item raised: hand out no more
     try:
-        futures = [pool.submit(func, item) for item in items]
-        here: dict[int, R] = {}  # results of the items this process took
-        failure: tuple[int, Exception] | None = None  # the first of them that raised
-        front = 0  # the next item this process may take
-        for i in range(len(items)):
-            while i not in here and not futures[i].done():
-                # A pending future cancels; a started one is left to its worker.
-                while failure is None and front < len(items) and not futures[front].cancel():
+        for turn in range(len(items)):
+            while turn not in done:
+                for i in [i for i, future in running.items() if future.done()]:
+                    done[i] = running.pop(i)
+                    failed |= done[i].exception() is not None
+                    bar.update()
+                while not failed and front < len(items) and len(running) < n - 1:
+                    with _worker_environment():  # the first submit starts the fork server
+                        running[front] = pool.submit(func, items[front])
                     front += 1
-                if failure is not None or front == len(items):
-                    wait([futures[i]])
+                if turn in done:
                     break
-                try:
-                    here[front] = func(items[front])
-                except Exception as exc:  # raised when its turn comes, like a worker's
-                    failure = (front, exc)
-                bar.update()
-                front += 1
-            if failure is not None and failure[0] == i:
-                raise failure[1]
-            if i in here:
-                yield here.pop(i)
-            else:
-                result = futures[i].result()
-                bar.update()
-                yield result
+                if not failed and front < len(items):
+                    done[front] = _run_here(func, items[front])
+                    failed |= done[front].exception() is not None
+                    bar.update()
+                    front += 1
+                else:
+                    wait(running.values(), return_when=FIRST_COMPLETED)
+            yield done.pop(turn).result()
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
         bar.close()
+
+
+def _run_here(func: Callable[[T], R], item: T) -> Future:
+    """``func(item)`` in this process, as a finished future (its result or its exception)."""
+    future: Future = Future()
+    try:
+        future.set_result(func(item))
+    except Exception as exc:  # raised when its turn comes, like a worker's
+        future.set_exception(exc)
+    return future

@@ -31,6 +31,21 @@ def test_results_keep_input_order_across_processes(monkeypatch):
     assert len(pids) >= 2, "nothing ran in a worker process"
 
 
+def _environment(_: int) -> tuple[int, str | None, str | None]:
+    time.sleep(0.2)
+    return os.getpid(), os.environ.get("PIPELINE_JOBS"), os.environ.get("OMP_NUM_THREADS")
+
+
+def test_workers_run_one_job_and_this_processs_blas_threads(monkeypatch):
+    """An item that maps again runs its part in its own worker; this process is unchanged,
+    and workers keep its BLAS thread count (the bits of a solve depend on it)."""
+    monkeypatch.setenv("PIPELINE_JOBS", "2")
+    seen = list(ordered_map(_environment, range(4), desc="test", unit="item"))
+    workers = {(jobs_, threads) for pid, jobs_, threads in seen if pid != os.getpid()}
+    assert workers == {("1", os.environ.get("OMP_NUM_THREADS"))}
+    assert os.environ["PIPELINE_JOBS"] == "2"
+
+
 def test_one_job_runs_everything_here(monkeypatch):
     monkeypatch.setenv("PIPELINE_JOBS", "1")
     results = list(ordered_map(_slow_square, range(3), desc="test", unit="item"))

@@ -9,12 +9,11 @@ Errors are ΔE76 (the dissertation's L2 in CIELAB) and ΔE2000.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from scipy.optimize import linprog
 
 from pipeline.colorimetry.colour_science import colour
+from pipeline.parallel import ordered_map
 from pipeline.pigment.models import Chart, fit, predict
 
 TABLE_5_1 = {
@@ -71,7 +70,6 @@ def hold_one_out(chart: Chart, method: str, **fit_kwargs) -> dict:
 
 
 CHART_SEEDS = (1, 2, 3)
-BLAS_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 METHODS = ("alpha", "rbf", "km")
 
 
@@ -90,30 +88,15 @@ def _one_chart(job: tuple[str, int, int, str]) -> tuple[str, int, dict]:
     return name, seed, results
 
 
-def evaluate_charts(
-    paints_path: str | None, n: int = 8, seeds=CHART_SEEDS, processes: int = 2
-) -> dict:
-    """Hold-one-out on thin and thick synthetic charts, averaged over chart seeds.
+def evaluate_charts(paints_path: str | None, n: int = 8, seeds=CHART_SEEDS) -> dict:
+    """Hold-one-out on thin and thick synthetic charts, averaged over chart seeds; the
+    charts are spread over every core (:func:`pipeline.parallel.ordered_map`).
 
     Returns ``{"de76": {"thin": {"alpha": {"near", "outside", "all"}, ...}, ...},
     "de2000": {...}, "per_seed": [...]}``.
     """
-    from multiprocessing import get_context
-
     jobs = [(name, seed, n, paints_path) for name in ("thin", "thick") for seed in seeds]
-    # One BLAS thread per worker: the fits are many small solves, and more threads than
-    # cores made them 5x slower here. Workers are spawned, so they read this environment.
-    threads = {k: os.environ.get(k) for k in BLAS_THREAD_VARIABLES}
-    os.environ.update(dict.fromkeys(BLAS_THREAD_VARIABLES, "1"))
-    try:
-        with get_context("spawn").Pool(processes) as pool:
-            done = pool.map(_one_chart, jobs)
-    finally:
-        for key, value in threads.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+    done = list(ordered_map(_one_chart, jobs, desc="hold-one-out", unit="chart"))
     out: dict = {"de76": {}, "de2000": {}, "per_seed": []}
     for metric in ("de76", "de2000"):
         for name in ("thin", "thick"):

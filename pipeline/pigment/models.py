@@ -26,11 +26,13 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial import Delaunay, cKDTree
 
+from pipeline.parallel import ordered_map
 from pipeline.pigment.km import SpectralWeights, layer_reflectance
 
 
@@ -271,6 +273,16 @@ def _km_bounds(layout: _KMLayout, extra: int = 0) -> tuple[np.ndarray, np.ndarra
     return lo, hi
 
 
+def _km_restart(
+    x0: np.ndarray, chart: Chart, layout: _KMLayout, bands: SpectralWeights, max_nfev: int
+):
+    """One start of :func:`fit_km`'s least squares (module level, for worker processes)."""
+    lo, hi = _km_bounds(layout)
+    return _solve_batched(
+        lambda t: _km_residuals(t, chart, layout, bands, KM_WEIGHTS), x0, lo, hi, max_nfev
+    )
+
+
 def fit_km(
     chart: Chart,
     weights: SpectralWeights,
@@ -279,23 +291,27 @@ def fit_km(
     seed: int = 0,
     max_nfev: int = 300,
 ) -> dict:
-    """Eq. 5.13–5.17 by bounded least squares from ``restarts`` random starts."""
+    """Eq. 5.13–5.17 by bounded least squares from ``restarts`` random starts.
+
+    The starts are drawn in order from ``seed`` and solved on every core
+    (:func:`pipeline.parallel.ordered_map`); the lowest cost wins, the first on a tie.
+    """
     bands = band_weights(weights)
     layout = _KMLayout(len(chart.B), k, bands.matrix.shape[0])
-    lo, hi = _km_bounds(layout)
     rng = np.random.default_rng(seed)
-    best = None
-    for _ in range(restarts):
-        x0 = np.concatenate(
+    starts = [
+        np.concatenate(
             [
                 rng.uniform(-3, 1, 2 * k * layout.L),
                 rng.dirichlet(np.ones(k), layout.n).ravel(),
                 rng.uniform(0.8, 1.0, layout.L),
             ]
         )
-        result = _solve_batched(
-            lambda t: _km_residuals(t, chart, layout, bands, KM_WEIGHTS), x0, lo, hi, max_nfev
-        )
+        for _ in range(restarts)
+    ]
+    solve = partial(_km_restart, chart=chart, layout=layout, bands=bands, max_nfev=max_nfev)
+    best = None
+    for result in ordered_map(solve, starts, desc="KM restarts", unit="start"):
         if best is None or result.cost < best.cost:
             best = result
     log_s, log_a, m, xi = layout.split(best.x)

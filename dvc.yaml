@@ -36,6 +36,7 @@ stages:
       deps:
         - processed/decode
         - pipeline/masking
+        - pipeline/image_io.py
         - pipeline/capture/sheet.py
       params:
         - mask
@@ -53,6 +54,7 @@ stages:
         - raw/annotations/${key}
         - pipeline/vectorize
         - pipeline/annotation/model.py
+        - pipeline/image_io.py
         - pipeline/annotation/proposal.py
       params:
         - vectorize
@@ -71,6 +73,7 @@ stages:
         - processed/mask/${key}
         - processed/vectorize/${key}
         - pipeline/precompute
+        - pipeline/image_io.py
         - pipeline/library/features.py
       params:
         - precompute
@@ -88,6 +91,7 @@ stages:
         - processed/vectorize/${key}
         - processed/precompute/${key}
         - pipeline/release
+        - pipeline/image_io.py
         - pipeline/library
       params:
         - libraries.${key}
@@ -102,6 +106,7 @@ stages:
     deps:
       - processed/decode
       - pipeline/charts
+      - pipeline/image_io.py
       - pipeline/capture/chart_grid.py
     params:
       - charts.n
@@ -114,6 +119,7 @@ stages:
       deps:
         - processed/charts
         - pipeline/release
+        - pipeline/image_io.py
         - pipeline/pigment
         - pipeline/library
       params:
@@ -132,6 +138,7 @@ stages:
         - pipeline/interactions
         - pipeline/vectorize
         - pipeline/capture/sheet.py
+        - pipeline/image_io.py
       params:
         - vectorize
         - mask.cell_inset_mm
@@ -151,6 +158,7 @@ stages:
         - pipeline/interactions
         - pipeline/vectorize
         - pipeline/decode/raw_input.py
+        - pipeline/image_io.py
       params:
         - vectorize
         - interactions
@@ -166,6 +174,7 @@ stages:
       deps:
         - processed/interactions/${key}
         - pipeline/release
+        - pipeline/image_io.py
         - pipeline/library
       params:
         - smears.${key}
@@ -182,6 +191,7 @@ stages:
       deps:
         - processed/smudges/${key}
         - pipeline/release
+        - pipeline/image_io.py
         - pipeline/library
       params:
         - smudges.${key}

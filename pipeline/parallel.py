@@ -6,6 +6,9 @@ what it writes from them (contact sheets, summaries) is the same for any number 
 
 The number of workers is ``PIPELINE_JOBS`` (an environment variable, because it changes
 how fast a stage runs, never what it writes), by default the cores this process may use.
+As with any multiprocessing in Python, workers import the main module: a script that
+calls a function using :func:`ordered_map` needs an ``if __name__ == "__main__":`` guard
+(``python -m pipeline`` and pytest have one).
 """
 
 from __future__ import annotations

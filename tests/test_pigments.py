@@ -83,6 +83,29 @@ def test_km_reproduces_its_chart_and_glazes_yellow_over_blue(paints):
     assert hue_error["km"] < hue_error["alpha"]
 
 
+def test_km_bulk_table_follows_the_per_query_solve(paints, monkeypatch):
+    """Above BULK_QUERIES pairs, KM proportions come from a Lab table and the spectra are
+    composited in float32: measured against the per-query solve on the same pairs."""
+    from pipeline.pigment import models
+    from pipeline.pigment.paints import THICKNESS, synthetic_chart
+
+    measured, weights = paints
+    thin = synthetic_chart(measured, 8, THICKNESS["thin"], 1, weights)
+    model = fit(Chart(thin.B, thin.C, thin.S), "km", weights=weights)
+    colours = np.concatenate([thin.B, thin.C.reshape(-1, 3)])
+    pick = np.random.default_rng(0).integers(0, len(colours), (models.BULK_QUERIES + 1, 2))
+    fg, bg = colours[pick[:, 0]], colours[pick[:, 1]]
+    bulk = predict(model, fg, bg, refine=False)
+    monkeypatch.setattr(models, "BULK_QUERIES", len(fg))
+    exact = predict(model, fg, bg, refine=False)
+    error = np.linalg.norm(bulk - exact, axis=1)
+    print(
+        f"\nKM bulk (33³ Lab table, float32) vs per-query on {len(fg)} chart-colour pairs: "
+        f"ΔE76 mean {error.mean():.2f}, p95 {np.percentile(error, 95):.2f}, max {error.max():.2f}"
+    )
+    assert error.mean() <= 1.0 and error.max() <= 4.0
+
+
 def test_unknown_model_is_refused():
     with pytest.raises(ValueError, match="unknown pigment model 'oil'"):
         fit(Chart(np.zeros((2, 3)), np.zeros((2, 2, 3)), np.zeros(3)), "oil")

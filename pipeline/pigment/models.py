@@ -28,6 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 
+import numba
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial import Delaunay, cKDTree
@@ -386,10 +387,30 @@ LUT_STEPS = 33
 _LUTS: dict[str, Callable[[np.ndarray], np.ndarray]] = {}
 
 
+@numba.njit(cache=True)
+def _trilinear(table: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Trilinear interpolation of a ``(n, n, n, k)`` table at ``(m, 3)`` grid coordinates in
+    ``[0, n - 1]``, all ``k`` channels at once (compiled: 3 ``map_coordinates`` passes, one
+    per channel, took 0.2 s for 1 M colours)."""
+    steps, k = table.shape[0], table.shape[3]
+    out = np.zeros((index.shape[0], k))
+    for q in range(index.shape[0]):
+        x, y, z = index[q, 0], index[q, 1], index[q, 2]
+        ix, iy, iz = min(int(x), steps - 2), min(int(y), steps - 2), min(int(z), steps - 2)
+        fx, fy, fz = x - ix, y - iy, z - iz
+        for dx in range(2):
+            wx = fx if dx else 1.0 - fx
+            for dy in range(2):
+                wy = wx * (fy if dy else 1.0 - fy)
+                for dz in range(2):
+                    w = wy * (fz if dz else 1.0 - fz)
+                    for c in range(k):
+                        out[q, c] += w * table[ix + dx, iy + dy, iz + dz, c]
+    return out
+
+
 def _proportion_lut(model: dict) -> Callable[[np.ndarray], np.ndarray]:
     """Eq. 5.18 solved once on a 33³ CIELAB grid, then trilinear lookups (cached per model)."""
-    from scipy.ndimage import map_coordinates
-
     key = json.dumps([model["log_s"], model["log_a"], model["xi"]])
     if key not in _LUTS:
         log_s, log_a, _, xi, bands = _km_arrays(model)
@@ -400,10 +421,7 @@ def _proportion_lut(model: dict) -> Callable[[np.ndarray], np.ndarray]:
 
         def lookup(colours: np.ndarray) -> np.ndarray:
             index = (np.clip(colours, lo, hi) - lo) / (hi - lo) * (LUT_STEPS - 1)
-            return np.stack(
-                [map_coordinates(table[..., j], index.T, order=1) for j in range(table.shape[-1])],
-                axis=-1,
-            )
+            return _trilinear(table, index)
 
         _LUTS[key] = lookup
     return _LUTS[key]
@@ -423,24 +441,27 @@ def predict_km(model: dict, fg: np.ndarray, bg: np.ndarray, refine: bool = True)
     log_s, log_a, _, xi, bands = _km_arrays(model)
     shape = fg.shape
     fg, bg = fg.reshape(-1, 3), bg.reshape(-1, 3)
-    if len(fg) > BULK_QUERIES:
+    bulk = len(fg) > BULK_QUERIES
+    if bulk:
         lut = _proportion_lut(model)
         m_f, m_b = lut(fg), lut(bg)
     else:
         m_f = _proportions(fg, log_s, log_a, xi, bands)
         m_b = _proportions(bg, log_s, log_a, xi, bands)
 
-    def composite(m_fg, m_bg, s, a, chunk=16384):
+    def composite(m_fg, m_bg, s, a, dtype=np.float64, chunk=16384):
         # In chunks: the KM temporaries of a chunk stay in cache (3x faster for 1 M pairs).
         out = np.empty((len(m_fg), 3))
-        a_, s_ = np.exp(a), np.exp(s)
+        a_, s_, xi_ = np.exp(a).astype(dtype), np.exp(s).astype(dtype), xi.astype(dtype)
         for i in range(0, len(m_fg), chunk):
-            f, b = m_fg[i : i + chunk], m_bg[i : i + chunk]
-            r_b = layer_reflectance(b @ a_, b @ s_, 1.0, xi)
+            f, b = m_fg[i : i + chunk].astype(dtype), m_bg[i : i + chunk].astype(dtype)
+            r_b = layer_reflectance(b @ a_, b @ s_, 1.0, xi_)
             out[i : i + chunk] = bands.Lab(layer_reflectance(f @ a_, f @ s_, 1.0, r_b))
         return out
 
-    out = composite(m_f, m_b, log_s, log_a)
+    # Bulk spectra in float32, as their proportions come from the interpolated table anyway
+    # (0.35 s less for 1 M pairs; the Lab moves by < 1e-4).
+    out = composite(m_f, m_b, log_s, log_a, np.float32 if bulk else np.float64)
     if refine:
         # Eq. 5.20-5.21 once per distinct out-of-gamut colour; the query's composites use
         # the refined primaries (a background outside the gamut is refined the same way:

@@ -28,12 +28,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 
-import numba
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial import Delaunay, cKDTree
 
-from pipeline.parallel import ordered_map
 from pipeline.pigment.km import SpectralWeights, layer_reflectance
 
 
@@ -297,6 +295,9 @@ def fit_km(
     The starts are drawn in order from ``seed`` and solved on every core
     (:func:`pipeline.parallel.ordered_map`); the lowest cost wins, the first on a tie.
     """
+    # Fitting is build side: the runtime imports this module for predict (numpy and scipy).
+    from pipeline.parallel import ordered_map
+
     bands = band_weights(weights)
     layout = _KMLayout(len(chart.B), k, bands.matrix.shape[0])
     rng = np.random.default_rng(seed)
@@ -387,30 +388,10 @@ LUT_STEPS = 33
 _LUTS: dict[str, Callable[[np.ndarray], np.ndarray]] = {}
 
 
-@numba.njit(cache=True)
-def _trilinear(table: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """Trilinear interpolation of a ``(n, n, n, k)`` table at ``(m, 3)`` grid coordinates in
-    ``[0, n - 1]``, all ``k`` channels at once (compiled: 3 ``map_coordinates`` passes, one
-    per channel, took 0.2 s for 1 M colours)."""
-    steps, k = table.shape[0], table.shape[3]
-    out = np.zeros((index.shape[0], k))
-    for q in range(index.shape[0]):
-        x, y, z = index[q, 0], index[q, 1], index[q, 2]
-        ix, iy, iz = min(int(x), steps - 2), min(int(y), steps - 2), min(int(z), steps - 2)
-        fx, fy, fz = x - ix, y - iy, z - iz
-        for dx in range(2):
-            wx = fx if dx else 1.0 - fx
-            for dy in range(2):
-                wy = wx * (fy if dy else 1.0 - fy)
-                for dz in range(2):
-                    w = wy * (fz if dz else 1.0 - fz)
-                    for c in range(k):
-                        out[q, c] += w * table[ix + dx, iy + dy, iz + dz, c]
-    return out
-
-
 def _proportion_lut(model: dict) -> Callable[[np.ndarray], np.ndarray]:
     """Eq. 5.18 solved once on a 33³ CIELAB grid, then trilinear lookups (cached per model)."""
+    from scipy.ndimage import map_coordinates
+
     key = json.dumps([model["log_s"], model["log_a"], model["xi"]])
     if key not in _LUTS:
         log_s, log_a, _, xi, bands = _km_arrays(model)
@@ -421,7 +402,10 @@ def _proportion_lut(model: dict) -> Callable[[np.ndarray], np.ndarray]:
 
         def lookup(colours: np.ndarray) -> np.ndarray:
             index = (np.clip(colours, lo, hi) - lo) / (hi - lo) * (LUT_STEPS - 1)
-            return _trilinear(table, index)
+            return np.stack(
+                [map_coordinates(table[..., j], index.T, order=1) for j in range(table.shape[-1])],
+                axis=-1,
+            )
 
         _LUTS[key] = lookup
     return _LUTS[key]

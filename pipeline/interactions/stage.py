@@ -19,6 +19,7 @@ is reported on one line; the others go on.
 from __future__ import annotations
 
 import json
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +46,7 @@ from pipeline.interactions.separate import (
     SeparationError,
     separate,
 )
+from pipeline.parallel import ItemResult, ordered_map
 from pipeline.progress import progress, report
 from pipeline.vectorize.stage import VectorizeError
 
@@ -146,8 +148,38 @@ def pair_cells(image: np.ndarray, meta: dict, inset_mm: float, where: str):
         yield k + 1, window, image[window][..., :3], ink[window]
 
 
+def smear_one(cell: tuple, path: Path, meta: dict, params: dict, out_dir: Path) -> ItemResult:
+    """Extract and write one cell of a smear capture; ``skipped`` when it is unpainted."""
+    number, window, rgb, ink = cell
+    exemplar_id = f"{Path(path).stem}-{number:02d}"
+    try:
+        result = extract_smear(rgb, ink, params, f"{path} cell {number}")
+    except EmptyCell:
+        return ItemResult("skipped")
+    except InteractionError as exc:
+        return ItemResult("failed", [f"error: {exc}"])
+    record = {
+        "id": exemplar_id,
+        "kind": "smear",
+        "pipeline_version": __version__,
+        "source": {
+            "file": meta["source"],
+            "sha256": meta["source_sha256"],
+            "capture": Path(path).stem,
+        },
+        "cell": number,
+        "origin_px": [int(window[1].start), int(window[0].start)],
+        "size_px": [int(rgb.shape[1]), int(rgb.shape[0])],
+        "px_per_mm": float(meta["px_per_mm"]),
+        **result["record"],
+    }
+    picture = contact_picture(rgb, result)
+    write_pair(out_dir / exemplar_id, result["arrays"], "interaction.json", record, picture)
+    return ItemResult("done", tile=(thumbnail(picture, 360), [exemplar_id[-28:]]))
+
+
 def run_interactions(inputs: list[Path], out_dir: Path, params: dict, inset_mm: float) -> int:
-    """Every smear cell of every capture; one line per failure; exit status."""
+    """Every smear cell of every capture, on every core; one line per failure; exit status."""
     out_dir.mkdir(parents=True, exist_ok=True)
     failed, tiles, total = 0, [], 0
     for path in progress(inputs, desc="interactions", unit="capture"):
@@ -159,36 +191,14 @@ def run_interactions(inputs: list[Path], out_dir: Path, params: dict, inset_mm: 
             report(f"error: {exc}")
             failed += 1
             continue
-        for number, window, rgb, ink in progress(cells, desc=Path(path).stem, unit="pair"):
-            exemplar_id = f"{Path(path).stem}-{number:02d}"
-            try:
-                result = extract_smear(rgb, ink, params, f"{path} cell {number}")
-            except EmptyCell:
-                continue  # a cell left unpainted
-            except InteractionError as exc:
-                total += 1
-                report(f"error: {exc}")
-                failed += 1
-                continue
-            total += 1
-            record = {
-                "id": exemplar_id,
-                "kind": "smear",
-                "pipeline_version": __version__,
-                "source": {
-                    "file": meta["source"],
-                    "sha256": meta["source_sha256"],
-                    "capture": Path(path).stem,
-                },
-                "cell": number,
-                "origin_px": [int(window[1].start), int(window[0].start)],
-                "size_px": [int(rgb.shape[1]), int(rgb.shape[0])],
-                "px_per_mm": float(meta["px_per_mm"]),
-                **result["record"],
-            }
-            picture = contact_picture(rgb, result)
-            write_pair(out_dir / exemplar_id, result["arrays"], "interaction.json", record, picture)
-            tiles.append((thumbnail(picture, 360), [exemplar_id[-28:]]))
+        work = partial(smear_one, path=path, meta=meta, params=params, out_dir=out_dir)
+        for result in ordered_map(work, cells, desc=Path(path).stem, unit="pair"):
+            total += result.outcome != "skipped"
+            failed += result.outcome == "failed"
+            for message in result.messages:
+                report(message)
+            if result.tile is not None:
+                tiles.append(result.tile)
     return finish_stage(
         out_dir,
         tiles,

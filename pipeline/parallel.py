@@ -16,16 +16,18 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from multiprocessing import forkserver
 from typing import Literal, TypeVar
 
 import numpy as np
 from tqdm import tqdm
 
-from pipeline.progress import progress
+from pipeline.progress import progress, report
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -54,7 +56,8 @@ on it, and an item must come out the same whichever process ran it."""
 @contextmanager
 def _worker_environment() -> Iterator[None]:
     """Set :data:`WORKER_ENVIRONMENT` while the fork server starts (it, and every worker
-    forked from it, keep the environment of that moment), then restore this process's."""
+    forked from it, keep the environment of that moment), then restore this process's.
+    The server lives as long as this process: a later call reuses it."""
     saved = {key: os.environ.get(key) for key in WORKER_ENVIRONMENT}
     os.environ.update(WORKER_ENVIRONMENT)
     try:
@@ -101,6 +104,8 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
         return
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload([getattr(func, "func", func).__module__])
+    with _worker_environment():
+        forkserver.ensure_running()
     pool = ProcessPoolExecutor(max_workers=n - 1, mp_context=context)
     bar = tqdm(
         total=len(items),
@@ -122,8 +127,7 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
                     failed |= done[i].exception() is not None
                     bar.update()
                 while not failed and front < len(items) and len(running) < n - 1:
-                    with _worker_environment():  # the first submit starts the fork server
-                        running[front] = pool.submit(func, items[front])
+                    running[front] = pool.submit(func, items[front])
                     front += 1
                 if turn in done:
                     break
@@ -148,3 +152,19 @@ def _run_here(func: Callable[[T], R], item: T) -> Future:
     except Exception as exc:  # raised when its turn comes, like a worker's
         future.set_exception(exc)
     return future
+
+
+def run_items(
+    func: Callable[[T], ItemResult], items: Iterable[T], desc: str, unit: str
+) -> tuple[Counter, list[tuple[np.ndarray, list[str]]]]:
+    """A stage's items through :func:`ordered_map`: report each item's lines in input
+    order; return how many items had each outcome, and the contact-sheet tiles in order."""
+    outcomes: Counter = Counter()
+    tiles = []
+    for result in ordered_map(func, items, desc=desc, unit=unit):
+        outcomes[result.outcome] += 1
+        for message in result.messages:
+            report(message)
+        if result.tile is not None:
+            tiles.append(result.tile)
+    return outcomes, tiles

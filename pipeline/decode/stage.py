@@ -48,7 +48,7 @@ from pipeline.decode.fiducials import SheetDetection, detection_image, locate_sh
 from pipeline.decode.raw_input import LinearCapture, read_linear
 from pipeline.errors import ExposureError, InputError
 from pipeline.image_io import to_srgb8, write_exr, write_png
-from pipeline.parallel import ItemResult, ordered_map
+from pipeline.parallel import ItemResult, run_items
 from pipeline.progress import report
 
 CC_NEUTRAL_FOR_WB = 19
@@ -314,14 +314,9 @@ def run_decode(inputs: list[Path], out_dir: Path, params: dict, no_sheet: bool =
             continue
         seen[path.stem] = path
         todo.append(path)
-    tiles = []
     work = partial(decode_one, out_dir=out_dir, params=params, no_sheet=no_sheet)
-    for result in ordered_map(work, todo, desc="decode", unit="capture"):
-        for message in result.messages:
-            report(message)
-        failed += result.outcome == "failed"
-        if result.tile is not None:
-            tiles.append(result.tile)
+    outcomes, tiles = run_items(work, todo, desc="decode", unit="capture")
+    failed += outcomes["failed"]
     if tiles:
         write_png(out_dir / "contact_sheet.png", contact_sheet(tiles))
     print(

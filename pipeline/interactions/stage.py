@@ -46,7 +46,7 @@ from pipeline.interactions.separate import (
     SeparationError,
     separate,
 )
-from pipeline.parallel import ItemResult, ordered_map
+from pipeline.parallel import ItemResult, run_items
 from pipeline.progress import progress, report
 from pipeline.vectorize.stage import VectorizeError
 
@@ -192,13 +192,10 @@ def run_interactions(inputs: list[Path], out_dir: Path, params: dict, inset_mm: 
             failed += 1
             continue
         work = partial(smear_one, path=path, meta=meta, params=params, out_dir=out_dir)
-        for result in ordered_map(work, cells, desc=Path(path).stem, unit="pair"):
-            total += result.outcome != "skipped"
-            failed += result.outcome == "failed"
-            for message in result.messages:
-                report(message)
-            if result.tile is not None:
-                tiles.append(result.tile)
+        outcomes, done = run_items(work, cells, desc=Path(path).stem, unit="pair")
+        total += outcomes["done"] + outcomes["failed"]
+        failed += outcomes["failed"]
+        tiles += done
     return finish_stage(
         out_dir,
         tiles,

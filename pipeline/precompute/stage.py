@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import sys
-from collections import Counter
 from functools import partial
 from pathlib import Path
 
@@ -32,7 +31,7 @@ from pipeline.errors import InputError
 from pipeline.image_io import read_grey, read_image
 from pipeline.inputs import inputs_sha256
 from pipeline.library.features import matching_features
-from pipeline.parallel import ItemResult, ordered_map
+from pipeline.parallel import ItemResult, run_items
 from pipeline.precompute.fields import (
     gaussian_pyramid,
     orientation_field,
@@ -170,11 +169,7 @@ def run_precompute(
     work = partial(
         precompute_one, mask_dir=mask_dir, out_dir=out_dir, settings={**params, "sdf": sdf}
     )
-    outcomes = Counter()
-    for result in ordered_map(work, folders, desc="precompute", unit="exemplar"):
-        outcomes[result.outcome] += 1
-        for message in result.messages:
-            report(message)
+    outcomes, _ = run_items(work, folders, desc="precompute", unit="exemplar")
     built, skipped, failed = (outcomes[k] for k in ("done", "unchanged", "failed"))
     print(
         f"precomputed {built} exemplars ({skipped} unchanged, {failed} failed) into {out_dir}",

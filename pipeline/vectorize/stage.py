@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import shutil
 import sys
-from collections import Counter
 from dataclasses import dataclass
 from functools import cached_property, partial
 from pathlib import Path
@@ -36,7 +35,7 @@ from pipeline.errors import InputError
 from pipeline.geometry import arc_length
 from pipeline.image_io import read_grey, read_rgb8, write_exr, write_png
 from pipeline.inputs import inputs_sha256
-from pipeline.parallel import ItemResult, ordered_map
+from pipeline.parallel import ItemResult, run_items
 from pipeline.progress import report
 from pipeline.vectorize.etf import edge_tangent_flow
 from pipeline.vectorize.ribs import greedy_ribs, outline_polygon
@@ -419,14 +418,7 @@ def run_vectorize(
     for stale in remove_stale_dirs(out_dir, {f.name for f in folders}):
         report(f"note: {stale}: no longer in {mask_dir}, removed")
     work = partial(vectorize_one, out_dir=out_dir, params=params, annotations_dir=annotations_dir)
-    outcomes = Counter()
-    tiles = []
-    for result in ordered_map(work, folders, desc="vectorize", unit="exemplar"):
-        outcomes[result.outcome] += 1
-        for message in result.messages:
-            report(message)
-        if result.tile is not None:
-            tiles.append(result.tile)
+    outcomes, tiles = run_items(work, folders, desc="vectorize", unit="exemplar")
     if tiles:
         write_png(out_dir / "contact_sheet.png", contact_sheet(tiles, columns=6))
     unchanged, skipped, failed = (outcomes[k] for k in ("unchanged", "skipped", "failed"))

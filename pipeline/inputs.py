@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from functools import cache
 from pathlib import Path
 
 from pipeline import __version__
@@ -10,10 +11,26 @@ from pipeline.atomic import dumps_json
 from pipeline.hashing import sha256_file
 
 
+@cache
+def code_sha256() -> str:
+    """One hash over the source of the whole ``pipeline`` package (paths and bytes).
+
+    Part of :func:`inputs_sha256`: an exemplar kept because its inputs did not change must
+    also have been built by this code. Before, only the version string was hashed, so after
+    a code change DVC re-ran a stage that then kept every exemplar built by the old code.
+    """
+    package = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        digest.update(f"{path.relative_to(package).as_posix()}\0{sha256_file(path)}".encode())
+    return digest.hexdigest()
+
+
 def inputs_sha256(files: list[Path], params: dict) -> str:
-    """One hash over the input files (names and bytes), the params and the pipeline version."""
+    """One hash over the input files (names and bytes), the params and the pipeline's code."""
     digest = hashlib.sha256()
     for path in files:
         digest.update(f"{path.name}\0{sha256_file(path)}".encode())
-    digest.update(dumps_json({"params": params, "version": __version__}).encode())
+    record = {"code": code_sha256(), "params": params, "version": __version__}
+    digest.update(dumps_json(record).encode())
     return digest.hexdigest()

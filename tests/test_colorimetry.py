@@ -20,6 +20,7 @@ from pipeline.colorimetry.spectra import (
     reflectances_test_swatches,
     xyz_weights_d65,
 )
+from pipeline.decode.calibration import XYZ_TO_REC709, apply_to_image
 
 
 def test_doctests():
@@ -35,6 +36,21 @@ def test_fit_is_white_preserving():
             np.testing.assert_allclose(
                 apply_correction(fit, np.full((1, 3), k))[0], k * D65_WHITE_XYZ, atol=1e-12
             )
+
+
+def test_image_pass_matches_the_model_terms():
+    """The decoder's compiled per-pixel pass gives ``expand(rgb) @ matrix`` of the registry
+    for every model, negative (noisy black) pixels included."""
+    rng = np.random.default_rng(2)
+    image = rng.uniform(-0.02, 1.1, (37, 53, 3)).astype(np.float32)
+    for method, expand in CORRECTION_METHODS.items():
+        fit = fit_correction(
+            rng.uniform(0.02, 0.9, (24, 3)), rng.uniform(0.02, 0.9, (24, 3)), method
+        )
+        expected = expand(image.astype(np.float64)) @ (fit.matrix @ XYZ_TO_REC709.T)
+        ours = apply_to_image(fit, image)
+        assert ours.dtype == np.float32 and ours.shape == image.shape
+        np.testing.assert_allclose(ours, expected, atol=2e-5 * np.abs(expected).max())
 
 
 def test_d65_white_of_a_perfect_reflector():

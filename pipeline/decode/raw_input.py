@@ -118,11 +118,27 @@ def _apply_flip(rgb: np.ndarray, flip: int) -> np.ndarray:
     return np.ascontiguousarray(np.rot90(rgb, turns)) if turns else rgb
 
 
+def _normalised_mosaic(mosaic: np.ndarray, black: np.ndarray, white: float) -> np.ndarray:
+    """A Bayer mosaic with black at 0 and white at 65535, per CFA site (uint16).
+
+    ``black`` is the ``(2, 2)`` black level of the four sites. Raw values are integers, so
+    each site maps through a 65536-entry table: one lookup per pixel instead of float
+    arithmetic over the whole frame (ARCHITECTURE.md §2).
+    """
+    levels = np.arange(65536, dtype=np.float32)
+    out = np.empty(mosaic.shape, np.uint16)
+    for i in range(2):
+        for j in range(2):
+            table = np.clip((levels - black[i, j]) / (white - black[i, j]), 0.0, 1.0)
+            out[i::2, j::2] = np.round(table * 65535.0).astype(np.uint16)[mosaic[i::2, j::2]]
+    return out
+
+
 def _read_raw(path: Path) -> LinearCapture:
     try:
         with _quiet_stderr():
             raw = rawpy.imread(str(path))
-            mosaic = raw.raw_image_visible.astype(np.float32)
+            mosaic = raw.raw_image_visible.copy()
     except (rawpy.LibRawError, OSError) as exc:
         detail = exc.args[0].decode() if exc.args and isinstance(exc.args[0], bytes) else exc
         raise UnreadableCaptureError(
@@ -140,11 +156,7 @@ def _read_raw(path: Path) -> LinearCapture:
         )
         if pattern in _CV_BAYER:
             black = np.asarray(raw.black_level_per_channel, dtype=np.float32)[sites]
-            span = float(raw.white_level) - black
-            h, w = mosaic.shape
-            reps = (h // 2 + 1, w // 2 + 1)
-            normalised = (mosaic - np.tile(black, reps)[:h, :w]) / np.tile(span, reps)[:h, :w]
-            u16 = np.round(np.clip(normalised, 0.0, 1.0) * 65535.0).astype(np.uint16)
+            u16 = _normalised_mosaic(mosaic, black, float(raw.white_level))
             rgb = cv2.cvtColor(u16, _CV_BAYER[pattern]).astype(np.float32) / 65535.0
         else:
             with _quiet_stderr():

@@ -233,13 +233,14 @@ def bench_library(repeats: int = 5) -> int:
         f"{t_loop * 1e6:.0f} us/px per-pixel loop ({t_loop / t_vec:.0f}x)"
     )
 
+    from pipeline.checkout import clone_checkout
     from pipeline.hashing import sha256_tree
     from pipeline.parallel import jobs
 
     with tempfile.TemporaryDirectory() as tmp:
         builds = {}
         for label, n_jobs in (("all cores", jobs()), ("one job", 1)):
-            clone = _sample_clone(Path(tmp) / f"build-{n_jobs}")
+            clone = clone_checkout(Path.cwd(), Path(tmp) / f"build-{len(builds)}")
             builds[label] = (clone, n_jobs, *_timed_repro(clone, {"PIPELINE_JOBS": str(n_jobs)}))
             if builds[label][2] is None:
                 return 2
@@ -261,36 +262,6 @@ def bench_library(repeats: int = 5) -> int:
     for stage in sorted(stages, key=stages.get, reverse=True)[:8]:
         print(f"    {stage:32s} {stages[stage]:6.1f} s  {serial_stages.get(stage, 0):6.1f} s")
     return 0 if identical else 1
-
-
-def _sample_clone(clone: Path) -> Path:
-    """The checkout's tracked and unignored files in a new git repo at ``clone``."""
-    import shutil
-    import subprocess
-
-    import yaml
-
-    files = subprocess.run(
-        ["git", "ls-files", "--cached", "--others", "--exclude-standard"],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.splitlines()
-    for name in files:
-        if Path(name).is_file():
-            (clone / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(name, clone / name)
-    # The chart's measured paints sit beside the checkout, not beside the temporary clone.
-    params = yaml.safe_load((clone / "params.yaml").read_text())
-    params["sample"]["paints"] = str(Path(params["sample"]["paints"]).resolve())
-    (clone / "params.yaml").write_text(yaml.safe_dump(params))
-    for args in (
-        ["init", "-q"],
-        ["add", "-A"],
-        ["-c", "user.name=b", "-c", "user.email=b@b", "commit", "-qm", "b"],
-    ):
-        subprocess.run(["git", *args], cwd=clone, check=True, capture_output=True)
-    return clone
 
 
 def _timed_repro(clone: Path, env: dict[str, str]) -> tuple[float | None, dict[str, float]]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -11,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.checkout import clone_checkout
 from pipeline.hashing import sha256_tree
 
 REPO = Path(__file__).resolve().parent.parent
@@ -110,12 +110,6 @@ def simulated_matrix(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Pa
     return root / "raw", root / "decoded"
 
 
-def _git(*args: str, cwd: Path) -> str:
-    return subprocess.run(
-        ["git", *args], cwd=cwd, check=True, capture_output=True, text=True
-    ).stdout
-
-
 def _dvc_env() -> dict[str, str]:
     return {
         **os.environ,
@@ -144,28 +138,14 @@ def fresh_clone(target: Path) -> Path:
     Two shape-like libraries (charcoal, decorative) and two pairs per smear and smudge sheet
     keep the build short; every stage still runs.
     """
-    import yaml
 
-    target.mkdir(parents=True)
-    for name in _git(
-        "ls-files", "--cached", "--others", "--exclude-standard", cwd=REPO
-    ).splitlines():
-        source = REPO / name
-        if source.is_file():
-            (target / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(source, target / name)
-    params = yaml.safe_load((target / "params.yaml").read_text())
-    params["sample"]["media"] = ["charcoal"]
-    params["sample"]["decorative_sheets"] = 1
-    params["sample"]["pairs_per_sheet"] = PAIRS_IN_CLONES
-    params["sample"]["paints"] = str(SHARED_DATA / "pigments" / "golden_acrylic_KS.csv")
-    params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "decorative")}
-    (target / "params.yaml").write_text(yaml.safe_dump(params))
-    identity = ["-c", "user.name=t", "-c", "user.email=t@t"]
-    _git("init", "-q", cwd=target)
-    _git(*identity, "add", "-A", cwd=target)
-    _git(*identity, "commit", "-qm", "clone", cwd=target)
-    return target
+    def smaller_sample(params: dict) -> None:
+        params["sample"]["media"] = ["charcoal"]
+        params["sample"]["decorative_sheets"] = 1
+        params["sample"]["pairs_per_sheet"] = PAIRS_IN_CLONES
+        params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "decorative")}
+
+    return clone_checkout(REPO, target, smaller_sample)
 
 
 @pytest.fixture(scope="session")

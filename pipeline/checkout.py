@@ -1,0 +1,60 @@
+"""A checkout copied into a new git repository, for builds that must not touch the original.
+
+``python -m pipeline bench library`` and the test suite's sample builds both rebuild the
+sample session from scratch in such a copy (house rule 6: a release rebuilds from what is
+committed, so the copy holds exactly the tracked and unignored files).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from collections.abc import Callable
+from pathlib import Path
+
+import yaml
+
+
+def _git(*args: str, cwd: Path) -> str:
+    return subprocess.run(
+        ["git", *args], cwd=cwd, check=True, capture_output=True, text=True
+    ).stdout
+
+
+def clone_checkout(
+    source: Path, target: Path, edit_params: Callable[[dict], None] | None = None
+) -> Path:
+    """Copy ``source``'s tracked and unignored files into a new git repo at ``target``.
+
+    Parameters
+    ----------
+    source
+        The checkout (a git work tree).
+    target
+        A directory that does not exist yet.
+    edit_params
+        Changes ``params.yaml`` in place before the commit (a smaller sample, say).
+        ``sample.paints`` is made absolute first: the measured paints sit beside the
+        checkout (``../shared``), not beside the copy.
+
+    Returns
+    -------
+    ``target``, holding one commit.
+    """
+    source, target = Path(source).resolve(), Path(target)
+    target.mkdir(parents=True)
+    listed = _git("ls-files", "--cached", "--others", "--exclude-standard", cwd=source)
+    for name in listed.splitlines():
+        if (source / name).is_file():
+            (target / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source / name, target / name)
+    params = yaml.safe_load((target / "params.yaml").read_text())
+    params["sample"]["paints"] = str((source / params["sample"]["paints"]).resolve())
+    if edit_params is not None:
+        edit_params(params)
+    (target / "params.yaml").write_text(yaml.safe_dump(params))
+    identity = ["-c", "user.name=clone", "-c", "user.email=clone@exemplar.local"]
+    _git("init", "-q", cwd=target)
+    _git(*identity, "add", "-A", cwd=target)
+    _git(*identity, "commit", "-qm", "clone of the checkout", cwd=target)
+    return target

@@ -393,14 +393,16 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 def _eval_charts(args: argparse.Namespace) -> int:
     from pipeline.evaluation.chart_eval import evaluate_charts, table_5_1
+    from pipeline.params import load_params
     from pipeline.pigment.paints import read_paints
 
     read_paints(args.paints)  # a clear error when missing
-    result = evaluate_charts(args.paints, n=args.n, seeds=tuple(args.seeds))
+    k = int(load_params("charts")["k"]) if args.k is None else args.k
+    result = evaluate_charts(args.paints, n=args.n, seeds=tuple(args.seeds), k=k)
     if args.json:
         print(json.dumps(result, indent=2, sort_keys=True))
     else:
-        print(f"hold-one-out ΔE76, N = {args.n}, chart seeds {args.seeds} (mean):")
+        print(f"hold-one-out ΔE76, N = {args.n}, K = {k}, chart seeds {args.seeds} (mean):")
         print(table_5_1(result))
     return 0
 
@@ -596,6 +598,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--n", type=int, default=8, help="charts: base pigments per chart")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="charts: chart seeds")
+    p.add_argument(
+        "--k",
+        type=int,
+        choices=range(1, 7),
+        metavar="K",
+        help="charts: primaries of the KM model, 1-6 (default params.yaml: charts.k)",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval)
 

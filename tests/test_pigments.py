@@ -83,6 +83,23 @@ def test_km_reproduces_its_chart_and_glazes_yellow_over_blue(paints):
     assert hue_error["km"] < hue_error["alpha"]
 
 
+def test_km_with_four_primaries_finds_its_own_proportions(paints):
+    """K is configurable; with K = 4 many proportions give one colour, and the inversion's
+    sum-to-one prior (Eq. 5.13's, reused in Eq. 5.18) must pick those the chart was fitted
+    with. Without it this model reproduced its thick chart 7.4 ΔE76 off (0.66 with its
+    fitted proportions)."""
+    from pipeline.pigment.paints import THICKNESS, synthetic_chart
+
+    measured, weights = paints
+    thick = synthetic_chart(measured, 8, THICKNESS["thick"], 1, weights)
+    model = fit(Chart(thick.B, thick.C, thick.S), "km", weights=weights, k=4)
+    bg, fg = np.repeat(thick.B, 8, axis=0), np.tile(thick.B, (8, 1))
+    error = np.linalg.norm(predict(model, fg, bg) - thick.C.reshape(-1, 3), axis=1).mean()
+    print(f"\nKM (K = 4) on its own thick chart: mean ΔE76 {error:.2f}")
+    assert np.array(model["m"]).shape == (8, 4)
+    assert error <= 2.5
+
+
 def test_km_bulk_table_follows_the_per_query_solve(paints, monkeypatch):
     """Above BULK_QUERIES pairs, KM proportions come from a Lab table and the spectra are
     composited in float32: measured against the per-query solve on the same pairs."""

@@ -73,29 +73,30 @@ CHART_SEEDS = (1, 2, 3)
 METHODS = ("alpha", "rbf", "km")
 
 
-def _one_chart(job: tuple[str, int, int, str]) -> tuple[str, int, dict]:
+def _one_chart(job: tuple[str, int, int, str, int]) -> tuple[str, int, dict]:
     from pipeline.pigment.paints import THICKNESS, d65_weights, read_paints, synthetic_chart
 
-    name, seed, n, paints_path = job
+    name, seed, n, paints_path, k = job
     paints = read_paints(paints_path)
     weights = d65_weights(paints.wavelengths_nm)
     table = synthetic_chart(paints, n, THICKNESS[name], seed, weights)
     chart = Chart(table.B, table.C, table.S)
     results = {}
     for method in METHODS:
-        kwargs = {"weights": weights} if method == "km" else {}
+        kwargs = {"weights": weights, "k": k} if method == "km" else {}
         results[method] = hold_one_out(chart, method, **kwargs)
     return name, seed, results
 
 
-def evaluate_charts(paints_path: str | None, n: int = 8, seeds=CHART_SEEDS) -> dict:
+def evaluate_charts(paints_path: str | None, n: int = 8, seeds=CHART_SEEDS, k: int = 3) -> dict:
     """Hold-one-out on thin and thick synthetic charts, averaged over chart seeds; the
-    charts are spread over every core (:func:`pipeline.parallel.ordered_map`).
+    charts are spread over every core (:func:`pipeline.parallel.ordered_map`). ``k``: the
+    KM model's primaries.
 
     Returns ``{"de76": {"thin": {"alpha": {"near", "outside", "all"}, ...}, ...},
     "de2000": {...}, "per_seed": [...]}``.
     """
-    jobs = [(name, seed, n, paints_path) for name in ("thin", "thick") for seed in seeds]
+    jobs = [(name, seed, n, paints_path, k) for name in ("thin", "thick") for seed in seeds]
     done = list(ordered_map(_one_chart, jobs, desc="hold-one-out", unit="chart"))
     out: dict = {"de76": {}, "de2000": {}, "per_seed": []}
     for metric in ("de76", "de2000"):

@@ -250,6 +250,8 @@ def _km_residuals(
         A_q, S_q = _mix(m_q[..., None, :], log_s, log_a)
         q = bands.Lab(layer_reflectance(A_q[..., 0, :], S_q[..., 0, :], 1.0, xi))
         parts.append(np.sqrt(w["w_query"]) * (query - q))
+        prior = np.sqrt(_inversion_sum_weight(layout.k))
+        parts.append(prior * (1 - m_q.sum(-1, keepdims=True)))
     return np.concatenate(parts, axis=-1)
 
 
@@ -340,11 +342,30 @@ def _km_arrays(model: dict):
     )
 
 
+def _inversion_sum_weight(k: int) -> float:
+    """Weight of the sum-to-one prior on a query's proportions (Eq. 5.18, 5.20).
+
+    With K ≥ 4 primaries many proportions give the same colour, and the colour alone picked
+    ones far from the chart's (sums near 2 where the fit's were near 1: a K = 4 model that
+    reproduced its thick training chart within 0.66 ΔE76 with its fitted proportions
+    predicted it 7.4 off). The sum-to-one regulariser the chart's own proportions were
+    fitted with (Eq. 5.13, ``w_sum / K``) picks those painted as the chart was. With K ≤ 3
+    the colour fixes the proportions, and the prior is left out: there it only biased them
+    (and the bulk table's interpolation drifted twice as far from the per-query solve).
+    """
+    return KM_WEIGHTS["w_sum"] / k if k > 3 else 0.0
+
+
 def _proportions(
-    colours: np.ndarray, log_s, log_a, xi, bands, table_steps: int = 21, iterations: int = 6
+    colours: np.ndarray, log_s, log_a, xi, bands, table_steps: int = 21, iterations: int = 12
 ) -> np.ndarray:
-    """Eq. 5.18 for many colours at once: table lookup, then projected Gauss–Newton steps."""
+    """Eq. 5.18 for many colours at once: table lookup, then projected Gauss–Newton steps.
+
+    The proportions minimise ``|c − Lab(m)|² + w (1 − Σ m)²``, ``w`` from
+    :func:`_inversion_sum_weight`.
+    """
     k = log_s.shape[0]
+    w = _inversion_sum_weight(k)
     grid = np.stack(np.meshgrid(*[np.linspace(0, 1, table_steps)] * k, indexing="ij"), -1)
     grid = grid.reshape(-1, k)
     grid = grid[grid.sum(1) > 0]
@@ -353,7 +374,9 @@ def _proportions(
         A, S = m @ np.exp(log_a), m @ np.exp(log_s)
         return bands.Lab(layer_reflectance(A, S, 1.0, xi))
 
-    _, nearest = cKDTree(lab_of(grid)).query(colours)
+    # The nearest table entry under the same objective: (Lab, √w (1 − Σ m)) against (c, 0).
+    table = np.concatenate([lab_of(grid), np.sqrt(w) * (1 - grid.sum(1))[:, None]], axis=1)
+    _, nearest = cKDTree(table).query(np.concatenate([colours, np.zeros((len(colours), 1))], 1))
     m = grid[nearest].astype(np.float64)
     for _ in range(iterations):
         base = lab_of(m)
@@ -361,8 +384,8 @@ def _proportions(
             [(lab_of(np.clip(m + 1e-5 * np.eye(k)[j], 0, 1)) - base) / 1e-5 for j in range(k)],
             axis=-1,
         )  # (n, 3, k)
-        JTJ = np.einsum("nik,nil->nkl", J, J) + 1e-6 * np.eye(k)
-        JTr = np.einsum("nik,ni->nk", J, colours - base)
+        JTJ = np.einsum("nik,nil->nkl", J, J) + w * np.ones((k, k)) + 1e-6 * np.eye(k)
+        JTr = np.einsum("nik,ni->nk", J, colours - base) + w * (1 - m.sum(1))[:, None]
         m = np.clip(m + np.linalg.solve(JTJ, JTr[..., None])[..., 0], 0, 1)
     return m
 

@@ -15,6 +15,7 @@ same sheet points whatever the camera did between the shots.
 from __future__ import annotations
 
 import json
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -50,6 +51,7 @@ from pipeline.interactions.registration import (
 )
 from pipeline.interactions.separate import log_ratio
 from pipeline.interactions.stage import write_pair
+from pipeline.parallel import ItemResult, run_items
 from pipeline.progress import progress, report
 from pipeline.vectorize.stage import VectorizeError
 
@@ -210,6 +212,42 @@ def _picture(rgb: np.ndarray, arrays: dict, vectors: dict) -> np.ndarray:
     )
 
 
+def smudge_one(
+    cell: tuple, pair: tuple[Path, Path], context: dict, params: dict, out_dir: Path
+) -> ItemResult:
+    """Extract and write one cell of a registered before/after pair (``skipped`` when the
+    cell is unpainted). ``context``: the pair's registration record and source files."""
+    number, window, rgb, rgb_after = cell
+    before, after = pair
+    exemplar_id = f"{before.stem.removesuffix('-before')}-{number:02d}"
+    try:
+        arrays, vectors = smudge_exemplar(rgb, rgb_after, params, f"{before} cell {number}")
+    except EmptyCell:
+        return ItemResult("skipped")
+    except SmudgeError as exc:
+        return ItemResult("failed", [f"error: {exc}"])
+    picture = _picture(rgb, arrays, vectors)
+    write_pair(
+        out_dir / exemplar_id,
+        arrays,
+        "smudge.json",
+        {
+            "id": exemplar_id,
+            "kind": "smudge",
+            "pipeline_version": __version__,
+            "cell": number,
+            "origin_px": [int(window[1].start), int(window[0].start)],
+            "px_per_mm": float(params["px_per_mm"]),
+            "before": before.name,
+            "after": after.name,
+            **context,
+            **vectors,
+        },
+        picture,
+    )
+    return ItemResult("done", tile=(thumbnail(picture, 360), [exemplar_id[-28:]]))
+
+
 def run_smudges(pairs: list[tuple[Path, Path]], decoded: Path, out_dir: Path, params: dict) -> int:
     """Every before/after pair; one line per failure (a pair, or one cell); exit status.
 
@@ -238,37 +276,16 @@ def run_smudges(pairs: list[tuple[Path, Path]], decoded: Path, out_dir: Path, pa
             {"capture": Path(photo).stem, "file": Path(photo).name, "sha256": sha256_file(photo)}
             for photo in (before, after)
         ]
-        for number, window, rgb, rgb_after in cells:
-            exemplar_id = f"{stem}-{number:02d}"
-            try:
-                arrays, vectors = smudge_exemplar(rgb, rgb_after, params, f"{before} cell {number}")
-            except EmptyCell:
-                continue  # a cell left unpainted
-            except SmudgeError as exc:
-                report(f"error: {exc}")
-                failed += 1
-                continue
-            picture = _picture(rgb, arrays, vectors)
-            write_pair(
-                out_dir / exemplar_id,
-                arrays,
-                "smudge.json",
-                {
-                    "id": exemplar_id,
-                    "kind": "smudge",
-                    "pipeline_version": __version__,
-                    "cell": number,
-                    "origin_px": [int(window[1].start), int(window[0].start)],
-                    "px_per_mm": ppm,
-                    "before": Path(before).name,
-                    "after": Path(after).name,
-                    "sources": sources,
-                    "registration": record,
-                    **vectors,
-                },
-                picture,
-            )
-            tiles.append((thumbnail(picture, 360), [exemplar_id[-28:]]))
+        work = partial(
+            smudge_one,
+            pair=(Path(before), Path(after)),
+            context={"registration": record, "sources": sources},
+            params=params,
+            out_dir=out_dir,
+        )
+        outcomes, done = run_items(work, cells, desc=stem, unit="cell")
+        failed += outcomes["failed"]
+        tiles += done
     return finish_stage(
         out_dir,
         tiles,

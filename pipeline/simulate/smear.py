@@ -29,12 +29,15 @@ EDGE_MM = 0.08
 """Half the width of a stroke's antialiased edge."""
 
 
-def _footprint(stroke: StrokeGeometry, points_mm: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Coverage, arc length (mm) and v of points against a stroke (opaque, smooth edge)."""
-    reach = 0.5 * stroke.width_mm + 1.0
+def _footprint(
+    stroke: StrokeGeometry, points_mm: np.ndarray, edge_mm: float = EDGE_MM
+) -> tuple[np.ndarray, ...]:
+    """Coverage, arc length (mm) and v of points against a stroke (opaque, edge ramping
+    from 0 to 1 over ``edge_mm``)."""
+    reach = 0.5 * stroke.width_mm + max(1.0, edge_mm + 0.5)
     dist, idx, side = spine_coordinates(stroke.spine_mm, points_mm, reach)
     half = stroke.half_width_mm[idx]
-    cover = np.clip((half - dist) / (2 * EDGE_MM) + 0.5, 0.0, 1.0)
+    cover = np.clip((half - dist) / (2 * edge_mm) + 0.5, 0.0, 1.0)
     return cover, idx * SPINE_STEP_MM, np.clip(side * dist / np.maximum(half, 1e-6), -1.5, 1.5)
 
 

@@ -2,11 +2,15 @@
 
 Per cell of the ``pairs`` sheet a background stroke of one paint is laid down; a clean
 tool (a finger) then smudges across it, moving pigment along its direction: inside the
-tool's footprint the pigment density becomes ``D1 = (1 − m) D0 + m D0(x − δ d)`` (a share
-``m`` of the pigment picked up and set down ``δ`` further along ``d``). The sheet is
-photographed *before* and *after* the smudge, the camera moved in between (another pose
-and exposure). The truth holds the density before and after and the moved pigment
-``D1 − D0`` per pixel (cell px at the truth resolution).
+tool's footprint the pigment density becomes ``D1 = (1 − m) D0 + m Σ_k w_k D0(x − t_k d)``.
+A share ``m`` of the pigment is picked up and set down progressively further along ``d``:
+the carried paint thins out exponentially over ``δ`` (weights ``w_k ∝ exp(−t_k / δ)``),
+and the finger is clean before it touched down (no source behind the path's start). ``m``
+follows the finger's pressure: full on its centre line, a fifth at its soft-edged sides,
+ramping in and out over its first and last millimetres, so a smudge has soft sides and a
+fading tail. The sheet is photographed *before* and *after* the smudge, the camera moved
+in between (another pose and exposure). The truth holds the density before and after and
+the moved pigment ``D1 − D0`` per pixel (cell px at the truth resolution).
 """
 
 from __future__ import annotations
@@ -27,6 +31,12 @@ from pipeline.simulate.smear import (
 from pipeline.simulate.strokes import SPINE_STEP_MM, StrokeGeometry
 
 DENSITY_LEVELS = np.linspace(0.0, 1.0, 21)
+CARRY_SAMPLES = 12
+"""Quadrature points of the carried paint's exponential tail (over 0 … 3 δ)."""
+TOUCH_MM = 2.0
+"""Length over which the finger's pressure ramps up after touch-down and down before lift-off."""
+FINGER_EDGE_MM = 0.6
+"""The finger's footprint fades out over twice this at its sides."""
 
 
 @dataclass(frozen=True)
@@ -46,14 +56,25 @@ class SmudgePair:
         d0, _, _ = _footprint(self.background, points_mm)
         if not after:
             return d0
-        tool, s, _ = _footprint(self.tool, points_mm)
+        tool, s, v = _footprint(self.tool, points_mm, FINGER_EDGE_MM)
         spine = self.tool.spine_mm
+        length = (len(spine) - 1) * SPINE_STEP_MM
         k = np.clip(np.round(s / SPINE_STEP_MM).astype(int), 0, len(spine) - 1)
         direction = np.gradient(spine, axis=0)[k]
         direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-9)
-        source, _, _ = _footprint(self.background, points_mm - self.drag_mm * direction)
-        m = self.strength * tool
-        return (1.0 - m) * d0 + m * source
+        t = (np.arange(CARRY_SAMPLES) + 0.5) * 3.0 * self.drag_mm / CARRY_SAMPLES
+        w = np.exp(-t / self.drag_mm)
+        w /= w.sum()
+        carried = np.zeros(len(points_mm))
+        for t_k, w_k in zip(t, w, strict=True):
+            # Each sample stands for a slice 3 δ / K long: its edge is that soft, so the
+            # sum ramps smoothly instead of showing K shifted copies of the stroke's edge.
+            source, _, _ = _footprint(self.background, points_mm - t_k * direction, t[0])
+            carried += w_k * source * (s >= t_k)
+        ramp = np.clip(np.minimum(s, length - s) / TOUCH_MM, 0.0, 1.0)
+        pressure = (1.0 - 0.8 * np.clip(v, -1.0, 1.0) ** 2) * (3 - 2 * ramp) * ramp * ramp
+        m = self.strength * tool * pressure
+        return (1.0 - m) * d0 + m * carried
 
 
 @dataclass(frozen=True)

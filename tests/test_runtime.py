@@ -308,6 +308,26 @@ def test_render_command(libraries, tmp_path):
     assert not (tmp_path / "p.png").exists()
 
 
+def test_end_caps_continue_the_stroke_parameterisation():
+    """Past the path's ends (s, v) run on from the body's: v across the end segment's line
+    and ``beyond`` the distance past it, in half-thicknesses. A radial v took the side's
+    sign and jumped from +|v| to −|v| across the spine's extension: a seam in every cap."""
+    from pipeline.runtime.query import REACH, make_query, query_pixels
+
+    points = np.array([[50.0, 50.0], [150.0, 50.0]])
+    query = make_query(points, np.ones(2), width=20.0, spacing=2.0)
+    pixels = query_pixels(query, None)
+    at = {(int(r), int(c)): k for k, (r, c) in enumerate(np.stack([pixels.rows, pixels.cols], 1))}
+    for row, col, v, beyond in ((49, 45, 0.1, -0.5), (51, 45, -0.1, -0.5), (53, 156, -0.3, 0.6)):
+        k = at[(row, col)]
+        assert pixels.v[k] == pytest.approx(v, abs=1e-9)  # left is +v: (t_y, −t_x)
+        assert pixels.beyond[k] == pytest.approx(beyond, abs=1e-9)
+    body = pixels.beyond == 0
+    assert np.all(pixels.s[~body] % (len(query) - 1) == 0)  # caps sit at the end samples
+    assert np.all(np.hypot(pixels.v, pixels.beyond) <= REACH)  # the caps are still discs
+    assert (~body).sum() == pytest.approx(np.pi * (REACH * 10) ** 2, rel=0.1)
+
+
 def test_runtime_imports_nothing_from_the_build_side():
     build_side = ("cv2", "rawpy", "OpenImageIO", "pycolmap", "skimage", "dvc", "colour", "numba")
     assert imported("import pipeline.runtime", (*build_side, "fastapi")) == []

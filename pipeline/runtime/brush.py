@@ -209,8 +209,14 @@ class Brush:
             at = np.interp(pixels.s[use], idx, beta)
             x = _interp_rows(samples.x, at)
             v = pixels.v[use][:, None]
-            rib = np.where(v >= 0, _interp_rows(samples.l, at) - x, _interp_rows(samples.r, at) - x)
-            pos = x + np.abs(v) * rib
+            left, right = _interp_rows(samples.l, at) - x, _interp_rows(samples.r, at) - x
+            pos = x + np.abs(v) * np.where(v >= 0, left, right)
+            beyond = pixels.beyond[use]
+            if beyond.any():  # end caps continue past the exemplar sample along its spine
+                tangent = _interp_rows(np.gradient(samples.x, axis=0), at)
+                tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
+                half_e = 0.5 * (np.linalg.norm(left, axis=1) + np.linalg.norm(right, axis=1))
+                pos += (beyond * half_e)[:, None] * tangent
             coords = [pos[:, 1], pos[:, 0]]
             total_w[use] += weight[use]
             total_l[use] += weight[use] * map_coordinates(lightness, coords, order=1, cval=1.0)

@@ -74,12 +74,15 @@ def make_query(
 
 @dataclass(frozen=True)
 class QueryPixels:
-    """Canvas pixels of the query region with their (s, v)."""
+    """Canvas pixels of the query region with their (s, v), and ``beyond``: how far past
+    the path's start (< 0) or end (> 0) a pixel of an end cap lies, in half-thicknesses
+    (0 along the path)."""
 
     rows: np.ndarray
     cols: np.ndarray
     s: np.ndarray
     v: np.ndarray
+    beyond: np.ndarray
 
 
 def pixels_uv(
@@ -109,7 +112,7 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
         x0, y0 = max(x0, 0), max(y0, 0)
         x1, y1 = min(x1, shape[1] - 1), min(y1, shape[0] - 1)
         if x1 < x0 or y1 < y0:
-            return QueryPixels(*(np.zeros(0, int),) * 2, np.zeros(0), np.zeros(0))
+            return QueryPixels(*(np.zeros(0, int),) * 2, *(np.zeros(0),) * 3)
     # Only the band along the path is looked at (a bounding box is mostly empty): a disc of
     # the local reach around every sample, plus half the sample step (+1 px of rounding),
     # covers it.
@@ -132,14 +135,16 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
     best_d = np.full(len(pixels), np.inf)
     best_s = np.zeros(len(pixels))
     best_side = np.zeros(len(pixels))
+    best_along = np.zeros(len(pixels))  # px past the path's end along its end segment
+    best_lateral = np.zeros(len(pixels))  # signed px off that segment's line (+ left)
     n = len(x)
     for first in (nearest - 1, nearest):  # the segments before and after the nearest sample
         a_idx = np.clip(first, 0, n - 2)
         a, b = x[a_idx], x[a_idx + 1]
         ab = b - a
-        t = np.clip(
-            ((pixels - a) * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-12), 0, 1
-        )
+        length = np.maximum(np.hypot(ab[:, 0], ab[:, 1]), 1e-6)
+        t_line = ((pixels - a) * ab).sum(axis=1) / (length * length)
+        t = np.clip(t_line, 0, 1)
         foot = a + t[:, None] * ab
         offset = pixels - foot
         d = np.hypot(offset[:, 0], offset[:, 1])
@@ -148,9 +153,24 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
         best_s = np.where(closer, a_idx + t, best_s)
         cross = offset[:, 0] * ab[:, 1] - offset[:, 1] * ab[:, 0]  # + on the left
         best_side = np.where(closer, np.sign(cross), best_side)
+        # Past the start (first segment, t < 0) or the end (last segment, t > 1).
+        past = ((a_idx == 0) & (t_line < 0)) | ((a_idx == n - 2) & (t_line > 1))
+        best_along = np.where(closer, np.where(past, (t_line - t) * length, 0.0), best_along)
+        best_lateral = np.where(closer, cross / length, best_lateral)
     k = np.arange(n)
-    v = best_side * best_d / np.interp(best_s, k, half)
-    keep = np.abs(v) <= REACH
+    half_at = np.interp(best_s, k, half)
+    # In an end cap, v is the offset across the end segment's line and ``beyond`` the
+    # distance past it, so the cap's (s, v, beyond) runs on continuously from the body's;
+    # a radial v with the side's sign jumped from +|v| to −|v| on the spine's extension,
+    # a seam through every cap.
+    cap = best_along != 0
+    v = np.where(cap, best_lateral, best_side * best_d) / half_at
+    beyond = best_along / half_at
+    keep = np.hypot(v, beyond) <= REACH
     return QueryPixels(
-        pixels[keep, 1].astype(int), pixels[keep, 0].astype(int), best_s[keep], v[keep]
+        pixels[keep, 1].astype(int),
+        pixels[keep, 0].astype(int),
+        best_s[keep],
+        v[keep],
+        beyond[keep],
     )

@@ -57,6 +57,8 @@ class SmudgePair:
         if not after:
             return d0
         tool, s, v = _footprint(self.tool, points_mm, FINGER_EDGE_MM)
+        under = np.nonzero(tool > 0)[0]  # only the finger's footprint changes
+        s, v = s[under], v[under]
         spine = self.tool.spine_mm
         length = (len(spine) - 1) * SPINE_STEP_MM
         k = np.clip(np.round(s / SPINE_STEP_MM).astype(int), 0, len(spine) - 1)
@@ -65,16 +67,18 @@ class SmudgePair:
         t = (np.arange(CARRY_SAMPLES) + 0.5) * 3.0 * self.drag_mm / CARRY_SAMPLES
         w = np.exp(-t / self.drag_mm)
         w /= w.sum()
-        carried = np.zeros(len(points_mm))
+        carried = np.zeros(len(under))
         for t_k, w_k in zip(t, w, strict=True):
             # Each sample stands for a slice 3 δ / K long: its edge is that soft, so the
             # sum ramps smoothly instead of showing K shifted copies of the stroke's edge.
-            source, _, _ = _footprint(self.background, points_mm - t_k * direction, t[0])
+            source, _, _ = _footprint(self.background, points_mm[under] - t_k * direction, t[0])
             carried += w_k * source * (s >= t_k)
         ramp = np.clip(np.minimum(s, length - s) / TOUCH_MM, 0.0, 1.0)
         pressure = (1.0 - 0.8 * np.clip(v, -1.0, 1.0) ** 2) * (3 - 2 * ramp) * ramp * ramp
-        m = self.strength * tool * pressure
-        return (1.0 - m) * d0 + m * carried
+        m = self.strength * tool[under] * pressure
+        after = d0.copy()
+        after[under] = (1.0 - m) * d0[under] + m * carried
+        return after
 
 
 @dataclass(frozen=True)

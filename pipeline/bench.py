@@ -13,7 +13,6 @@ capture over the sample session.
 from __future__ import annotations
 
 import json
-import os
 import statistics
 import tempfile
 import time
@@ -269,17 +268,13 @@ def _timed_repro(clone: Path, env: dict[str, str]) -> tuple[float | None, dict[s
     import subprocess
     import sys
 
-    env = {
-        **os.environ,
-        **env,
-        "DVC_NO_ANALYTICS": "1",
-        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
-    }
+    from pipeline.checkout import dvc_environment
+
     start = time.perf_counter()
     run = subprocess.Popen(
         [sys.executable, "-m", "dvc", "repro"],
         cwd=clone,
-        env=env,
+        env=dvc_environment(**env),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,

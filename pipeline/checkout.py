@@ -7,8 +7,10 @@ committed, so the copy holds exactly the tracked and unignored files).
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,6 +21,13 @@ def _git(*args: str, cwd: Path) -> str:
     return subprocess.run(
         ["git", *args], cwd=cwd, check=True, capture_output=True, text=True
     ).stdout
+
+
+def dvc_environment(**extra: str) -> dict[str, str]:
+    """This process's environment for a ``dvc`` subprocess: no analytics, and this Python's
+    scripts first on ``PATH`` (stages run ``python -m pipeline``); plus ``extra``."""
+    path = f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"
+    return {**os.environ, "DVC_NO_ANALYTICS": "1", "PATH": path, **extra}
 
 
 def clone_checkout(

@@ -20,9 +20,12 @@ def sha256_file(path: Path) -> str:
     return digest.hexdigest()
 
 
-def sha256_tree(folder: Path) -> dict[str, str]:
-    """Hex sha256 of every file under ``folder``, keyed by its path relative to it, sorted."""
+def sha256_tree(folder: Path, pattern: str = "*") -> dict[str, str]:
+    """Hex sha256 of every file under ``folder`` matching ``pattern``, keyed by its POSIX
+    path relative to ``folder``, sorted."""
     folder = Path(folder)
     return {
-        str(p.relative_to(folder)): sha256_file(p) for p in sorted(folder.rglob("*")) if p.is_file()
+        p.relative_to(folder).as_posix(): sha256_file(p)
+        for p in sorted(folder.rglob(pattern))
+        if p.is_file()
     }

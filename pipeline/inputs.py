@@ -8,7 +8,7 @@ from pathlib import Path
 
 from pipeline import __version__
 from pipeline.atomic import dumps_json
-from pipeline.hashing import sha256_file
+from pipeline.hashing import sha256_file, sha256_tree
 
 
 @cache
@@ -19,11 +19,8 @@ def code_sha256() -> str:
     also have been built by this code. Before, only the version string was hashed, so after
     a code change DVC re-ran a stage that then kept every exemplar built by the old code.
     """
-    package = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for path in sorted(package.rglob("*.py")):
-        digest.update(f"{path.relative_to(package).as_posix()}\0{sha256_file(path)}".encode())
-    return digest.hexdigest()
+    sources = sha256_tree(Path(__file__).resolve().parent, "*.py")
+    return hashlib.sha256(dumps_json(sources).encode()).hexdigest()
 
 
 def inputs_sha256(files: list[Path], params: dict) -> str:

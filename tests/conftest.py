@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.checkout import clone_checkout
+from pipeline.checkout import clone_checkout, dvc_environment
 from pipeline.hashing import sha256_tree
 
 REPO = Path(__file__).resolve().parent.parent
@@ -110,20 +110,12 @@ def simulated_matrix(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Pa
     return root / "raw", root / "decoded"
 
 
-def _dvc_env() -> dict[str, str]:
-    return {
-        **os.environ,
-        "DVC_NO_ANALYTICS": "1",
-        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-    }
-
-
 def dvc(*args: str, cwd: Path) -> str:
     """Run ``dvc ARGS`` in ``cwd``; fail with its output if it fails; return all it printed."""
     result = subprocess.run(
         [sys.executable, "-m", "dvc", *args],
         cwd=cwd,
-        env=_dvc_env(),
+        env=dvc_environment(),
         capture_output=True,
         text=True,
         timeout=900,
@@ -164,7 +156,7 @@ def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str, dict[str, dict
         k: subprocess.Popen(
             [sys.executable, "-m", "dvc", "repro"],
             cwd=c,
-            env={**_dvc_env(), "PIPELINE_JOBS": n_jobs},
+            env=dvc_environment(PIPELINE_JOBS=n_jobs),
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,

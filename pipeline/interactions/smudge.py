@@ -26,7 +26,7 @@ from pipeline import __version__
 from pipeline.annotation.model import Annotation
 from pipeline.atomic import write_json_atomic
 from pipeline.capture.sheet import mm_to_px_matrix, rect_to_px_slices, sheet_layout
-from pipeline.contact_sheet import finish_stage, thumbnail
+from pipeline.contact_sheet import finish_stage
 from pipeline.decode.raw_input import read_linear
 from pipeline.errors import InputError
 from pipeline.hashing import sha256_file
@@ -226,8 +226,7 @@ def smudge_one(
         return ItemResult("skipped")
     except SmudgeError as exc:
         return ItemResult("failed", [f"error: {exc}"])
-    picture = _picture(rgb, arrays, vectors)
-    write_pair(
+    tile = write_pair(
         out_dir / exemplar_id,
         arrays,
         "smudge.json",
@@ -243,9 +242,9 @@ def smudge_one(
             **context,
             **vectors,
         },
-        picture,
+        _picture(rgb, arrays, vectors),
     )
-    return ItemResult("done", tile=(thumbnail(picture, 360), [exemplar_id[-28:]]))
+    return ItemResult("done", tile=tile)
 
 
 def run_smudges(pairs: list[tuple[Path, Path]], decoded: Path, out_dir: Path, params: dict) -> int:

@@ -65,12 +65,18 @@ def _paint_Lab(paper_rgb: np.ndarray, absorbance: np.ndarray) -> list[float]:
     return np.round(XYZ_to_Lab(XYZ, REC709_TO_XYZ.sum(axis=1)), 3).tolist()
 
 
-def write_pair(folder: Path, arrays: dict, record_name: str, record: dict, picture) -> None:
-    """One interaction exemplar's folder, atomically: ``arrays.npz``, its JSON, ``contact.png``."""
+def write_pair(
+    folder: Path, arrays: dict, record_name: str, record: dict, picture
+) -> tuple[np.ndarray, list[str]]:
+    """One interaction exemplar's folder, atomically: ``arrays.npz``, its JSON, ``contact.png``.
+
+    Returns its tile for the stage's contact sheet (the picture, captioned with the id).
+    """
     with atomic_dir(folder) as tmp:
         write_npz_atomic(tmp / "arrays.npz", arrays)
         write_json_atomic(tmp / record_name, record)
         write_png(tmp / "contact.png", picture)
+    return thumbnail(picture, 360), [folder.name[-28:]]
 
 
 def extract_smear(rgb: np.ndarray, ignore: np.ndarray, params: dict, where: str) -> dict:
@@ -174,8 +180,8 @@ def smear_one(cell: tuple, path: Path, meta: dict, params: dict, out_dir: Path) 
         **result["record"],
     }
     picture = contact_picture(rgb, result)
-    write_pair(out_dir / exemplar_id, result["arrays"], "interaction.json", record, picture)
-    return ItemResult("done", tile=(thumbnail(picture, 360), [exemplar_id[-28:]]))
+    tile = write_pair(out_dir / exemplar_id, result["arrays"], "interaction.json", record, picture)
+    return ItemResult("done", tile=tile)
 
 
 def run_interactions(inputs: list[Path], out_dir: Path, params: dict, inset_mm: float) -> int:

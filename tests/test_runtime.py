@@ -226,13 +226,21 @@ def test_smear_across_two_bars_composites_them_in_u_order(libraries):
     assert shares[1] > shares[0] and shares[1] > 0.05
 
 
+def _steepest(Lab: np.ndarray) -> np.ndarray:
+    """ΔE76 per px of the steepest change at each pixel."""
+    gy, gx = np.gradient(Lab, axis=(0, 1))
+    return np.sqrt((gy**2).sum(axis=-1) + (gx**2).sum(axis=-1))
+
+
 def test_smudge_lays_the_crossed_paint_beyond_it(libraries):
-    """A clean tool across a blue bar (§3.7.6): the paper before the bar untouched, blue
-    pigment laid beyond it, faded at the tool's edges by the attenuation mask."""
+    """A clean tool across a blue bar (§3.7.6): the paper before the bar untouched; the bar
+    wiped under the tool by the share its exemplar's photos lost; blue pigment laid beyond
+    it, faded at the tool's edges by the attenuation mask and out to nothing at its sides
+    and far end (no step where the exemplar's trace was cut)."""
     brush, smudge = Brush(libraries["charcoal"]), Interaction(libraries["smudge"])
     canvas = _blue_bar(brush)
     paper = canvas.Lab[0, 0].copy()
-    before = canvas.Lab.copy()
+    before, solid = canvas.Lab.copy(), canvas.coverage >= 0.99
     path = np.array([[60.0, 150.0], [440.0, 250.0]])
     used = canvas.smudge(path, smudge, width=60)
     assert len(used) == 1
@@ -246,17 +254,33 @@ def test_smudge_lays_the_crossed_paint_beyond_it(libraries):
     ahead = tool & (cols < 200)
     beyond = tool & (cols > 300) & (cols < 340)
     laid = canvas.Lab[beyond & (across < 15)]
+    centre = changed[beyond & (across < 15)].mean()
     edge = changed[beyond & (across > 26)].mean()
+    steepest = _steepest(canvas.Lab)
+    sides = steepest[(cols > 305) & (cols < 420) & (across > 18) & (across < 40)].max()
+    far_end = steepest[(cols > 340) & (across < 15)].max()
+    # The wipe: the share of the bar's paint lifted off in the tool's core, from L*.
+    core = solid & (np.abs(cols - 250) < 30) & (across < 15)
+    lifted = (canvas.Lab[core, 0] - before[core, 0]) / (paper[0] - before[core, 0])
+    exemplar = libraries["smudge"].exemplar(used[0])
+    omega, v = exemplar.array("omega").astype(bool), exemplar.array("v").astype(float)
+    d0, d1 = exemplar.array("before").astype(float), exemplar.array("after").astype(float)
+    photo_core = omega & (np.abs(np.nan_to_num(v, nan=2.0)) < 0.5) & (d0 > 0.9)
+    photographed = float((d0 - d1)[photo_core].mean())
     print(
         f"\nsmudge across a blue bar with {used[0]}: max change ahead {changed[ahead].max():.2e}, "
         f"off the tool {changed[~tool & (before[..., 0] > 99)].max():.2e}; beyond the bar b* "
         f"{laid[:, 2].mean():.1f} (paper {paper[2]:.1f}); ΔE at the tool's centre "
-        f"{changed[beyond & (across < 15)].mean():.2f}, at its edges {edge:.2f}"
+        f"{centre:.2f}, at its edges {edge:.2f}; steepest ΔE/px at its sides {sides:.2f}, at "
+        f"its far end {far_end:.2f}; share of the bar lifted {lifted.mean():.3f} (the "
+        f"exemplar's photos: {photographed:.3f})"
     )
     assert changed[ahead].max() < 1e-6
     assert changed[~tool & (np.abs(cols - 250) > 45)].max() < 1e-6  # nothing off the tool
     assert laid[:, 2].mean() < paper[2] - 2.0  # blue pigment (b* < 0) laid on the paper
-    assert edge < 0.7 * changed[beyond & (across < 15)].mean()
+    assert edge < 0.7 * centre
+    assert sides < 0.2 * centre and far_end < 0.2 * centre  # no edge sharper than 5 px
+    assert abs(lifted.mean() - photographed) < 0.1
 
 
 def test_bad_input_is_refused_clearly(libraries):

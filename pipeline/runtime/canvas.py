@@ -6,7 +6,8 @@ far. ``paint(stroke)`` lays the stroke's solid colour over the canvas with its c
 model (``alpha``, ``rbf`` or ``km``, §5.5) what the paint glazed over the canvas colour
 looks like and lays that down with the stroke's coverage. With a smear library the stroke
 drags the paint it crosses along (§3.7.5); ``smudge(points, library, width)`` smudges the
-paint along a transparent tool's path (§3.7.6).
+paint along a transparent tool's path (§3.7.6): it lifts paint where its exemplar took
+some and lays it down where the exemplar left it.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ class Canvas:
     def __init__(self, width: int, height: int, paper="#ffffff"):
         if int(width) < 1 or int(height) < 1:
             raise ValueError(f"a canvas needs a positive size, not {width}×{height}")
-        self.Lab = np.broadcast_to(parse_colour(paper), (int(height), int(width), 3)).copy()
+        self.paper = np.asarray(parse_colour(paper), np.float64)
+        self.Lab = np.broadcast_to(self.paper, (int(height), int(width), 3)).copy()
         self.coverage = np.zeros((int(height), int(width)), np.float32)
 
     @property
@@ -108,9 +110,11 @@ class Canvas:
     def smudge(self, points, smudge: Interaction, width: float, pressure=None) -> list[str]:
         """Smudge the canvas along a path with a transparent tool ``width`` px wide (§3.7.6).
 
-        Per interaction region in ascending u, the region's integrated background colour
-        C_b is laid onto the canvas with alpha = the warped smudging operator × the warped
-        blending-attenuation mask. Returns the smudge exemplars used, in u order.
+        Per interaction region in ascending u, the share of paint the tool takes (the
+        warped operator's negative part) is lifted off towards the paper, then the
+        region's integrated background colour C_b is laid onto the canvas with alpha = the
+        operator's positive part; both × the warped blending-attenuation mask, fading out
+        at the tool's edges. Returns the smudge exemplars used, in u order.
 
         Raises
         ------
@@ -129,11 +133,14 @@ class Canvas:
         uv = pixels_uv(query, pixels, (x0, y0), (y1 - y0, x1 - x0), np.float64)
         canvas = (slice(y0, y1), slice(x0, x1))
         used = []
+        window, cover = self.Lab[canvas], self.coverage[canvas]
         for region in self._regions(uv, query, smudge, canvas, (x0, y0)):
+            lift = region.taken >= MIN_COVERAGE
+            window[lift] += region.taken[lift][:, None] * (self.paper - window[lift])
+            cover[lift] *= 1.0 - region.taken[lift]
             on = region.alpha >= MIN_COVERAGE
-            window = self.Lab[canvas]
             window[on] += region.alpha[on][:, None] * (region.colour[on] - window[on])
-            self.coverage[canvas] = np.maximum(self.coverage[canvas], region.alpha)
+            np.maximum(cover, region.alpha, out=cover)
             used.append(region.exemplar)
         return used
 

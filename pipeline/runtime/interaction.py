@@ -18,6 +18,13 @@ are dropped. Per region:
   ``Cⁿ = αₙ C_bⁿ + (1 − αₙ) Cⁿ⁻¹`` from ``C⁰ = C_f``; a smudge (the tool transparent) lays
   each ``C_bⁿ`` onto the canvas with alpha = the warped smudging operator × the warped
   blending-attenuation mask.
+
+Two things a smudge does here beyond §3.7.6. The operator is the moved pigment, negative
+where the tool took paint: the dissertation lays ``C_b`` over Ω, which changes nothing
+there (C_b is Ω's own colour), so the taken share is lifted off the canvas towards the
+paper instead, and the stroke shows the wipe. And the exemplar's trace ends where its
+operator falls to the extraction's threshold (≈ 0.1): the deposit fades out over
+:data:`EDGE_FADE` at the tool's sides and Ψ's far end instead of stopping at 0.1.
 """
 
 from __future__ import annotations
@@ -50,6 +57,9 @@ FEATURE_PX = 50
 """Side of the matching feature's square (§3.7.2)."""
 FEATURE_PADDING = 1.6
 """The square's half side over Ω's largest half extent."""
+EDGE_FADE = 0.2
+"""Share of a smudging tool's half-width, and of its Ψ's length, over which what it moves
+fades to nothing at its sides and Ψ's far end (or the path's end, if that comes first)."""
 
 
 def _binned_mean(u: np.ndarray, v: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -266,6 +276,24 @@ def crossings(
     return found
 
 
+def trailing_end(op: InteractionOperator, crossing: Crossing) -> float:
+    """Query u where the warped Ψ ends: ``L_Ψ = L_Ω · L_Ψ,e / L_Ω,e`` past the crossing."""
+    e_in, e_out, e_end = op.u_spans
+    return crossing.u_out + (crossing.u_out - crossing.u_in) * (e_end - e_out) / (e_out - e_in)
+
+
+def tool_fade(u: np.ndarray, v: np.ndarray, op: InteractionOperator, crossing: Crossing):
+    """1 inside a smudging tool's footprint, falling linearly to 0 over :data:`EDGE_FADE`
+    of its half-width at its sides (|v| → 1) and of Ψ's length towards Ψ's end, or the
+    path's end if the path stops first (the tool lifts there); 0 off the stroke."""
+    stop = min(trailing_end(op, crossing), 1.0)
+    tail = max(stop - crossing.u_out, 1e-9)
+    with np.errstate(invalid="ignore"):  # NaN u, v off the stroke
+        side = np.clip((1.0 - np.abs(v)) / EDGE_FADE, 0.0, 1.0)
+        end = np.clip((stop - u) / (EDGE_FADE * tail), 0.0, 1.0)
+    return np.nan_to_num(side * end)
+
+
 def warp_operator(
     op: InteractionOperator,
     grids: tuple[np.ndarray, ...],
@@ -276,7 +304,7 @@ def warp_operator(
     """Exemplar grids sampled at query (u, v) through the key points (0 outside Π_q)."""
     e_in, e_out, e_end = op.u_spans
     q_in, q_out = crossing.u_in, crossing.u_out
-    q_end = q_out + (q_out - q_in) * (e_end - e_out) / (e_out - e_in)  # L_Ψ / L_Ω kept
+    q_end = trailing_end(op, crossing)
     with np.errstate(invalid="ignore"):  # NaN u off the stroke
         e_u = np.where(
             u <= q_out,
@@ -296,12 +324,14 @@ def warp_operator(
 
 @dataclass(frozen=True)
 class Region:
-    """One interaction region as the canvas composites it: alpha and C_b per pixel."""
+    """One interaction region as the canvas composites it: alpha and C_b per pixel, and for
+    a smudge ``taken``, the share of the canvas paint the tool lifts off per pixel."""
 
     crossing: Crossing
     exemplar: str
     alpha: np.ndarray
     colour: np.ndarray
+    taken: np.ndarray | None = None
 
 
 class Interaction:
@@ -331,18 +361,23 @@ class Interaction:
         spine: np.ndarray,
     ) -> list[Region]:
         """The stroke's interaction regions in ascending u, each with its warped operator
-        (× the attenuation mask for a smudge) and integrated background colour."""
+        and integrated background colour; for a smudge the operator's positive part
+        (pigment left) is the alpha and its negative part (pigment taken) ``taken``, both
+        × the attenuation mask × :func:`tool_fade`."""
         u, v = stroke_uv[..., 0], stroke_uv[..., 1]
         bins = query_bins(stroke_uv, float(np.linalg.norm(np.diff(spine, axis=0), axis=1).sum()))
         out = []
         for crossing in crossings(bins, canvas_coverage, canvas_Lab, spine):
             op = self.choose(crossing)
+            taken = None
             if self.kind == "smudge":
                 moved, fade = warp_operator(op, (op.grid, op.attenuation), u, v, crossing)
+                fade = fade * tool_fade(u, v, op, crossing)
                 alpha = np.clip(moved, 0.0, 1.0) * fade
+                taken = np.clip(-moved, 0.0, 1.0) * fade
             else:
                 (alpha,) = warp_operator(op, (op.grid,), u, v, crossing)
             colour = np.zeros((*u.shape, 3))
             colour[bins.on] = crossing.background_Lab[bins.iu[bins.on], bins.iv[bins.on]]
-            out.append(Region(crossing, op.id, np.clip(alpha, 0.0, 1.0), colour))
+            out.append(Region(crossing, op.id, np.clip(alpha, 0.0, 1.0), colour, taken))
         return out

@@ -14,6 +14,7 @@ from pipeline.evaluation.mask_eval import true_exemplar
 from pipeline.image_io import read_grey
 from pipeline.library import LibraryError, load
 from pipeline.runtime import Brush, Canvas, Interaction, Pigment
+from pipeline.runtime.interaction import across_omega, omega_edges, trailing_end
 from pipeline.runtime.png import png_bytes
 
 # Runs in one test worker with the other users of its session fixture (./run test).
@@ -173,23 +174,26 @@ def test_smear_drags_the_crossed_paint_along(libraries):
     towards = blue - red
     share = ((smeared.Lab[window] - red) * towards).sum(-1) / (towards * towards).sum(-1)
     c = region.crossing
-    span = c.u_out - c.u_in
+    operator = next(o for o in smear.operators if o.id == region.exemplar)
+    t = across_omega(u, stroke.uv[..., 1], c.entry, c.exit, trailing_end(operator, c))
     ahead = full & (u < c.u_in - 0.02)
-    trailing = full & (u > c.u_out) & (u <= c.u_out + span) & (region.alpha > 0)
-    far = full & (u > c.u_out + span)
+    trailing = full & (t > 1.0) & (t <= 1.5) & (region.alpha > 0)  # Ψ's first half
+    far = full & (u > 2 * c.u_out - c.u_in)
     exemplar = libraries["smear"].exemplar(region.exemplar)
-    e_in, e_out, _ = next(o for o in smear.operators if o.id == region.exemplar).u_spans
-    e_u = exemplar.array("u").astype(float)
-    psi = exemplar.array("psi").astype(bool) & (e_u <= e_out + (e_out - e_in))  # as far
+    e_u, e_v = (exemplar.array(k).astype(float) for k in ("u", "v"))
+    omega = exemplar.array("omega").astype(bool) & np.isfinite(e_u)
+    edges = omega_edges(e_u[omega], np.clip(e_v[omega], -1, 1), operator.u_spans[:2], 16)
+    e_t = across_omega(e_u, np.clip(e_v, -1, 1), *edges, operator.u_spans[2])
+    psi = exemplar.array("psi").astype(bool) & (e_t > 1.0) & (e_t <= 1.5)
     print(
         f"\nsmear over a blue bar with {region.exemplar}: share of blue ahead of the bar "
         f"max {np.abs(share[ahead]).max():.3f}, in it {share[full & c.omega].mean():.3f}, "
-        f"behind it {share[trailing].mean():.3f} (the exemplar as far behind its Ω "
+        f"behind it (Ψ's first half) {share[trailing].mean():.3f} (the exemplar's "
         f"{exemplar.operator[psi].mean():.3f}), far behind {np.abs(share[far]).max():.3f}"
     )
     assert np.abs(share[ahead]).max() < 1e-6  # not against the stroke's direction
-    assert share[trailing].mean() > 0.1
-    assert abs(share[trailing].mean() - exemplar.operator[psi].mean()) <= 0.05
+    assert share[trailing].mean() > 0.05
+    assert abs(share[trailing].mean() - exemplar.operator[psi].mean()) <= 0.02
     # C_p = α C_b + (1 − α) C_f (flat shading: C_f is solid), laid with the coverage.
     before = _blue_bar(brush).Lab[window]
     top = region.alpha[..., None] * region.colour + (1 - region.alpha[..., None]) * stroke.solid

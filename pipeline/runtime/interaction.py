@@ -9,9 +9,12 @@ are dropped. Per region:
 - **matching** (§3.7.2): the exemplar whose two-channel 50 × 50 feature is nearest (L2) —
   a square oriented along F's direction through Ω, scaled to hold Ω with padding, sampling
   the background under F (channel 1) and around it (channel 2);
-- **warping** (§3.7.3): the exemplar's operator, resampled on (u, v) of its Π, is mapped
-  through the key points: its Ω span ``[u(p5), u(p6)]`` onto the region's, its Ψ span
-  ``[u(p6), u(p7)]`` onto ``L_Ψ = L_Ω · L_Ψ,e / L_Ω,e`` beyond it, v onto v;
+- **warping** (§3.7.3): Ω of the exemplar and of the region each have an entry and an
+  exit edge, the polylines p1–p5–p2 and p3–p6–p4 — oblique or curved wherever F does not
+  cross B square. Both are sampled per v bin; the exemplar's operator is resampled on
+  (t, v) of its Π, t running 0 → 1 across Ω from its entry to its exit at that v and
+  1 → 2 across Ψ from there to u(p7), and mapped so onto the region, whose Ψ ends
+  ``L_Ψ = L_Ω · L_Ψ,e / L_Ω,e`` past its Ω (u spans between p5, p6, p7); v onto v;
 - **colour integration** (§3.7.4): ``C_b`` at (u, v) is the mean of the region's painted
   canvas colours at the same v and smaller u, weighted ``1 / (du + ε)``, ε = 0.06;
 - **compositing** (§3.7.5, §3.7.6), regions in ascending u: a smear blends
@@ -57,6 +60,8 @@ FEATURE_PX = 50
 """Side of the matching feature's square (§3.7.2)."""
 FEATURE_PADDING = 1.6
 """The square's half side over Ω's largest half extent."""
+MIN_EDGE_PX = 4
+"""A v bin needs this many of Ω's pixels to place Ω's edges there (else Ω's u span)."""
 EDGE_FADE = 0.2
 """Share of a smudging tool's half-width, and of its Ψ's length, over which what it moves
 fades to nothing at its sides and Ψ's far end (or the path's end, if that comes first)."""
@@ -100,12 +105,38 @@ def square_feature(
     )
 
 
+def omega_edges(
+    u: np.ndarray, v: np.ndarray, span: tuple[float, float], n_bins: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ω's entry and exit u per v bin (``n_bins`` over [−1, 1]) from its pixels' u, v: the
+    2nd and 98th percentiles of u there; ``span`` where a bin holds < :data:`MIN_EDGE_PX`."""
+    iv = np.clip(((v + 1) / 2 * n_bins).astype(int), 0, n_bins - 1)
+    entry, exit_ = np.full(n_bins, float(span[0])), np.full(n_bins, float(span[1]))
+    for j in range(n_bins):
+        at = u[iv == j]
+        if len(at) >= MIN_EDGE_PX:
+            entry[j], exit_[j] = np.percentile(at, [2.0, 98.0])
+    return entry, exit_
+
+
+def across_omega(
+    u: np.ndarray, v: np.ndarray, entry: np.ndarray, exit_: np.ndarray, end: float
+) -> np.ndarray:
+    """t of (u, v): 0 → 1 across Ω from its entry to its exit at that v (edges per v bin,
+    interpolated between bin centres), 1 → 2 across Ψ from Ω's exit to ``end``."""
+    centres = -1.0 + (np.arange(len(entry)) + 0.5) * 2.0 / len(entry)
+    a, b = np.interp(v, centres, entry), np.interp(v, centres, exit_)
+    b = np.maximum(b, a + 1e-6)
+    with np.errstate(invalid="ignore"):  # NaN u off the stroke
+        return np.where(u <= b, (u - a) / (b - a), 1.0 + (u - b) / np.maximum(end - b, 1e-6))
+
+
 @dataclass(frozen=True)
 class InteractionOperator:
     """One exemplar ready to warp: its operator on a ``(GRID_U, GRID_V)`` grid over Π.
 
     ``u_spans`` = (u(p5), u(p6), u(p7)) of the exemplar's foreground; ``grid[i, j]`` is the
-    mean operator at ``u = u(p5) + (i + ½) / GRID_U · (u(p7) − u(p5))`` and
+    mean operator at ``t = 2 (i + ½) / GRID_U`` (:func:`across_omega`) and
     ``v = −1 + (j + ½) · 2 / GRID_V``; ``attenuation`` likewise (ones for smears);
     ``feature`` the §3.7.2 matching feature.
     """
@@ -145,9 +176,10 @@ def operator_of(exemplar: Exemplar) -> InteractionOperator:
         raise LibraryError(
             exemplar.path, f"key points p5, p6, p7 at u {spans} (not increasing)", "re-release"
         )
-    omega = exemplar.array("omega").astype(bool)
+    omega = exemplar.array("omega").astype(bool) & np.isfinite(u)
     pi = (omega | exemplar.array("psi").astype(bool)) & np.isfinite(u)
-    at_u = (u[pi] - spans[0]) / (spans[2] - spans[0])
+    edges = omega_edges(u[omega], np.clip(v[omega], -1, 1), spans[:2], GRID_V)
+    at_u = across_omega(u[pi], np.clip(v[pi], -1, 1), *edges, spans[2]) / 2
     at_v = (np.clip(v[pi], -1, 1) + 1) / 2
     grid = _binned_mean(at_u, at_v, exemplar.operator[pi].astype(np.float64))
     try:
@@ -168,12 +200,15 @@ def operator_of(exemplar: Exemplar) -> InteractionOperator:
 
 @dataclass(frozen=True)
 class QueryBins:
-    """A query stroke's window binned on its (u, v): bin indices per pixel (−1 off it)."""
+    """A query stroke's window binned on its (u, v): bin indices per pixel (−1 off it),
+    and the (u, v) binned."""
 
     iu: np.ndarray
     iv: np.ndarray
     n_u: int
     length_px: float
+    u: np.ndarray
+    v: np.ndarray
 
     @property
     def on(self) -> np.ndarray:
@@ -188,17 +223,20 @@ def query_bins(stroke_uv: np.ndarray, length_px: float) -> QueryBins:
     iu = np.where(on, np.clip((np.nan_to_num(u) * n_u).astype(int), 0, n_u - 1), -1)
     at_v = ((np.nan_to_num(v) + 1) / 2 * QUERY_V_BINS).astype(int)
     iv = np.where(on, np.clip(at_v, 0, QUERY_V_BINS - 1), -1)
-    return QueryBins(iu, iv, n_u, length_px)
+    return QueryBins(iu, iv, n_u, length_px, u, v)
 
 
 @dataclass(frozen=True)
 class Crossing:
-    """One overlap region of a query stroke: its pixels (stroke-window px), its u span, the
-    §3.7.4 integrated background colour per (u, v) bin and its matching feature."""
+    """One overlap region of a query stroke: its pixels (stroke-window px), its u span, its
+    entry and exit u per v bin (:func:`omega_edges`), the §3.7.4 integrated background
+    colour per (u, v) bin and its matching feature."""
 
     omega: np.ndarray
     u_in: float
     u_out: float
+    entry: np.ndarray
+    exit: np.ndarray
     background_Lab: np.ndarray
     feature: np.ndarray
 
@@ -264,11 +302,14 @@ def crossings(
         u_in, u_out = start / bins.n_u, stop / bins.n_u
         direction = _spine_direction(spine, u_samples, u_in, u_out)
         feature = square_feature(solid & bins.on, solid & ~bins.on, omega, direction)
+        entry, exit_ = omega_edges(bins.u[omega], bins.v[omega], (u_in, u_out), QUERY_V_BINS)
         found.append(
             Crossing(
                 omega,
                 u_in,
                 u_out,
+                entry,
+                exit_,
                 integrated_colour(bins, painted, canvas_Lab, (start, stop)),
                 feature,
             )
@@ -301,19 +342,11 @@ def warp_operator(
     v: np.ndarray,
     crossing: Crossing,
 ) -> list[np.ndarray]:
-    """Exemplar grids sampled at query (u, v) through the key points (0 outside Π_q)."""
-    e_in, e_out, e_end = op.u_spans
-    q_in, q_out = crossing.u_in, crossing.u_out
-    q_end = trailing_end(op, crossing)
-    with np.errstate(invalid="ignore"):  # NaN u off the stroke
-        e_u = np.where(
-            u <= q_out,
-            e_in + (u - q_in) / (q_out - q_in) * (e_out - e_in),
-            e_out + (u - q_out) / max(q_end - q_out, 1e-9) * (e_end - e_out),
-        )
-    inside = np.isfinite(u) & (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0)
-    inside &= (np.nan_to_num(u, nan=-1.0) >= q_in) & (np.nan_to_num(u, nan=2.0) <= q_end)
-    at = [(e_u[inside] - e_in) / (e_end - e_in) * GRID_U - 0.5, (v[inside] + 1) / 2 * GRID_V - 0.5]
+    """Exemplar grids sampled at query (u, v) through Ω's edges (0 outside Π_q)."""
+    t = across_omega(u, v, crossing.entry, crossing.exit, trailing_end(op, crossing))
+    inside = np.isfinite(t) & (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0)
+    inside &= (np.nan_to_num(t, nan=-1.0) >= 0.0) & (np.nan_to_num(t, nan=3.0) <= 2.0)
+    at = [t[inside] / 2 * GRID_U - 0.5, (v[inside] + 1) / 2 * GRID_V - 0.5]
     out = []
     for grid in grids:
         values = np.zeros(u.shape)

@@ -160,7 +160,7 @@ class Brush:
         cov[rows, cols] = coverage
         uv = pixels_uv(query, pixels, (x0, y0), (h, w))
         # Off the stroke's pixels both colours are the paper (no paint, nothing to lay).
-        Lab = np.broadcast_to(PAPER_LAB, (h, w, 3)).copy()
+        Lab = np.tile(PAPER_LAB, (h, w, 1))  # (a broadcast copy takes 5x as long)
         if shading == "exemplar":
             solid = Lab.copy()
             L = 100.0 * lightness
@@ -171,7 +171,7 @@ class Brush:
             top[:, 0] = np.clip(top[:, 0], 0.0, 100.0)
             Lab[rows, cols], solid[rows, cols] = on, top
         else:
-            solid = np.broadcast_to(target, (h, w, 3)).copy()
+            solid = np.tile(target, (h, w, 1))
             Lab[rows, cols] = coverage[:, None] * target + (1.0 - coverage[:, None]) * PAPER_LAB
         segments = tuple(
             {
@@ -200,13 +200,16 @@ class Brush:
                 [picked[0] - (a - idx[idx < a]), picked, picked[-1] + (idx[idx > b] - b)]
             )
             beta = np.clip(beta, 0, len(samples.x) - 1)
-            ramp_in = np.clip((pixels.s - (a - EXTENSION)) / EXTENSION, 0, 1) if a > 0 else 1.0
-            ramp_out = np.clip(((b + EXTENSION) - pixels.s) / EXTENSION, 0, 1) if b < n - 1 else 1.0
-            weight = np.minimum(ramp_in, ramp_out) * ((pixels.s >= lo) & (pixels.s <= hi))
-            use = weight > 0
-            if not use.any():
+            span = np.flatnonzero((pixels.s >= lo) & (pixels.s <= hi))
+            s_span = pixels.s[span]
+            ramp_in = np.clip((s_span - (a - EXTENSION)) / EXTENSION, 0, 1) if a > 0 else 1.0
+            ramp_out = np.clip(((b + EXTENSION) - s_span) / EXTENSION, 0, 1) if b < n - 1 else 1.0
+            weight = np.broadcast_to(np.minimum(ramp_in, ramp_out), s_span.shape)
+            positive = weight > 0
+            use, weight = span[positive], weight[positive]
+            if len(use) == 0:
                 continue
-            at = np.interp(pixels.s[use], idx, beta)
+            at = np.interp(s_span[positive], idx, beta)
             x = _interp_rows(samples.x, at)
             v = pixels.v[use][:, None]
             left, right = _interp_rows(samples.l, at) - x, _interp_rows(samples.r, at) - x
@@ -218,9 +221,9 @@ class Brush:
                 half_e = 0.5 * (np.linalg.norm(left, axis=1) + np.linalg.norm(right, axis=1))
                 pos += (beyond * half_e)[:, None] * tangent
             coords = [pos[:, 1], pos[:, 0]]
-            total_w[use] += weight[use]
-            total_l[use] += weight[use] * map_coordinates(lightness, coords, order=1, cval=1.0)
-            total_a[use] += weight[use] * map_coordinates(alpha, coords, order=1, cval=0.0)
+            total_w[use] += weight
+            total_l[use] += weight * map_coordinates(lightness, coords, order=1, cval=1.0)
+            total_a[use] += weight * map_coordinates(alpha, coords, order=1, cval=0.0)
         seen = total_w > 0
         out_l = np.ones(len(total_w))
         out_a = np.zeros(len(total_w))

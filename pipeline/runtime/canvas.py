@@ -50,7 +50,7 @@ class Canvas:
         if int(width) < 1 or int(height) < 1:
             raise ValueError(f"a canvas needs a positive size, not {width}×{height}")
         self.paper = np.asarray(parse_colour(paper), np.float64)
-        self.Lab = np.broadcast_to(self.paper, (int(height), int(width), 3)).copy()
+        self.Lab = np.tile(self.paper, (int(height), int(width), 1))
         self.coverage = np.zeros((int(height), int(width)), np.float32)
 
     @property
@@ -91,8 +91,9 @@ class Canvas:
         """
         canvas, local = self._window(stroke)
         cover = stroke.coverage[local]
-        on = cover >= MIN_COVERAGE
-        bg = self.Lab[canvas][on]
+        on = np.nonzero(cover >= MIN_COVERAGE)  # indices: faster than a mask on (h, w, 3)
+        window = self.Lab[canvas]
+        bg = window[on]
         fg = stroke.solid[local][on]
         used = []
         if smear is not None:
@@ -102,9 +103,8 @@ class Canvas:
                 fg = share * region.colour[on] + (1.0 - share) * fg
                 used.append(region.exemplar)
         top = fg if pigment is None else pigment.composite(fg, bg)
-        region = self.Lab[canvas]
-        region[on] = bg + cover[on][:, None] * (top - bg)
-        self.coverage[canvas] = np.maximum(self.coverage[canvas], cover)
+        window[on] = bg + cover[on][:, None] * (top - bg)
+        np.maximum(self.coverage[canvas], cover, out=self.coverage[canvas])
         return used
 
     def smudge(self, points, smudge: Interaction, width: float, pressure=None) -> list[str]:

@@ -343,14 +343,18 @@ def warp_operator(
     crossing: Crossing,
 ) -> list[np.ndarray]:
     """Exemplar grids sampled at query (u, v) through Ω's edges (0 outside Π_q)."""
-    t = across_omega(u, v, crossing.entry, crossing.exit, trailing_end(op, crossing))
-    inside = np.isfinite(t) & (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0)
-    inside &= (np.nan_to_num(t, nan=-1.0) >= 0.0) & (np.nan_to_num(t, nan=3.0) <= 2.0)
-    at = [t[inside] / 2 * GRID_U - 0.5, (v[inside] + 1) / 2 * GRID_V - 0.5]
+    end = trailing_end(op, crossing)
+    known = np.nan_to_num(u, nan=-1.0)
+    near = (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0) & (known >= crossing.entry.min())
+    near &= known <= end  # only Π_q's pixels can have 0 ≤ t ≤ 2
+    t = across_omega(u[near], v[near], crossing.entry, crossing.exit, end)
+    inside = (t >= 0.0) & (t <= 2.0)
+    where = np.flatnonzero(near)[inside]
+    at = [t[inside] / 2 * GRID_U - 0.5, (v[near][inside] + 1) / 2 * GRID_V - 0.5]
     out = []
     for grid in grids:
         values = np.zeros(u.shape)
-        values[inside] = ndimage.map_coordinates(grid, at, order=1, mode="nearest")
+        values.flat[where] = ndimage.map_coordinates(grid, at, order=1, mode="nearest")
         out.append(values)
     return out
 

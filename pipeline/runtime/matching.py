@@ -15,7 +15,9 @@ programme then picks one candidate per sample, minimising
   curvature where the jump happens.
 
 The state is (candidate, current run length up to ``L_min``), so the short-segment penalty
-is exact; every step is a few ``(K, K, L_min)`` array operations.
+is exact. What does not depend on the costs so far — every step's jump costs and which
+previous candidates continue a run — is computed for all steps at once; each step is then
+a few ``(K, L_min)`` and ``(K, K)`` array operations.
 """
 
 from __future__ import annotations
@@ -93,23 +95,19 @@ def _candidates(index: LibraryIndex, query_features: np.ndarray, k: int) -> np.n
     k = min(k, len(index.features))
     _, near = index.tree.query(query_features, k=k)
     near = near.reshape(len(query_features), -1)
-    n = len(near)
     step = np.where(index.sample[near] + 1 < index.length[near], near + 1, -1)  # successors
     back = np.where(index.sample[near] > 0, near - 1, -1)  # predecessors
-    rows = []
-    for i in range(n):
-        extra = [near[i]]
-        if i > 0:
-            extra.append(step[i - 1])
-        if i + 1 < n:
-            extra.append(back[i + 1])
-        merged = np.unique(np.concatenate(extra))
-        rows.append(merged[merged >= 0])
-    width = max(len(r) for r in rows)
-    out = np.full((n, width), -1, dtype=np.int64)
-    for i, r in enumerate(rows):
-        out[i, : len(r)] = r
-    return out
+    none = np.full((1, near.shape[1]), -1)
+    merged = np.sort(
+        np.concatenate([near, np.vstack([none, step[:-1]]), np.vstack([back[1:], none])], axis=1),
+        axis=1,
+    )
+    repeated = np.zeros(merged.shape, bool)
+    repeated[:, 1:] = merged[:, 1:] == merged[:, :-1]
+    gone = len(index.features)  # sorts after every flat index
+    merged = np.sort(np.where(repeated | (merged < 0), gone, merged), axis=1)
+    width = int((merged < gone).sum(axis=1).max())
+    return np.where(merged[:, :width] < gone, merged[:, :width], -1).astype(np.int64)
 
 
 @dataclass(frozen=True)
@@ -127,31 +125,57 @@ class Match:
         return float(np.mean([b - a + 1 for a, b in self.segments]))
 
 
-def _continuations(
-    D: np.ndarray,
-    prev_flat: np.ndarray,
-    prev_valid: np.ndarray,
-    flat: np.ndarray,
-    sample: np.ndarray,
-    w: MatchingWeights,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(K, L)`` best continuation cost into each candidate and run length, and from which
-    previous candidate (the lowest index on ties, as a dense argmin would pick)."""
-    keys = np.where(prev_valid, prev_flat, -1)
+def _continuation_sources(
+    cand: np.ndarray, valid: np.ndarray, sample: np.ndarray, n_library: int
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For each way to continue a run — a step (d = 1), a repeat (0), a skip (2) — which
+    candidate of the previous query sample is the same exemplar's sample d before each
+    candidate: ``(found, column)``, each ``(n, K)`` (row 0 never found).
+
+    A flat index minus d is that sample when it stays in the exemplar; one sorted array of
+    ``(row, flat)`` keys over all rows answers every row at once.
+    """
+    n, K = cand.shape
+    stride = n_library + 3
+    keys = np.where(valid, np.arange(n)[:, None] * stride + cand, -1).ravel()
     order = np.argsort(keys, kind="stable")
     sorted_keys = keys[order]
-    best = np.full(D.shape, np.inf)
-    best_p = np.zeros(D.shape, dtype=np.int64)
-    for d, cost in ((1, 0.0), (0, w.C_r), (2, w.C_s)):
-        target = flat - d
+    out = []
+    for d in (1, 0, 2):
+        target = (np.arange(n)[:, None] - 1) * stride + cand - d
         at = np.minimum(np.searchsorted(sorted_keys, target), len(keys) - 1)
-        found = (sorted_keys[at] == target) & (sample - d >= 0)
-        p = order[at]
-        option = np.where(found[:, None], D[p] + cost, np.inf)
-        take = (option < best) | ((option == best) & (p[:, None] < best_p) & found[:, None])
-        best = np.where(take, option, best)
-        best_p = np.where(take, p[:, None], best_p)
-    return best, best_p
+        found = (sorted_keys[at] == target) & valid & (sample - d >= 0)
+        found[0] = False
+        out.append((found, np.where(found, order[at] % K, 0)))
+    return out
+
+
+def _jump_costs(
+    index: LibraryIndex,
+    safe: np.ndarray,
+    query_curvature: np.ndarray,
+    w: MatchingWeights,
+) -> np.ndarray:
+    """``(n, K, K)`` cost of jumping from candidate p of sample i − 1 to q of sample i
+    (C_t + the §3.6.1 appearance, thickness and curvature terms); inf where that is a
+    continuation (the same exemplar, 0 to 2 samples on). Row 0 unused."""
+    profile = index.profile[safe]  # (n, K, P)
+    norms = (profile * profile).sum(axis=2)
+    squared = norms[:-1, :, None] + norms[1:, None, :]
+    squared -= 2.0 * np.einsum("ikp,ilp->ikl", profile[:-1], profile[1:])
+    appearance = np.sqrt(np.maximum(squared, 0.0) / profile.shape[2])
+    thickness = index.thickness[safe]
+    ex, smp = index.exemplar[safe], index.sample[safe]
+    jump = (
+        w.C_t
+        + w.appearance * appearance
+        + w.thickness * np.abs(thickness[:-1, :, None] - thickness[1:, None, :])
+        + w.curvature * np.abs(query_curvature[1:])[:, None, None]
+    )
+    delta = smp[1:, None, :] - smp[:-1, :, None]
+    same = ex[:-1, :, None] == ex[1:, None, :]
+    jump[same & (delta >= 0) & (delta <= 2)] = np.inf
+    return np.concatenate([np.full((1, *jump.shape[1:]), np.inf), jump])
 
 
 def optimal_sequence(
@@ -169,54 +193,42 @@ def optimal_sequence(
     safe = np.where(valid, cand, 0)
     e_f = np.linalg.norm(index.features[safe] - query_features[:, None, :], axis=2)
     e_f = np.where(valid, e_f, np.inf)
-    ex, smp = index.exemplar[safe], index.sample[safe]
+    smp = index.sample[safe]
     short = np.array([(w.C_l + (L - r)) ** 2 if r < L else 0.0 for r in range(1, L + 1)])
+    ways = _continuation_sources(cand, valid, smp, len(index.features))
+    found = np.stack([f for f, _ in ways])[..., None]  # (3, n, K, 1): step, repeat, skip
+    column = np.stack([c for _, c in ways])  # (3, n, K)
+    way_cost = np.array([0.0, w.C_r, w.C_s])[:, None, None]
+    jumps = _jump_costs(index, safe, query_curvature, w)
     D = np.full((K, L), np.inf)
     D[:, 0] = e_f[0] + w.C_e * smp[0]
     back_p = np.zeros((n, K, L), dtype=np.int32)
     back_r = np.zeros((n, K, L), dtype=np.int32)
-    run_index = np.arange(L)
+    back_r[:, :, 1:] = np.arange(L - 1)  # a continued run was one shorter, but at L − 1
+    columns = np.arange(K)
     for i in range(1, n):
-        p_ex, p_s, q_ex, q_s = ex[i - 1], smp[i - 1], ex[i], smp[i]
-        same = p_ex[:, None] == q_ex[None, :]
-        delta = q_s[None, :] - p_s[:, None]
         # Continuations (run length r -> min(r + 1, L)) come from at most three candidates
-        # of the previous sample: the same exemplar's sample 1 (step), 0 (repeat) or 2 (skip)
-        # before; a flat index minus d is that sample when it stays in the exemplar.
-        best_cont, best_p = _continuations(D, safe[i - 1], valid[i - 1], safe[i], q_s, w)
-        new = np.full((K, L), np.inf)
-        arg_p = np.zeros((K, L), dtype=np.int32)
-        arg_r = np.zeros((K, L), dtype=np.int32)
-        new[:, 1:] = best_cont[:, :-1]
-        arg_p[:, 1:], arg_r[:, 1:] = best_p[:, :-1], run_index[None, :-1]
-        saturated = best_cont[:, L - 1] < new[:, L - 1]
-        new[saturated, L - 1] = best_cont[saturated, L - 1]
-        arg_p[saturated, L - 1] = best_p[saturated, L - 1]
-        arg_r[saturated, L - 1] = L - 1
+        # of the previous sample; the lowest one on ties, as a dense argmin would pick.
+        p = column[:, i]
+        option = np.where(found[:, i], D[p] + way_cost, np.inf)  # (3, K, L)
+        best_cont = option.min(axis=0)
+        best_p = np.where(option == best_cont, p[..., None], K).min(axis=0)
         # Jumps: the run ending at p pays the short penalty; the new run starts at length 1.
         ended = D + short[None, :]
         end_r = np.argmin(ended, axis=1)
-        end_cost = ended[np.arange(K), end_r]
-        pf, qf = safe[i - 1], safe[i]
-        pa, pb = index.profile[pf], index.profile[qf]  # RMS profile difference, all pairs
-        squared = (pa * pa).sum(1)[:, None] + (pb * pb).sum(1)[None, :] - 2.0 * pa @ pb.T
-        appearance = np.sqrt(np.maximum(squared, 0.0) / pa.shape[1])
-        jump = (
-            w.C_t
-            + w.appearance * appearance
-            + w.thickness * np.abs(index.thickness[pf][:, None] - index.thickness[qf][None, :])
-            + w.curvature * abs(float(query_curvature[i]))
-        )
-        jump[same & (delta >= 0) & (delta <= 2)] = np.inf  # those are continuations
-        through_jump = end_cost[:, None] + jump
+        through_jump = ended[columns, end_r][:, None] + jumps[i]
         jp = np.argmin(through_jump, axis=0)
-        jump_cost = through_jump[jp, np.arange(K)]
-        better = jump_cost < new[:, 0]
-        new[better, 0] = jump_cost[better]
-        arg_p[better, 0] = jp[better]
-        arg_r[better, 0] = end_r[jp[better]]
+        saturated = best_cont[:, L - 1] < best_cont[:, L - 2]  # r = L stays at L
+        new = np.empty((K, L))
+        new[:, 0] = through_jump[jp, columns]
+        new[:, 1:] = best_cont[:, :-1]
+        new[:, L - 1] = np.where(saturated, best_cont[:, L - 1], best_cont[:, L - 2])
+        arg_p, arg_r = back_p[i], back_r[i]  # filled in place
+        arg_p[:, 0], arg_r[:, 0] = jp, end_r[jp]
+        arg_p[:, 1:] = best_p[:, :-1]
+        arg_p[:, L - 1] = np.where(saturated, best_p[:, L - 1], best_p[:, L - 2])
+        arg_r[:, L - 1] = np.where(saturated, L - 1, L - 2)
         D = new + e_f[i][:, None]
-        back_p[i], back_r[i] = arg_p, arg_r
     final = D + short[None, :] + w.C_e * (index.length[safe[-1]] - 1 - smp[-1])[:, None]
     q, r = np.unravel_index(int(np.argmin(final)), final.shape)
     cost = float(final[q, r])

@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from pipeline.geometry import arc_length, resample_polyline
 from pipeline.library.features import matching_features
@@ -115,43 +114,50 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
             return QueryPixels(*(np.zeros(0, int),) * 2, *(np.zeros(0),) * 3)
     # Only the band along the path is looked at (a bounding box is mostly empty): a disc of
     # the local reach around every sample, plus half the sample step (+1 px of rounding),
-    # covers it.
+    # covers it. Painting the discs keeps each pixel's nearest sample as well (the band and
+    # then a k-d tree query of its pixels took 2.5x as long).
     H, W = y1 - y0 + 1, x1 - x0 + 1
-    band = np.zeros((H, W), bool)
+    nearest_d2 = np.full((H, W), np.inf)
+    nearest_k = np.zeros((H, W), np.int64)
     step = float(np.max(np.linalg.norm(np.diff(x, axis=0), axis=1)))
-    discs: dict[int, np.ndarray] = {}
-    for (cx, cy), r in zip(
-        np.round(x - [x0, y0]).astype(int), np.ceil(reach + step / 2 + 1).astype(int), strict=True
-    ):
-        if r not in discs:
-            yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-            discs[r] = xx * xx + yy * yy <= r * r
-        ya, yb, xa, xb = max(cy - r, 0), min(cy + r + 1, H), max(cx - r, 0), min(cx + r + 1, W)
-        if ya < yb and xa < xb:
-            band[ya:yb, xa:xb] |= discs[r][ya - cy + r : yb - cy + r, xa - cx + r : xb - cx + r]
-    rows, cols = np.nonzero(band)
-    pixels = np.stack([cols + x0, rows + y0], axis=1).astype(np.float64)
-    _, nearest = cKDTree(x).query(pixels)
-    best_d = np.full(len(pixels), np.inf)
-    best_s = np.zeros(len(pixels))
-    best_side = np.zeros(len(pixels))
-    best_along = np.zeros(len(pixels))  # px past the path's end along its end segment
-    best_lateral = np.zeros(len(pixels))  # signed px off that segment's line (+ left)
+    centres = x - [x0, y0]
+    radii = np.ceil(reach + step / 2 + 1)
+    for k, ((cx, cy), r) in enumerate(zip(centres, radii, strict=True)):
+        ya, yb = max(int(np.floor(cy - r)), 0), min(int(np.ceil(cy + r)) + 1, H)
+        xa, xb = max(int(np.floor(cx - r)), 0), min(int(np.ceil(cx + r)) + 1, W)
+        if ya >= yb or xa >= xb:
+            continue
+        d2 = (np.arange(ya, yb)[:, None] - cy) ** 2 + (np.arange(xa, xb)[None, :] - cx) ** 2
+        window = nearest_d2[ya:yb, xa:xb]
+        closer = (d2 < window) & (d2 <= r * r)
+        window[closer] = d2[closer]
+        nearest_k[ya:yb, xa:xb][closer] = k
+    rows, cols = np.nonzero(np.isfinite(nearest_d2))
+    nearest = nearest_k[rows, cols]
+    # Coordinates one array each: numpy's (m, 2) gathers and axis-1 sums cost several times
+    # the same work on flat arrays.
+    px, py = (cols + x0).astype(np.float64), (rows + y0).astype(np.float64)
+    sx, sy = x[:, 0].copy(), x[:, 1].copy()
+    seg_x, seg_y = np.diff(sx), np.diff(sy)
+    seg_length = np.maximum(np.sqrt(seg_x * seg_x + seg_y * seg_y), 1e-6)
+    best_d = np.full(len(px), np.inf)
+    best_s = np.zeros(len(px))
+    best_side = np.zeros(len(px))
+    best_along = np.zeros(len(px))  # px past the path's end along its end segment
+    best_lateral = np.zeros(len(px))  # signed px off that segment's line (+ left)
     n = len(x)
     for first in (nearest - 1, nearest):  # the segments before and after the nearest sample
         a_idx = np.clip(first, 0, n - 2)
-        a, b = x[a_idx], x[a_idx + 1]
-        ab = b - a
-        length = np.maximum(np.hypot(ab[:, 0], ab[:, 1]), 1e-6)
-        t_line = ((pixels - a) * ab).sum(axis=1) / (length * length)
+        ab_x, ab_y, length = seg_x[a_idx], seg_y[a_idx], seg_length[a_idx]
+        rel_x, rel_y = px - sx[a_idx], py - sy[a_idx]
+        t_line = (rel_x * ab_x + rel_y * ab_y) / (length * length)
         t = np.clip(t_line, 0, 1)
-        foot = a + t[:, None] * ab
-        offset = pixels - foot
-        d = np.hypot(offset[:, 0], offset[:, 1])
+        off_x, off_y = rel_x - t * ab_x, rel_y - t * ab_y
+        d = np.sqrt(off_x * off_x + off_y * off_y)
         closer = d < best_d
         best_d = np.where(closer, d, best_d)
         best_s = np.where(closer, a_idx + t, best_s)
-        cross = offset[:, 0] * ab[:, 1] - offset[:, 1] * ab[:, 0]  # + on the left
+        cross = off_x * ab_y - off_y * ab_x  # + on the left
         best_side = np.where(closer, np.sign(cross), best_side)
         # Past the start (first segment, t < 0) or the end (last segment, t > 1).
         past = ((a_idx == 0) & (t_line < 0)) | ((a_idx == n - 2) & (t_line > 1))
@@ -166,10 +172,10 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
     cap = best_along != 0
     v = np.where(cap, best_lateral, best_side * best_d) / half_at
     beyond = best_along / half_at
-    keep = np.hypot(v, beyond) <= REACH
+    keep = v * v + beyond * beyond <= REACH * REACH
     return QueryPixels(
-        pixels[keep, 1].astype(int),
-        pixels[keep, 0].astype(int),
+        rows[keep] + y0,
+        cols[keep] + x0,
         best_s[keep],
         v[keep],
         beyond[keep],

@@ -14,7 +14,7 @@ from pipeline.evaluation.mask_eval import true_exemplar
 from pipeline.image_io import read_grey
 from pipeline.library import LibraryError, load
 from pipeline.runtime import Brush, Canvas, Interaction, Pigment
-from pipeline.runtime.interaction import across_omega, omega_edges, trailing_end
+from pipeline.runtime.interaction import across_omega, trailing_end
 from pipeline.runtime.png import png_bytes
 
 # Runs in one test worker with the other users of its session fixture (./run test).
@@ -181,9 +181,7 @@ def test_smear_drags_the_crossed_paint_along(libraries):
     far = full & (u > 2 * c.u_out - c.u_in)
     exemplar = libraries["smear"].exemplar(region.exemplar)
     e_u, e_v = (exemplar.array(k).astype(float) for k in ("u", "v"))
-    omega = exemplar.array("omega").astype(bool) & np.isfinite(e_u)
-    edges = omega_edges(e_u[omega], np.clip(e_v[omega], -1, 1), operator.u_spans[:2], 16)
-    e_t = across_omega(e_u, np.clip(e_v, -1, 1), *edges, operator.u_spans[2])
+    e_t = across_omega(e_u, np.clip(e_v, -1, 1), operator.entry, operator.exit, operator.u_spans[2])
     psi = exemplar.array("psi").astype(bool) & (e_t > 1.0) & (e_t <= 1.5)
     print(
         f"\nsmear over a blue bar with {region.exemplar}: share of blue ahead of the bar "
@@ -319,6 +317,8 @@ def test_bad_input_is_refused_clearly(libraries):
         canvas.smudge([[10, 10], [90, 40]], smudge, width=0)
     with pytest.raises(ValueError, match="NaN"):
         canvas.smudge([[10, np.nan], [90, 40]], smudge, width=20)
+    with pytest.raises(LibraryError, match="cannot smudge"):
+        canvas.smudge([[10, 10], [90, 40]], Interaction(libraries["smear"]), width=20)
 
 
 def test_render_command(libraries, tmp_path):

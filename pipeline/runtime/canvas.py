@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.library.reader import Library
+from pipeline.library.reader import Library, LibraryError
 from pipeline.pigment.models import predict
 from pipeline.runtime.brush import Stroke
 from pipeline.runtime.colour import Lab_to_srgb, parse_colour
@@ -118,9 +118,15 @@ class Canvas:
 
         Raises
         ------
+        LibraryError
+            ``smudge`` was made from a smear library.
         ValueError
             A bad path, width or pressure, or a path entirely off the canvas.
         """
+        if smudge.kind != "smudge":
+            raise LibraryError(
+                smudge.path, f"a {smudge.kind!r} library cannot smudge", "open a smudge library"
+            )
         points, pressure = check_path(points, pressure)
         if not np.isfinite(width) or width <= 0:
             raise ValueError(f"a smudge needs a positive width in px, not {width!r}")

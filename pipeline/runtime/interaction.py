@@ -135,14 +135,17 @@ def across_omega(
 class InteractionOperator:
     """One exemplar ready to warp: its operator on a ``(GRID_U, GRID_V)`` grid over Π.
 
-    ``u_spans`` = (u(p5), u(p6), u(p7)) of the exemplar's foreground; ``grid[i, j]`` is the
-    mean operator at ``t = 2 (i + ½) / GRID_U`` (:func:`across_omega`) and
+    ``u_spans`` = (u(p5), u(p6), u(p7)) of the exemplar's foreground; ``entry`` and ``exit``
+    Ω's edges per v bin (:func:`omega_edges`); ``grid[i, j]`` is the mean operator at
+    ``t = 2 (i + ½) / GRID_U`` (:func:`across_omega`) and
     ``v = −1 + (j + ½) · 2 / GRID_V``; ``attenuation`` likewise (ones for smears);
     ``feature`` the §3.7.2 matching feature.
     """
 
     id: str
     u_spans: tuple[float, float, float]
+    entry: np.ndarray
+    exit: np.ndarray
     grid: np.ndarray
     attenuation: np.ndarray
     feature: np.ndarray
@@ -178,9 +181,10 @@ def operator_of(exemplar: Exemplar) -> InteractionOperator:
         )
     omega = exemplar.array("omega").astype(bool) & np.isfinite(u)
     pi = (omega | exemplar.array("psi").astype(bool)) & np.isfinite(u)
-    edges = omega_edges(u[omega], np.clip(v[omega], -1, 1), spans[:2], GRID_V)
-    at_u = across_omega(u[pi], np.clip(v[pi], -1, 1), *edges, spans[2]) / 2
-    at_v = (np.clip(v[pi], -1, 1) + 1) / 2
+    v = np.clip(v, -1, 1)
+    entry, exit_ = omega_edges(u[omega], v[omega], spans[:2], GRID_V)
+    at_u = across_omega(u[pi], v[pi], entry, exit_, spans[2]) / 2
+    at_v = (v[pi] + 1) / 2
     grid = _binned_mean(at_u, at_v, exemplar.operator[pi].astype(np.float64))
     try:
         attenuation = _binned_mean(at_u, at_v, exemplar.array("attenuation")[pi].astype(float))
@@ -195,7 +199,7 @@ def operator_of(exemplar: Exemplar) -> InteractionOperator:
     feature = square_feature(
         background & foreground, background & ~foreground & near, omega, direction
     )
-    return InteractionOperator(exemplar.id, tuple(spans), grid, attenuation, feature)
+    return InteractionOperator(exemplar.id, tuple(spans), entry, exit_, grid, attenuation, feature)
 
 
 @dataclass(frozen=True)
@@ -326,13 +330,12 @@ def trailing_end(op: InteractionOperator, crossing: Crossing) -> float:
 def tool_fade(u: np.ndarray, v: np.ndarray, op: InteractionOperator, crossing: Crossing):
     """1 inside a smudging tool's footprint, falling linearly to 0 over :data:`EDGE_FADE`
     of its half-width at its sides (|v| → 1) and of Ψ's length towards Ψ's end, or the
-    path's end if the path stops first (the tool lifts there); 0 off the stroke."""
+    path's end if the path stops first (the tool lifts there). ``u``, ``v``: pixels on the
+    stroke."""
     stop = min(trailing_end(op, crossing), 1.0)
     tail = max(stop - crossing.u_out, 1e-9)
-    with np.errstate(invalid="ignore"):  # NaN u, v off the stroke
-        side = np.clip((1.0 - np.abs(v)) / EDGE_FADE, 0.0, 1.0)
-        end = np.clip((stop - u) / (EDGE_FADE * tail), 0.0, 1.0)
-    return np.nan_to_num(side * end)
+    side = np.clip((1.0 - np.abs(v)) / EDGE_FADE, 0.0, 1.0)
+    return side * np.clip((stop - u) / (EDGE_FADE * tail), 0.0, 1.0)
 
 
 def warp_operator(
@@ -381,7 +384,7 @@ class Interaction:
                 f"a {library.kind!r} library has no interaction operators",
                 "open a smear or smudge library",
             )
-        self.kind = library.kind
+        self.kind, self.path = library.kind, library.path
         self.operators = tuple(operator_of(e) for e in library.exemplars)
         self._features = np.stack([o.feature.ravel() for o in self.operators])
 
@@ -409,7 +412,8 @@ class Interaction:
             taken = None
             if self.kind == "smudge":
                 moved, fade = warp_operator(op, (op.grid, op.attenuation), u, v, crossing)
-                fade = fade * tool_fade(u, v, op, crossing)
+                inside = fade > 0  # Π_q's pixels: warp_operator leaves 0 elsewhere
+                fade[inside] *= tool_fade(u[inside], v[inside], op, crossing)
                 alpha = np.clip(moved, 0.0, 1.0) * fade
                 taken = np.clip(-moved, 0.0, 1.0) * fade
             else:

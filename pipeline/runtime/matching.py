@@ -127,10 +127,10 @@ class Match:
 
 def _continuation_sources(
     cand: np.ndarray, valid: np.ndarray, sample: np.ndarray, n_library: int
-) -> list[tuple[np.ndarray, np.ndarray]]:
+) -> tuple[np.ndarray, np.ndarray]:
     """For each way to continue a run — a step (d = 1), a repeat (0), a skip (2) — which
     candidate of the previous query sample is the same exemplar's sample d before each
-    candidate: ``(found, column)``, each ``(n, K)`` (row 0 never found).
+    candidate: ``(found, column)``, each ``(3, n, K)`` in that order (row 0 never found).
 
     A flat index minus d is that sample when it stays in the exemplar; one sorted array of
     ``(row, flat)`` keys over all rows answers every row at once.
@@ -140,14 +140,12 @@ def _continuation_sources(
     keys = np.where(valid, np.arange(n)[:, None] * stride + cand, -1).ravel()
     order = np.argsort(keys, kind="stable")
     sorted_keys = keys[order]
-    out = []
-    for d in (1, 0, 2):
-        target = (np.arange(n)[:, None] - 1) * stride + cand - d
-        at = np.minimum(np.searchsorted(sorted_keys, target), len(keys) - 1)
-        found = (sorted_keys[at] == target) & valid & (sample - d >= 0)
-        found[0] = False
-        out.append((found, np.where(found, order[at] % K, 0)))
-    return out
+    d = np.array([1, 0, 2])[:, None, None]
+    target = (np.arange(n)[:, None] - 1) * stride + cand - d
+    at = np.minimum(np.searchsorted(sorted_keys, target), len(keys) - 1)
+    found = (sorted_keys[at] == target) & valid & (sample - d >= 0)
+    found[:, 0] = False
+    return found, np.where(found, order[at] % K, 0)
 
 
 def _jump_costs(
@@ -156,9 +154,9 @@ def _jump_costs(
     query_curvature: np.ndarray,
     w: MatchingWeights,
 ) -> np.ndarray:
-    """``(n, K, K)`` cost of jumping from candidate p of sample i − 1 to q of sample i
-    (C_t + the §3.6.1 appearance, thickness and curvature terms); inf where that is a
-    continuation (the same exemplar, 0 to 2 samples on). Row 0 unused."""
+    """``(n − 1, K, K)``: row i − 1 the cost of jumping from candidate p of sample i − 1 to
+    q of sample i (C_t + the §3.6.1 appearance, thickness and curvature terms); inf where
+    that is a continuation (the same exemplar, 0 to 2 samples on)."""
     profile = index.profile[safe]  # (n, K, P)
     norms = (profile * profile).sum(axis=2)
     squared = norms[:-1, :, None] + norms[1:, None, :]
@@ -175,7 +173,7 @@ def _jump_costs(
     delta = smp[1:, None, :] - smp[:-1, :, None]
     same = ex[:-1, :, None] == ex[1:, None, :]
     jump[same & (delta >= 0) & (delta <= 2)] = np.inf
-    return np.concatenate([np.full((1, *jump.shape[1:]), np.inf), jump])
+    return jump
 
 
 def optimal_sequence(
@@ -195,9 +193,8 @@ def optimal_sequence(
     e_f = np.where(valid, e_f, np.inf)
     smp = index.sample[safe]
     short = np.array([(w.C_l + (L - r)) ** 2 if r < L else 0.0 for r in range(1, L + 1)])
-    ways = _continuation_sources(cand, valid, smp, len(index.features))
-    found = np.stack([f for f, _ in ways])[..., None]  # (3, n, K, 1): step, repeat, skip
-    column = np.stack([c for _, c in ways])  # (3, n, K)
+    found, column = _continuation_sources(cand, valid, smp, len(index.features))
+    found = found[..., None]  # (3, n, K, 1): step, repeat, skip
     way_cost = np.array([0.0, w.C_r, w.C_s])[:, None, None]
     jumps = _jump_costs(index, safe, query_curvature, w)
     D = np.full((K, L), np.inf)
@@ -216,7 +213,7 @@ def optimal_sequence(
         # Jumps: the run ending at p pays the short penalty; the new run starts at length 1.
         ended = D + short[None, :]
         end_r = np.argmin(ended, axis=1)
-        through_jump = ended[columns, end_r][:, None] + jumps[i]
+        through_jump = ended[columns, end_r][:, None] + jumps[i - 1]
         jp = np.argmin(through_jump, axis=0)
         saturated = best_cont[:, L - 1] < best_cont[:, L - 2]  # r = L stays at L
         new = np.empty((K, L))

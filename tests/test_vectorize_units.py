@@ -18,7 +18,7 @@ from pipeline.annotation.proposal import propose_endpoints
 from pipeline.params import load_params
 from pipeline.vectorize.etf import edge_tangent_flow
 from pipeline.vectorize.graph_baseline import baseline_path_cost
-from pipeline.vectorize.spine import SpineWeights, shortest_path, spine_graph
+from pipeline.vectorize.spine import SpineWeights, disc_maximum, shortest_path, spine_graph
 from pipeline.vectorize.stage import VectorizeError, run_vectorize, vectorize_exemplar
 from pipeline.vectorize.uv import mba
 
@@ -63,6 +63,17 @@ def test_compiled_dijkstra_finds_the_optimal_path_cost():
     assert cost == pytest.approx(baseline_path_cost(graph, start, end, weights), rel=1e-6)
     # The centring term keeps a straight bar's spine on its middle row.
     assert np.abs(path[10:-10, 1] - 59.5).max() <= 2.0
+
+
+@pytest.mark.parametrize("diameter", [1, 3, 5, 9, 21, 53, 101])
+def test_disc_maximum_is_the_elliptical_dilation(diameter):
+    """The centring field's local maximum, by nested rectangles, equals OpenCV's ellipse."""
+    rng = np.random.default_rng(diameter)
+    image = rng.random((83, 127)).astype(np.float32)
+    element = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (diameter, diameter))
+    assert np.array_equal(disc_maximum(image, diameter), cv2.dilate(image, element))
+    with pytest.raises(ValueError, match="odd diameter"):
+        disc_maximum(image, diameter + 1)
 
 
 def test_proposal_centres_the_ends_of_a_blunt_stroke():

@@ -123,16 +123,55 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-x))
 
 
+CELLS_PER_REACH = 6
+"""Cells of :func:`within_reach`'s occupancy grid per ``reach``: finer cells pass fewer
+far points on to the k-d tree, at a larger stencil."""
+
+
+def within_reach(spine: np.ndarray, points: np.ndarray, reach: float) -> np.ndarray:
+    """True for every point within ``reach`` of a spine point (and a few beyond it).
+
+    A grid of cells ``reach / CELLS_PER_REACH`` wide marks every cell whose nearest corner
+    lies within ``reach`` of a spine point's cell, so no point within ``reach`` is missed.
+    A k-d tree answers a far point nearly as slowly as a near one (≈ 0.4 against 0.5 µs
+    here), and most of a stroke's bounding box is far from it.
+    """
+    cell = reach / CELLS_PER_REACH
+    origin = spine.min(axis=0) - reach
+    shape = (np.floor((spine.max(axis=0) + reach - origin) / cell).astype(int) + 1)[::-1]
+    r = CELLS_PER_REACH + 1
+    dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
+    gap = np.hypot(np.maximum(np.abs(dx) - 1, 0), np.maximum(np.abs(dy) - 1, 0)) * cell
+    spine_cells = np.floor((spine - origin) / cell).astype(int)
+    marked = np.zeros(shape, bool)
+    marked[
+        np.clip(spine_cells[:, 1, None] + dy[gap <= reach], 0, shape[0] - 1),
+        np.clip(spine_cells[:, 0, None] + dx[gap <= reach], 0, shape[1] - 1),
+    ] = True
+    cells = np.floor((points - origin) / cell).astype(int)
+    on_grid = np.all((cells >= 0) & (cells < shape[::-1]), axis=1)
+    near = np.zeros(len(points), bool)
+    near[on_grid] = marked[cells[on_grid, 1], cells[on_grid, 0]]
+    return near
+
+
 def spine_coordinates(
     spine: np.ndarray, points: np.ndarray, reach: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distance to a dense spine, index of the nearest spine point and side (±1) per point.
 
     Points beyond ``reach`` get distance ``2 reach`` and index 0 (outside any stroke).
+    Only points :func:`within_reach` are looked up in the k-d tree (twice as fast, the same
+    answers).
     """
-    dist, idx = cKDTree(spine).query(points, distance_upper_bound=reach)
-    far = ~np.isfinite(dist)  # beyond reach: outside the stroke whatever its texture
-    dist[far], idx[far] = 2 * reach, 0
+    dist = np.full(len(points), 2 * reach)
+    idx = np.zeros(len(points), np.intp)
+    near = np.flatnonzero(within_reach(spine, points, reach))
+    found_dist, found_idx = cKDTree(spine, leafsize=32).query(
+        points[near], distance_upper_bound=reach
+    )
+    found = np.isfinite(found_dist)  # beyond reach: outside the stroke whatever its texture
+    dist[near[found]], idx[near[found]] = found_dist[found], found_idx[found]
     tangent = np.gradient(spine, axis=0)
     tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
     rel = points - spine[idx]

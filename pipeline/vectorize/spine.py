@@ -135,8 +135,7 @@ def spine_graph(mask: np.ndarray, tangent: np.ndarray, band_px: int = 3) -> Spin
     dt = cv2.distanceTransform(region, cv2.DIST_L2, 5)
     # Medialness relative to the local width (1 on the medial axis of thin and wide parts
     # alike): DT over the largest DT within one maximal radius.
-    reach = 2 * int(np.ceil(dt.max())) + 1
-    local_max = cv2.dilate(dt, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (reach, reach)))
+    local_max = disc_maximum(dt, 2 * int(np.ceil(dt.max())) + 1)
     centred = dt / np.maximum(local_max, 1e-6)
     return SpineGraph(
         band,
@@ -144,6 +143,28 @@ def spine_graph(mask: np.ndarray, tangent: np.ndarray, band_px: int = 3) -> Spin
         flow_coherence(tangent).astype(np.float64),
         centred.astype(np.float64),
     )
+
+
+def disc_maximum(image: np.ndarray, diameter: int) -> np.ndarray:
+    """``image`` dilated by OpenCV's elliptical element of an odd ``diameter``, as the largest
+    of its dilations by the element's nested centred rectangles (each separable).
+
+    The same values as ``cv2.dilate`` with the ellipse (whose rows shorten away from the
+    centre, so the rectangles' union is the ellipse), in about half the time.
+    """
+    if diameter % 2 == 0:
+        raise ValueError(f"an elliptical element is centred at an odd diameter, not {diameter}")
+    element = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (diameter, diameter)) > 0
+    centre = diameter // 2
+    half_widths = element.sum(axis=1) // 2  # per row; every row of the ellipse is centred
+    rows = element.any(axis=1)
+    out = None
+    for half_width in np.unique(half_widths[rows]):
+        half_height = np.abs(np.flatnonzero(rows & (half_widths >= half_width)) - centre).max()
+        rectangle = np.ones((2 * half_height + 1, 2 * half_width + 1), np.uint8)
+        dilated = cv2.dilate(image, rectangle)
+        out = dilated if out is None else np.maximum(out, dilated, out=out)
+    return out
 
 
 def flow_coherence(tangent: np.ndarray, sigma_px: float = 3.0) -> np.ndarray:

@@ -20,6 +20,7 @@ Deterministic: no randomness anywhere; the same call gives the same arrays.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.ndimage import map_coordinates
@@ -48,24 +49,44 @@ PAPER_LAB = np.array([100.0, 0.0, 0.0])
 class Stroke:
     """A synthesised stroke over the canvas window starting at ``origin`` (x, y) px.
 
-    ``coverage`` is paint coverage in [0, 1]; ``Lab`` the colour of the stroke on white
-    paper (C_f of §3.6); ``solid`` the colour the paint has where it covers fully (what a
-    compositor lays over the canvas with ``coverage``); ``uv`` the query's parameterisation
-    (NaN outside); ``segments`` which exemplar samples each query segment used.
+    ``coverage`` is paint coverage in [0, 1]; ``uv`` the query's parameterisation (NaN
+    outside); ``segments`` which exemplar samples each query segment used. The colours are
+    kept per pixel of the stroke (``pixels``: rows and columns in the window): ``pixel_Lab``
+    the colour of the stroke on white paper (C_f of §3.6), ``pixel_solid`` the colour the
+    paint has where it covers fully (what a compositor lays over the canvas with
+    ``coverage``); :attr:`Lab` and :attr:`solid` are them as window images.
     """
 
     origin: tuple[int, int]
     coverage: np.ndarray
-    Lab: np.ndarray
-    solid: np.ndarray
     uv: np.ndarray
     segments: tuple[dict, ...]
     match: Match
     query: Query
+    pixels: tuple[np.ndarray, np.ndarray]
+    pixel_Lab: np.ndarray
+    pixel_solid: np.ndarray
+    solid_elsewhere: np.ndarray
+    """The solid colour off the stroke's pixels: the paper, or a flat stroke's colour."""
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.coverage.shape
+
+    @cached_property
+    def Lab(self) -> np.ndarray:
+        """``(h, w, 3)`` colour on white paper; the paper off the stroke."""
+        return self._image(PAPER_LAB, self.pixel_Lab)
+
+    @cached_property
+    def solid(self) -> np.ndarray:
+        """``(h, w, 3)`` solid colour of the paint."""
+        return self._image(self.solid_elsewhere, self.pixel_solid)
+
+    def _image(self, elsewhere: np.ndarray, on_pixels: np.ndarray) -> np.ndarray:
+        image = np.tile(elsewhere, (*self.shape, 1))  # (a broadcast copy takes 5x as long)
+        image[self.pixels] = on_pixels
+        return image
 
 
 def _interp_rows(points: np.ndarray, at: np.ndarray) -> np.ndarray:
@@ -159,20 +180,20 @@ class Brush:
         cov = np.zeros((h, w), np.float32)
         cov[rows, cols] = coverage
         uv = pixels_uv(query, pixels, (x0, y0), (h, w))
-        # Off the stroke's pixels both colours are the paper (no paint, nothing to lay).
-        Lab = np.tile(PAPER_LAB, (h, w, 1))  # (a broadcast copy takes 5x as long)
+        # Colours per stroke pixel only: two (h, w, 3) images were 14 MB of fresh pages per
+        # stroke, and the canvas composites pixel by pixel anyway.
         if shading == "exemplar":
-            solid = Lab.copy()
             L = 100.0 * lightness
             chroma = (100.0 - L) / 100.0
             on = np.stack([L, chroma * target[1], chroma * target[2]], axis=-1)
             a = np.maximum(coverage, 0.05)[:, None]
             top = (on - (1.0 - a) * PAPER_LAB) / a
             top[:, 0] = np.clip(top[:, 0], 0.0, 100.0)
-            Lab[rows, cols], solid[rows, cols] = on, top
+            elsewhere = PAPER_LAB
         else:
-            solid = np.tile(target, (h, w, 1))
-            Lab[rows, cols] = coverage[:, None] * target + (1.0 - coverage[:, None]) * PAPER_LAB
+            on = coverage[:, None] * target + (1.0 - coverage[:, None]) * PAPER_LAB
+            top = np.tile(target, (len(coverage), 1))
+            elsewhere = np.asarray(target, np.float64)
         segments = tuple(
             {
                 "query_samples": [a, b],
@@ -181,7 +202,7 @@ class Brush:
             }
             for a, b in match.segments
         )
-        return Stroke((x0, y0), cov, Lab, solid, uv, segments, match, query)
+        return Stroke((x0, y0), cov, uv, segments, match, query, (rows, cols), on, top, elsewhere)
 
     def _warp(self, query: Query, match: Match, pixels) -> tuple[np.ndarray, np.ndarray]:
         """Lightness and coverage per query pixel: warped segments, cross-faded (§3.6.2)."""

@@ -90,11 +90,16 @@ class Canvas:
             A stroke entirely off the canvas.
         """
         canvas, local = self._window(stroke)
-        cover = stroke.coverage[local]
-        on = np.nonzero(cover >= MIN_COVERAGE)  # indices: faster than a mask on (h, w, 3)
+        # The stroke's own pixels, in the window's coordinates (indices: faster than masks).
+        rows, cols = stroke.pixels
+        cover = stroke.coverage[rows, cols]
+        rows, cols = rows - local[0].start, cols - local[1].start
+        h, w = canvas[0].stop - canvas[0].start, canvas[1].stop - canvas[1].start
+        laid = (cover >= MIN_COVERAGE) & (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+        on, cover = (rows[laid], cols[laid]), cover[laid]
         window = self.Lab[canvas]
         bg = window[on]
-        fg = stroke.solid[local][on]
+        fg = stroke.pixel_solid[laid]
         used = []
         if smear is not None:
             origin = (canvas[1].start, canvas[0].start)
@@ -103,8 +108,8 @@ class Canvas:
                 fg = share * region.colour[on] + (1.0 - share) * fg
                 used.append(region.exemplar)
         top = fg if pigment is None else pigment.composite(fg, bg)
-        window[on] = bg + cover[on][:, None] * (top - bg)
-        np.maximum(self.coverage[canvas], cover, out=self.coverage[canvas])
+        window[on] = bg + cover[:, None] * (top - bg)
+        np.maximum(self.coverage[canvas], stroke.coverage[local], out=self.coverage[canvas])
         return used
 
     def smudge(self, points, smudge: Interaction, width: float, pressure=None) -> list[str]:

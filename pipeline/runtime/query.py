@@ -19,6 +19,8 @@ from pipeline.library.features import matching_features
 
 REACH = 1.15
 """Pixels up to this many half-thicknesses from the spine belong to the query region."""
+PROJECTION_CHUNK = 8192
+"""Pixels projected onto the path at a time (64 KB per temporary)."""
 
 
 @dataclass(frozen=True)
@@ -122,21 +124,39 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
     step = float(np.max(np.linalg.norm(np.diff(x, axis=0), axis=1)))
     centres = x - [x0, y0]
     radii = np.ceil(reach + step / 2 + 1)
+    row_d2 = (np.arange(H)[None, :] - centres[:, 1:]) ** 2  # (n, H): every sample's rows
+    col_d2 = (np.arange(W)[None, :] - centres[:, :1]) ** 2
+    # d2 <= r² and d2 < the nearest so far, as one comparison against the smaller bound.
+    bound = np.nextafter(radii * radii, np.inf)
     for k, ((cx, cy), r) in enumerate(zip(centres, radii, strict=True)):
         ya, yb = max(int(np.floor(cy - r)), 0), min(int(np.ceil(cy + r)) + 1, H)
         xa, xb = max(int(np.floor(cx - r)), 0), min(int(np.ceil(cx + r)) + 1, W)
         if ya >= yb or xa >= xb:
             continue
-        d2 = (np.arange(ya, yb)[:, None] - cy) ** 2 + (np.arange(xa, xb)[None, :] - cx) ** 2
+        d2 = row_d2[k, ya:yb, None] + col_d2[k, None, xa:xb]
         window = nearest_d2[ya:yb, xa:xb]
-        closer = (d2 < window) & (d2 <= r * r)
-        window[closer] = d2[closer]
-        nearest_k[ya:yb, xa:xb][closer] = k
+        closer = d2 < np.minimum(window, bound[k])
+        np.copyto(window, d2, where=closer)
+        np.copyto(nearest_k[ya:yb, xa:xb], k, where=closer)
     rows, cols = np.nonzero(np.isfinite(nearest_d2))
     nearest = nearest_k[rows, cols]
-    # Coordinates one array each: numpy's (m, 2) gathers and axis-1 sums cost several times
-    # the same work on flat arrays.
     px, py = (cols + x0).astype(np.float64), (rows + y0).astype(np.float64)
+    # In chunks: some forty temporaries of a chunk stay in the heap and the cache, where
+    # whole-band ones (0.5 MB each) were fresh pages each stroke, 5000 page faults.
+    s, v, beyond = np.empty(len(px)), np.empty(len(px)), np.empty(len(px))
+    for a in range(0, len(px), PROJECTION_CHUNK):
+        b = a + PROJECTION_CHUNK
+        s[a:b], v[a:b], beyond[a:b] = _project(px[a:b], py[a:b], nearest[a:b], x, half)
+    keep = v * v + beyond * beyond <= REACH * REACH
+    return QueryPixels(rows[keep] + y0, cols[keep] + x0, s[keep], v[keep], beyond[keep])
+
+
+def _project(
+    px: np.ndarray, py: np.ndarray, nearest: np.ndarray, x: np.ndarray, half: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(s, v, beyond)`` of pixels at ``(px, py)`` (coordinates one array each: numpy's
+    ``(m, 2)`` gathers and axis-1 sums cost several times the same work on flat arrays),
+    projected onto the path segments before and after each one's ``nearest`` sample."""
     sx, sy = x[:, 0].copy(), x[:, 1].copy()
     seg_x, seg_y = np.diff(sx), np.diff(sy)
     seg_length = np.maximum(np.sqrt(seg_x * seg_x + seg_y * seg_y), 1e-6)
@@ -163,20 +183,11 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
         past = ((a_idx == 0) & (t_line < 0)) | ((a_idx == n - 2) & (t_line > 1))
         best_along = np.where(closer, np.where(past, (t_line - t) * length, 0.0), best_along)
         best_lateral = np.where(closer, cross / length, best_lateral)
-    k = np.arange(n)
-    half_at = np.interp(best_s, k, half)
+    half_at = np.interp(best_s, np.arange(n), half)
     # In an end cap, v is the offset across the end segment's line and ``beyond`` the
     # distance past it, so the cap's (s, v, beyond) runs on continuously from the body's;
     # a radial v with the side's sign jumped from +|v| to −|v| on the spine's extension,
     # a seam through every cap.
     cap = best_along != 0
     v = np.where(cap, best_lateral, best_side * best_d) / half_at
-    beyond = best_along / half_at
-    keep = v * v + beyond * beyond <= REACH * REACH
-    return QueryPixels(
-        rows[keep] + y0,
-        cols[keep] + x0,
-        best_s[keep],
-        v[keep],
-        beyond[keep],
-    )
+    return best_s, v, best_along / half_at

@@ -14,7 +14,7 @@ from pipeline.evaluation.mask_eval import true_exemplar
 from pipeline.image_io import read_grey
 from pipeline.library import LibraryError, load
 from pipeline.runtime import Brush, Canvas, Interaction, Pigment
-from pipeline.runtime.interaction import across_omega, trailing_end
+from pipeline.runtime.interaction import MIN_EDGE_PX, across_omega, omega_edges, trailing_end
 from pipeline.runtime.png import png_bytes
 
 # Runs in one test worker with the other users of its session fixture (./run test).
@@ -334,6 +334,20 @@ def test_render_command(libraries, tmp_path):
     bad = run_pipeline("render", "--library", library, "--path", path, "--out", tmp_path / "p.png")
     assert bad.returncode == 2 and "two distinct points" in bad.stderr
     assert not (tmp_path / "p.png").exists()
+
+
+def test_omega_edges_are_the_percentiles_of_each_v_bin():
+    """Ω's entry and exit per v bin (one sort for all bins) are np.percentile's 2nd and 98th
+    of the bin's u, exactly; a bin with fewer than MIN_EDGE_PX pixels keeps the span."""
+    rng = np.random.default_rng(4)
+    for size in (0, 3, 50, 2000):
+        u, v = np.round(rng.random(size), 3), rng.uniform(-1, 1, size) ** 3
+        entry, exit_ = omega_edges(u, v, (0.25, 0.5), 16)
+        bins = np.clip(((v + 1) / 2 * 16).astype(int), 0, 15)
+        for j in range(16):
+            at = u[bins == j]
+            expected = np.percentile(at, [2.0, 98.0]) if len(at) >= MIN_EDGE_PX else (0.25, 0.5)
+            assert (entry[j], exit_[j]) == tuple(expected)
 
 
 def test_end_caps_continue_the_stroke_parameterisation():

@@ -112,10 +112,20 @@ def omega_edges(
     2nd and 98th percentiles of u there; ``span`` where a bin holds < :data:`MIN_EDGE_PX`."""
     iv = np.clip(((v + 1) / 2 * n_bins).astype(int), 0, n_bins - 1)
     entry, exit_ = np.full(n_bins, float(span[0])), np.full(n_bins, float(span[1]))
-    for j in range(n_bins):
-        at = u[iv == j]
-        if len(at) >= MIN_EDGE_PX:
-            entry[j], exit_[j] = np.percentile(at, [2.0, 98.0])
+    # Every bin's percentiles from one sort by (bin, u), as np.percentile's "linear" method
+    # gives them (a percentile call per bin took three times as long).
+    order = np.lexsort((u, iv))
+    sorted_u = u[order]
+    count = np.bincount(iv, minlength=n_bins)
+    first = np.concatenate([[0], np.cumsum(count)[:-1]])
+    full = count >= MIN_EDGE_PX
+    for edge, q in ((entry, 0.02), (exit_, 0.98)):
+        at = q * (count[full] - 1)
+        below = np.floor(at).astype(int)
+        above = np.minimum(below + 1, count[full] - 1)
+        lo, hi = sorted_u[first[full] + below], sorted_u[first[full] + above]
+        gamma = at - below  # numpy's lerp, from the nearer end
+        edge[full] = np.where(gamma >= 0.5, hi - (hi - lo) * (1 - gamma), lo + (hi - lo) * gamma)
     return entry, exit_
 
 
@@ -260,7 +270,8 @@ def integrated_colour(
     pick = painted & bins.on & (bins.iu >= start) & (bins.iu < stop)
     flat = bins.iu[pick] * QUERY_V_BINS + bins.iv[pick]
     size = bins.n_u * QUERY_V_BINS
-    S = np.stack([np.bincount(flat, canvas_Lab[pick][:, c], size) for c in range(3)], axis=-1)
+    picked = canvas_Lab[pick]
+    S = np.stack([np.bincount(flat, picked[:, c], size) for c in range(3)], axis=-1)
     N = np.bincount(flat, minlength=size).astype(np.float64)
     S = S.reshape(bins.n_u, QUERY_V_BINS, 3)[start:stop]
     N = N.reshape(bins.n_u, QUERY_V_BINS)[start:stop]
@@ -268,7 +279,7 @@ def integrated_colour(
     W = np.where(du >= 0, 1.0 / (du + EPSILON), 0.0)  # W[i, k]: the region's bin k feeds i
     weight = W @ N
     colour = np.einsum("ik,kvc->ivc", W, S) / np.maximum(weight, 1e-12)[..., None]
-    mean = canvas_Lab[pick].mean(axis=0)
+    mean = picked.mean(axis=0)
     return np.where(weight[..., None] > 0, colour, mean)
 
 

@@ -9,6 +9,18 @@ stages:
       - pipeline/capture/chart_grid.py
       - pipeline/pigment/paints.py
       - pipeline/pigment/km.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/atomic.py
+      - pipeline/capture/__init__.py
+      - pipeline/cli.py
+      - pipeline/errors.py
+      - pipeline/geometry.py
+      - pipeline/morphology.py
+      - pipeline/parallel.py
+      - pipeline/params.py
+      - pipeline/pigment/__init__.py
+      - pipeline/progress.py
     params:
       - sample
       - decode.px_per_mm
@@ -23,6 +35,18 @@ stages:
       - pipeline/colorimetry
       - pipeline/capture/sheet.py
       - pipeline/image_io.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/atomic.py
+      - pipeline/capture/__init__.py
+      - pipeline/cli.py
+      - pipeline/contact_sheet.py
+      - pipeline/errors.py
+      - pipeline/geometry.py
+      - pipeline/hashing.py
+      - pipeline/parallel.py
+      - pipeline/params.py
+      - pipeline/progress.py
     params:
       - decode
     outs:
@@ -38,6 +62,19 @@ stages:
         - pipeline/masking
         - pipeline/image_io.py
         - pipeline/capture/sheet.py
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/atomic.py
+        - pipeline/capture/__init__.py
+        - pipeline/cli.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/cielab.py
+        - pipeline/contact_sheet.py
+        - pipeline/errors.py
+        - pipeline/geometry.py
+        - pipeline/morphology.py
+        - pipeline/params.py
+        - pipeline/progress.py
       params:
         - mask
         - libraries.${key}
@@ -56,6 +93,20 @@ stages:
         - pipeline/annotation/model.py
         - pipeline/image_io.py
         - pipeline/annotation/proposal.py
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/annotation/__init__.py
+        - pipeline/atomic.py
+        - pipeline/cli.py
+        - pipeline/contact_sheet.py
+        - pipeline/errors.py
+        - pipeline/geometry.py
+        - pipeline/hashing.py
+        - pipeline/inputs.py
+        - pipeline/morphology.py
+        - pipeline/parallel.py
+        - pipeline/params.py
+        - pipeline/progress.py
       params:
         - vectorize
       outs:
@@ -75,6 +126,20 @@ stages:
         - pipeline/precompute
         - pipeline/image_io.py
         - pipeline/library/features.py
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/atomic.py
+        - pipeline/cli.py
+        - pipeline/errors.py
+        - pipeline/hashing.py
+        - pipeline/inputs.py
+        - pipeline/library/__init__.py
+        - pipeline/library/reader.py
+        - pipeline/parallel.py
+        - pipeline/params.py
+        - pipeline/progress.py
+        - pipeline/vectorize/__init__.py
+        - pipeline/vectorize/uv.py
       params:
         - precompute
         - libraries.${key}.sdf
@@ -93,6 +158,23 @@ stages:
         - pipeline/release
         - pipeline/image_io.py
         - pipeline/library
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/atomic.py
+        - pipeline/cli.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/cielab.py
+        - pipeline/colorimetry/colour_science.py
+        - pipeline/contact_sheet.py
+        - pipeline/errors.py
+        - pipeline/hashing.py
+        - pipeline/parallel.py
+        - pipeline/params.py
+        - pipeline/pigment/__init__.py
+        - pipeline/pigment/km.py
+        - pipeline/pigment/models.py
+        - pipeline/pigment/paints.py
+        - pipeline/progress.py
       params:
         - libraries.${key}
         - decode
@@ -108,6 +190,24 @@ stages:
       - pipeline/charts
       - pipeline/image_io.py
       - pipeline/capture/chart_grid.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/atomic.py
+      - pipeline/capture/__init__.py
+      - pipeline/capture/sheet.py
+      - pipeline/cli.py
+      - pipeline/colorimetry/__init__.py
+      - pipeline/colorimetry/colour_science.py
+      - pipeline/colorimetry/correction.py
+      - pipeline/colorimetry/spectra.py
+      - pipeline/contact_sheet.py
+      - pipeline/decode/__init__.py
+      - pipeline/decode/calibration.py
+      - pipeline/decode/colorchecker.py
+      - pipeline/errors.py
+      - pipeline/geometry.py
+      - pipeline/params.py
+      - pipeline/progress.py
     params:
       - charts.n
     outs:
@@ -122,6 +222,19 @@ stages:
         - pipeline/image_io.py
         - pipeline/pigment
         - pipeline/library
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/atomic.py
+        - pipeline/cli.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/cielab.py
+        - pipeline/colorimetry/colour_science.py
+        - pipeline/contact_sheet.py
+        - pipeline/errors.py
+        - pipeline/hashing.py
+        - pipeline/parallel.py
+        - pipeline/params.py
+        - pipeline/progress.py
       params:
         - pigments.${key}
         - charts
@@ -139,6 +252,30 @@ stages:
         - pipeline/vectorize
         - pipeline/capture/sheet.py
         - pipeline/image_io.py
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/annotation/__init__.py
+        - pipeline/annotation/model.py
+        - pipeline/annotation/proposal.py
+        - pipeline/atomic.py
+        - pipeline/capture/__init__.py
+        - pipeline/cli.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/cielab.py
+        - pipeline/colorimetry/colour_science.py
+        - pipeline/colorimetry/correction.py
+        - pipeline/colorimetry/spectra.py
+        - pipeline/contact_sheet.py
+        - pipeline/decode/__init__.py
+        - pipeline/decode/calibration.py
+        - pipeline/errors.py
+        - pipeline/geometry.py
+        - pipeline/hashing.py
+        - pipeline/inputs.py
+        - pipeline/morphology.py
+        - pipeline/parallel.py
+        - pipeline/params.py
+        - pipeline/progress.py
       params:
         - vectorize
         - mask.cell_inset_mm
@@ -159,6 +296,31 @@ stages:
         - pipeline/vectorize
         - pipeline/decode/raw_input.py
         - pipeline/image_io.py
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/annotation/__init__.py
+        - pipeline/annotation/model.py
+        - pipeline/annotation/proposal.py
+        - pipeline/atomic.py
+        - pipeline/capture/__init__.py
+        - pipeline/capture/sheet.py
+        - pipeline/cli.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/cielab.py
+        - pipeline/colorimetry/colour_science.py
+        - pipeline/colorimetry/correction.py
+        - pipeline/colorimetry/spectra.py
+        - pipeline/contact_sheet.py
+        - pipeline/decode/__init__.py
+        - pipeline/decode/calibration.py
+        - pipeline/errors.py
+        - pipeline/geometry.py
+        - pipeline/hashing.py
+        - pipeline/inputs.py
+        - pipeline/morphology.py
+        - pipeline/parallel.py
+        - pipeline/params.py
+        - pipeline/progress.py
       params:
         - vectorize
         - interactions
@@ -176,6 +338,23 @@ stages:
         - pipeline/release
         - pipeline/image_io.py
         - pipeline/library
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/atomic.py
+        - pipeline/cli.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/cielab.py
+        - pipeline/colorimetry/colour_science.py
+        - pipeline/contact_sheet.py
+        - pipeline/errors.py
+        - pipeline/hashing.py
+        - pipeline/parallel.py
+        - pipeline/params.py
+        - pipeline/pigment/__init__.py
+        - pipeline/pigment/km.py
+        - pipeline/pigment/models.py
+        - pipeline/pigment/paints.py
+        - pipeline/progress.py
       params:
         - smears.${key}
         - decode
@@ -193,6 +372,23 @@ stages:
         - pipeline/release
         - pipeline/image_io.py
         - pipeline/library
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/atomic.py
+        - pipeline/cli.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/cielab.py
+        - pipeline/colorimetry/colour_science.py
+        - pipeline/contact_sheet.py
+        - pipeline/errors.py
+        - pipeline/hashing.py
+        - pipeline/parallel.py
+        - pipeline/params.py
+        - pipeline/pigment/__init__.py
+        - pipeline/pigment/km.py
+        - pipeline/pigment/models.py
+        - pipeline/pigment/paints.py
+        - pipeline/progress.py
       params:
         - smudges.${key}
         - decode

@@ -15,7 +15,16 @@ from pathlib import Path
 
 from pipeline.errors import InputError
 
-BENCH_STAGES = ("annotation", "charts", "decode", "interactions", "library", "runtime", "vectorize")
+BENCH_STAGES = (
+    "annotation",
+    "charts",
+    "decode",
+    "interactions",
+    "library",
+    "mask",
+    "runtime",
+    "vectorize",
+)
 """The stages ``bench`` measures (the keys of :data:`pipeline.bench.BENCHMARKS`)."""
 
 

@@ -21,6 +21,7 @@ from scipy import ndimage
 from pipeline.colorimetry.colour_science import colour
 from pipeline.decode.calibration import REC709_TO_XYZ
 from pipeline.interactions.region import EmptyCell, largest_piece, pieces_at_least
+from pipeline.morphology import fill_holes
 
 ABSORBANCE_BASIS = colour.RGB_COLOURSPACES["Adobe Wide Gamut RGB"].matrix_XYZ_to_RGB @ REC709_TO_XYZ
 """Linear Rec. 709 → Adobe Wide Gamut RGB primaries (no adaptation: only the primaries
@@ -157,7 +158,7 @@ def separate(rgb: np.ndarray, ignore: np.ndarray | None, min_px: int) -> Separat
         a, b, x, y = b, a, y, x
     share = y / np.maximum(amount, 1e-6)
     foreground = painted & (share <= 1 - FOREGROUND_SHARE)
-    foreground = ndimage.binary_fill_holes(ndimage.binary_closing(foreground, iterations=2))
+    foreground = fill_holes(ndimage.binary_closing(foreground, iterations=2))
     foreground = largest_piece(foreground)
     if foreground is None:
         raise SeparationError("no foreground stroke found")

@@ -15,6 +15,7 @@ import numpy as np
 from scipy import ndimage
 
 from pipeline.colorimetry.cielab import f_lab
+from pipeline.morphology import fill_holes
 
 MATTE_KINDS: dict[str, tuple[float, float]] = {"opaque": (0.8, 1.0), "glaze": (0.0, 0.2)}
 """Matte kind → quantile band of the stroke core's darkening whose median is full coverage.
@@ -73,7 +74,7 @@ def stroke_mask(
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * closing_px + 1,) * 2)
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, disk, borderType=cv2.BORDER_CONSTANT)
     mask = mask > 0
-    filled = ndimage.binary_fill_holes(mask)
+    filled = fill_holes(mask)
     if max_hole_px is None:
         return filled
     holes, n = ndimage.label(filled & ~mask)

@@ -101,15 +101,29 @@ def stroke_regions(
     if n == 0:
         return np.zeros(mask.shape, np.int32), []
     index = np.arange(1, n + 1)
-    areas = ndimage.sum_labels(np.ones(mask.shape), labels, index)
+    # Counts and sums per label over the labelled pixels only, with bincount (scipy's
+    # labelled maximum sorts the whole image: 0.6 s of a 6 MP sheet's 3 s).
+    ys, xs = np.nonzero(labels)
+    at = labels[ys, xs]
+    areas = np.bincount(at, minlength=n + 1)[1:]
     distance = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5)
-    thickness = ndimage.maximum(distance, labels, index)
-    keep = (areas >= min_area_mm2 * px_per_mm**2) & (thickness >= min_half_width_mm * px_per_mm)
+    wide = distance[ys, xs] >= min_half_width_mm * px_per_mm
+    keep = (areas >= min_area_mm2 * px_per_mm**2) & (np.bincount(at[wide], minlength=n + 1)[1:] > 0)
     relabel = np.zeros(n + 1, np.int32)
     relabel[index[keep]] = np.arange(1, int(keep.sum()) + 1)
     kept = relabel[labels]
     slices = ndimage.find_objects(kept)
-    centroids = ndimage.center_of_mass(np.ones(mask.shape), kept, np.arange(1, len(slices) + 1))
+    at = relabel[at]
+    count = np.bincount(at, minlength=len(slices) + 1)[1:]
+    centroids = [
+        (y / c, x / c)
+        for y, x, c in zip(
+            np.bincount(at, ys.astype(np.float64), len(slices) + 1)[1:],
+            np.bincount(at, xs.astype(np.float64), len(slices) + 1)[1:],
+            count,
+            strict=True,
+        )
+    ]
     regions = [
         Region(
             k + 1,

@@ -38,6 +38,7 @@ import numpy as np
 from scipy import ndimage
 
 from pipeline.library.reader import Exemplar, Library, LibraryError
+from pipeline.morphology import fill_holes
 from pipeline.runtime.query import REACH
 
 GRID_U, GRID_V = 64, 16
@@ -297,9 +298,7 @@ def crossings(
         The query's samples (window px), u running from the first to the last.
     """
     length = bins.length_px
-    solid = ndimage.binary_fill_holes(
-        ndimage.binary_closing(canvas_coverage >= PAINTED, iterations=CLOSING_PX)
-    )
+    solid = fill_holes(ndimage.binary_closing(canvas_coverage >= PAINTED, iterations=CLOSING_PX))
     present = np.zeros((bins.n_u, QUERY_V_BINS), bool)
     region = np.zeros_like(present)
     present[bins.iu[bins.on & solid], bins.iv[bins.on & solid]] = True

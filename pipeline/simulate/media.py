@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 
 from pipeline.capture.sheet import Rect
 from pipeline.colorimetry.spectra import WAVELENGTHS_NM
+from pipeline.morphology import fill_holes
 from pipeline.simulate.strokes import SPINE_STEP_MM, StrokeGeometry
 
 BRISTLE_GAP_MM = 1.0
@@ -95,7 +96,7 @@ class StrokeRaster:
         radius = max(1, round(0.5 * gap_mm * px_per_mm))
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1,) * 2)
         closed = cv2.morphologyEx(painted, cv2.MORPH_CLOSE, disk, borderType=cv2.BORDER_CONSTANT)
-        return ndimage.binary_fill_holes(closed > 0) & (self.footprint >= 0.5)
+        return fill_holes(closed > 0) & (self.footprint >= 0.5)
 
 
 def _noise(

@@ -35,6 +35,7 @@ from pipeline.errors import InputError
 from pipeline.geometry import arc_length
 from pipeline.image_io import read_grey, read_rgb8, write_exr, write_png
 from pipeline.inputs import inputs_sha256
+from pipeline.morphology import fill_holes
 from pipeline.parallel import ItemResult, run_items
 from pipeline.progress import report
 from pipeline.vectorize.etf import edge_tangent_flow
@@ -91,7 +92,7 @@ def closed_region(region: np.ndarray, radius_px: int) -> np.ndarray:
     pad = radius_px + 1
     disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1,) * 2)
     closed = cv2.morphologyEx(np.pad(region.astype(np.uint8), pad), cv2.MORPH_CLOSE, disk)
-    return ndimage.binary_fill_holes(closed[pad:-pad, pad:-pad] > 0)
+    return fill_holes(closed[pad:-pad, pad:-pad] > 0)
 
 
 def _check_point(name: str, point: np.ndarray, prepared: PreparedExemplar, where: str):

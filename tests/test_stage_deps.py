@@ -1,0 +1,71 @@
+"""``dvc.yaml`` lists every module a stage runs: else editing one leaves stale outputs that
+``dvc repro`` calls up to date, and a release no longer follows from its code."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _module_file(name: str) -> Path | None:
+    path = REPO.joinpath(*name.split("."))
+    for candidate in (path / "__init__.py", path.with_suffix(".py")):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _imports(tree: ast.AST) -> set[str]:
+    """``pipeline`` modules imported anywhere in ``tree`` (lazy imports in functions too)."""
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.split(".")[0] == "pipeline"}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            if node.module.split(".")[0] == "pipeline":
+                found.add(node.module)
+                found |= {
+                    f"{node.module}.{a.name}"
+                    for a in node.names
+                    if _module_file(f"{node.module}.{a.name}")
+                }
+    return found
+
+
+def _closure(modules: set[str]) -> set[str]:
+    """Repo-relative files of ``modules``, their packages and everything they import."""
+    seen: set[str] = set()
+    todo = list(modules)
+    while todo:
+        name = todo.pop()
+        if name in seen or _module_file(name) is None:
+            continue
+        seen.add(name)
+        parts = name.split(".")
+        todo += [".".join(parts[:k]) for k in range(1, len(parts))]
+        todo += _imports(ast.parse(_module_file(name).read_text()))
+    return {_module_file(m).relative_to(REPO).as_posix() for m in seen}
+
+
+def test_every_stage_depends_on_the_code_it_runs():
+    cli = ast.parse((REPO / "pipeline" / "cli.py").read_text())
+    module_level = [n for n in cli.body if not isinstance(n, ast.FunctionDef)]
+    top_level = _imports(ast.Module(module_level, []))
+    handlers = {n.name: n for n in cli.body if isinstance(n, ast.FunctionDef)}
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    missing = {}
+    for name, stage in stages.items():
+        body = stage.get("do", stage)
+        words = body["cmd"].split()
+        command = words[words.index("pipeline") + 1].replace("-", "_")
+        runs = _imports(handlers[f"_cmd_{command}"]) | top_level | {"pipeline"}
+        needed = _closure(runs) | {"pipeline/cli.py", "pipeline/__main__.py"}
+        deps = [str(d).rstrip("/") for d in body["deps"]]
+        gaps = sorted(f for f in needed if not any(f == d or f.startswith(d + "/") for d in deps))
+        if gaps:
+            missing[name] = gaps
+    assert len(stages) >= 12 and not missing, f"add to dvc.yaml's deps: {missing}"

@@ -12,6 +12,7 @@ capture over the sample session.
 
 from __future__ import annotations
 
+import copy
 import json
 import statistics
 import tempfile
@@ -470,13 +471,17 @@ def bench_runtime(repeats: int = 5) -> int:
         painted.paint(brush.stroke([[x, 80], [x, 920]], width=70, color="#2040c0"))
     stroke = brush.stroke(points, pressure, width=60, color="#803020")
 
-    def over(smear_with):
-        canvas = Canvas(1000, 1000)
-        canvas.Lab[...], canvas.coverage[...] = painted.Lab, painted.coverage
-        canvas.paint(stroke, smear=smear_with)
+    def over(smear_with) -> float:
+        """Median seconds of the paint call alone, each on a fresh copy of the bars."""
+        times = []
+        for _ in range(repeats):
+            canvas = copy.deepcopy(painted)
+            start = time.perf_counter()
+            canvas.paint(stroke, smear=smear_with)
+            times.append(time.perf_counter() - start)
+        return statistics.median(times)
 
-    t_plain = _median_seconds(lambda: over(None), repeats)
-    t_smear = _median_seconds(lambda: over(smear), repeats)
+    t_plain, t_smear = over(None), over(smear)
     print(
         f"  compositing that stroke over three painted bars: plain {t_plain * 1e3:.0f} ms, "
         f"smeared {t_smear * 1e3:.0f} ms (+{(t_smear - t_plain) * 1e3:.0f} ms for the "

@@ -285,6 +285,29 @@ def test_smudge_lays_the_crossed_paint_beyond_it(libraries):
     assert abs(lifted.mean() - photographed) < 0.1
 
 
+def test_smudge_uncovers_the_paint_beneath(libraries):
+    """Red painted over a blue bar, then smudged across: where the tool lifts the red, the
+    blue beneath shows (the canvas keeps what each pixel held before its last paint), not
+    the paper; a single layer over paper is wiped towards the paper as before."""
+    brush, smudge = Brush(libraries["charcoal"]), Interaction(libraries["smudge"])
+    canvas = _blue_bar(brush)
+    blue = canvas.Lab[200, 250].copy()
+    canvas.paint(brush.stroke([[250, 30], [250, 370]], width=70, color=RED, shading="flat"))
+    red, paper = canvas.Lab[200, 250].copy(), canvas.paper
+    assert np.abs(canvas.beneath[200, 250] - blue).max() < 1e-4  # kept in float32
+    before = canvas.Lab.copy()
+    canvas.smudge(np.array([[60.0, 150.0], [440.0, 250.0]]), smudge, width=60)
+    rows, cols = np.mgrid[0 : canvas.shape[0], 0 : canvas.shape[1]]
+    on_path = np.abs(rows - (150 + (cols - 60) * 100 / 380)) < 12
+    core = on_path & (np.abs(cols - 250) < 25) & (np.linalg.norm(before - red, axis=-1) < 1)
+    change = (canvas.Lab - before)[core]
+    # The change as shares of the way to the blue beneath and to the paper.
+    basis = np.stack([blue - red, paper - red], axis=1)
+    to_blue, to_paper = np.linalg.lstsq(basis, change.mean(axis=0), rcond=None)[0]
+    print(f"\nsmudge over red on blue: lifted towards the blue {to_blue:.3f}, paper {to_paper:.3f}")
+    assert to_blue > 0.1 and abs(to_paper) < 0.1 * to_blue
+
+
 def test_bad_input_is_refused_clearly(libraries):
     brush = Brush(libraries["charcoal"])
     canvas = Canvas(300, 200)

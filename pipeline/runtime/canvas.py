@@ -44,7 +44,12 @@ class Pigment:
 
 
 class Canvas:
-    """``height × width`` pixels of CIELAB, initially the paper colour."""
+    """``height × width`` pixels of CIELAB, initially the paper colour.
+
+    ``coverage`` is how much paint a pixel holds (0 … 1); ``beneath`` and
+    ``beneath_coverage`` what the pixel held before the last paint laid on it (the paper
+    and 0 until then): what a smudge uncovers where it lifts that paint off.
+    """
 
     def __init__(self, width: int, height: int, paper="#ffffff"):
         if int(width) < 1 or int(height) < 1:
@@ -52,6 +57,10 @@ class Canvas:
         self.paper = np.asarray(parse_colour(paper), np.float64)
         self.Lab = np.tile(self.paper, (int(height), int(width), 1))
         self.coverage = np.zeros((int(height), int(width)), np.float32)
+        # float32: what lies beneath only ever shows through a smudge, and the canvas's
+        # memory grows by half instead of doubling.
+        self.beneath = self.Lab.astype(np.float32)
+        self.beneath_coverage = np.zeros_like(self.coverage)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -108,6 +117,8 @@ class Canvas:
                 fg = share * region.colour[on] + (1.0 - share) * fg
                 used.append(region.exemplar)
         top = fg if pigment is None else pigment.composite(fg, bg)
+        self.beneath[canvas][on] = bg
+        self.beneath_coverage[canvas][on] = self.coverage[canvas][on]
         window[on] = bg + cover[:, None] * (top - bg)
         np.maximum(self.coverage[canvas], stroke.coverage[local], out=self.coverage[canvas])
         return used
@@ -116,7 +127,8 @@ class Canvas:
         """Smudge the canvas along a path with a transparent tool ``width`` px wide (§3.7.6).
 
         Per interaction region in ascending u, the share of paint the tool takes (the
-        warped operator's negative part) is lifted off towards the paper, then the
+        warped operator's negative part) is lifted off the last paint laid there, uncovering
+        what lay beneath it (:attr:`beneath`: the paper under a single layer), then the
         region's integrated background colour C_b is laid onto the canvas with alpha = the
         operator's positive part; both × the warped blending-attenuation mask, fading out
         at the tool's edges. Returns the smudge exemplars used, in u order.
@@ -145,11 +157,14 @@ class Canvas:
         canvas = (slice(y0, y1), slice(x0, x1))
         used = []
         window, cover = self.Lab[canvas], self.coverage[canvas]
+        beneath, beneath_cover = self.beneath[canvas], self.beneath_coverage[canvas]
         for region in self._regions(uv, query, smudge, canvas, (x0, y0)):
             lift = region.taken >= MIN_COVERAGE
-            window[lift] += region.taken[lift][:, None] * (self.paper - window[lift])
-            cover[lift] *= 1.0 - region.taken[lift]
+            taken = region.taken[lift]
+            window[lift] += taken[:, None] * (beneath[lift] - window[lift])
+            cover[lift] = beneath_cover[lift] + (1.0 - taken) * (cover[lift] - beneath_cover[lift])
             on = region.alpha >= MIN_COVERAGE
+            beneath[on], beneath_cover[on] = window[on], cover[on]
             window[on] += region.alpha[on][:, None] * (region.colour[on] - window[on])
             np.maximum(cover, region.alpha, out=cover)
             used.append(region.exemplar)

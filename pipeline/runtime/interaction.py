@@ -24,8 +24,9 @@ are dropped. Per region:
 
 Two things a smudge does here beyond §3.7.6. The operator is the moved pigment, negative
 where the tool took paint: the dissertation lays ``C_b`` over Ω, which changes nothing
-there (C_b is Ω's own colour), so the taken share is lifted off the canvas towards the
-paper instead, and the stroke shows the wipe. And the exemplar's trace ends where its
+there (C_b is Ω's own colour), so the taken share is lifted off the last paint laid on
+the canvas instead, uncovering what lay beneath it (the paper under a single layer), and
+the stroke shows the wipe. And the exemplar's trace ends where its
 operator falls to the extraction's threshold (≈ 0.1): the deposit fades out over
 :data:`EDGE_FADE` at the tool's sides and Ψ's far end instead of stopping at 0.1.
 """

@@ -168,9 +168,9 @@ def spine_coordinates(
     dist = np.full(len(points), 2 * reach)
     idx = np.zeros(len(points), np.intp)
     near = np.flatnonzero(within_reach(spine, points, reach))
-    found_dist, found_idx = cKDTree(spine, leafsize=32).query(
-        points[near], distance_upper_bound=reach
-    )
+    found_dist, found_idx = cKDTree(
+        spine, leafsize=32, compact_nodes=False, balanced_tree=False
+    ).query(points[near], distance_upper_bound=reach)
     found = np.isfinite(found_dist)  # beyond reach: outside the stroke whatever its texture
     dist[near[found]], idx[near[found]] = found_dist[found], found_idx[found]
     tangent = np.gradient(spine, axis=0)

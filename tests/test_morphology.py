@@ -11,7 +11,7 @@ from pipeline.morphology import fill_holes
 def test_fill_holes_is_scipys_binary_fill_holes():
     """Random masks, rings, masks touching the edge and empty or full ones: the same pixels."""
     rng = np.random.default_rng(3)
-    masks = [np.zeros((5, 7), bool), np.ones((4, 4), bool)]
+    masks = [np.zeros((5, 7), bool), np.ones((4, 4), bool), np.zeros((0, 3), bool)]
     ring = np.zeros((40, 40), bool)
     ring[10:30, 10:30] = True
     ring[14:26, 14:26] = False

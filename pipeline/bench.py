@@ -27,11 +27,15 @@ from pipeline.params import load_params
 from pipeline.simulate.capture import simulate_capture
 
 
-def _median_seconds(work: Callable[[], object], repeats: int) -> float:
+def _median_seconds(
+    work: Callable[..., object], repeats: int, setup: Callable[[], object] | None = None
+) -> float:
+    """Median seconds of ``work()``, or of ``work(setup())`` with ``setup`` untimed."""
     times = []
     for _ in range(repeats):
+        args = () if setup is None else (setup(),)
         start = time.perf_counter()
-        work()
+        work(*args)
         times.append(time.perf_counter() - start)
     return statistics.median(times)
 
@@ -473,13 +477,11 @@ def bench_runtime(repeats: int = 5) -> int:
 
     def over(smear_with) -> float:
         """Median seconds of the paint call alone, each on a fresh copy of the bars."""
-        times = []
-        for _ in range(repeats):
-            canvas = copy.deepcopy(painted)
-            start = time.perf_counter()
-            canvas.paint(stroke, smear=smear_with)
-            times.append(time.perf_counter() - start)
-        return statistics.median(times)
+        return _median_seconds(
+            lambda canvas: canvas.paint(stroke, smear=smear_with),
+            repeats,
+            setup=lambda: copy.deepcopy(painted),
+        )
 
     t_plain, t_smear = over(None), over(smear)
     print(

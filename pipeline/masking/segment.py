@@ -113,13 +113,13 @@ def stroke_regions(
     relabel[index[keep]] = np.arange(1, int(keep.sum()) + 1)
     kept = relabel[labels]
     slices = ndimage.find_objects(kept)
-    at = relabel[at]
-    count = np.bincount(at, minlength=len(slices) + 1)[1:]
+    kept_at = relabel[at]
+    count = np.bincount(kept_at, minlength=len(slices) + 1)[1:]
     centroids = [
         (y / c, x / c)
         for y, x, c in zip(
-            np.bincount(at, ys.astype(np.float64), len(slices) + 1)[1:],
-            np.bincount(at, xs.astype(np.float64), len(slices) + 1)[1:],
+            np.bincount(kept_at, ys.astype(np.float64), len(slices) + 1)[1:],
+            np.bincount(kept_at, xs.astype(np.float64), len(slices) + 1)[1:],
             count,
             strict=True,
         )

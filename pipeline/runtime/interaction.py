@@ -415,8 +415,8 @@ class Interaction:
         and integrated background colour; for a smudge the operator's positive part
         (pigment left) is the alpha and its negative part (pigment taken) ``taken``, both
         × the attenuation mask × :func:`tool_fade`."""
-        u, v = stroke_uv[..., 0], stroke_uv[..., 1]
         bins = query_bins(stroke_uv, float(np.linalg.norm(np.diff(spine, axis=0), axis=1).sum()))
+        u, v = bins.u, bins.v
         out = []
         for crossing in crossings(bins, canvas_coverage, canvas_Lab, spine):
             op = self.choose(crossing)

@@ -144,28 +144,44 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
     # In chunks: some forty temporaries of a chunk stay in the heap and the cache, where
     # whole-band ones (0.5 MB each) were fresh pages each stroke, 5000 page faults.
     s, v, beyond = np.empty(len(px)), np.empty(len(px)), np.empty(len(px))
+    path = _Segments.of(x)
     for a in range(0, len(px), PROJECTION_CHUNK):
         b = a + PROJECTION_CHUNK
-        s[a:b], v[a:b], beyond[a:b] = _project(px[a:b], py[a:b], nearest[a:b], x, half)
+        s[a:b], v[a:b], beyond[a:b] = _project(px[a:b], py[a:b], nearest[a:b], path, half)
     keep = v * v + beyond * beyond <= REACH * REACH
     return QueryPixels(rows[keep] + y0, cols[keep] + x0, s[keep], v[keep], beyond[keep])
 
 
+@dataclass(frozen=True)
+class _Segments:
+    """A path's samples and segments, one coordinate per array (numpy's ``(m, 2)`` gathers
+    and axis-1 sums cost several times the same work on flat arrays)."""
+
+    sx: np.ndarray
+    sy: np.ndarray
+    dx: np.ndarray
+    dy: np.ndarray
+    length: np.ndarray
+
+    @classmethod
+    def of(cls, x: np.ndarray) -> _Segments:
+        sx, sy = x[:, 0].copy(), x[:, 1].copy()
+        dx, dy = np.diff(sx), np.diff(sy)
+        return cls(sx, sy, dx, dy, np.maximum(np.sqrt(dx * dx + dy * dy), 1e-6))
+
+
 def _project(
-    px: np.ndarray, py: np.ndarray, nearest: np.ndarray, x: np.ndarray, half: np.ndarray
+    px: np.ndarray, py: np.ndarray, nearest: np.ndarray, path: _Segments, half: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(s, v, beyond)`` of pixels at ``(px, py)`` (coordinates one array each: numpy's
-    ``(m, 2)`` gathers and axis-1 sums cost several times the same work on flat arrays),
-    projected onto the path segments before and after each one's ``nearest`` sample."""
-    sx, sy = x[:, 0].copy(), x[:, 1].copy()
-    seg_x, seg_y = np.diff(sx), np.diff(sy)
-    seg_length = np.maximum(np.sqrt(seg_x * seg_x + seg_y * seg_y), 1e-6)
+    """``(s, v, beyond)`` of pixels at ``(px, py)``, projected onto the path segments
+    before and after each one's ``nearest`` sample."""
+    sx, sy, seg_x, seg_y, seg_length = path.sx, path.sy, path.dx, path.dy, path.length
     best_d = np.full(len(px), np.inf)
     best_s = np.zeros(len(px))
     best_side = np.zeros(len(px))
     best_along = np.zeros(len(px))  # px past the path's end along its end segment
     best_lateral = np.zeros(len(px))  # signed px off that segment's line (+ left)
-    n = len(x)
+    n = len(sx)
     for first in (nearest - 1, nearest):  # the segments before and after the nearest sample
         a_idx = np.clip(first, 0, n - 2)
         ab_x, ab_y, length = seg_x[a_idx], seg_y[a_idx], seg_length[a_idx]

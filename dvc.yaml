@@ -196,10 +196,7 @@ stages:
       - pipeline/capture/__init__.py
       - pipeline/capture/sheet.py
       - pipeline/cli.py
-      - pipeline/colorimetry/__init__.py
-      - pipeline/colorimetry/colour_science.py
-      - pipeline/colorimetry/correction.py
-      - pipeline/colorimetry/spectra.py
+      - pipeline/colorimetry
       - pipeline/contact_sheet.py
       - pipeline/decode/__init__.py
       - pipeline/decode/calibration.py
@@ -207,9 +204,14 @@ stages:
       - pipeline/errors.py
       - pipeline/geometry.py
       - pipeline/params.py
+      - pipeline/pigment/__init__.py
+      - pipeline/pigment/km.py
+      - pipeline/pigment/paints.py
       - pipeline/progress.py
     params:
       - charts.n
+      - charts.paints
+      - charts.primaries
     outs:
       - processed/charts
   release_pigment:

@@ -43,6 +43,10 @@ charts:
   n: 8
   # Primaries of the Kubelka–Munk model (§5.5.3).
   k: 3
+  # The measured paints the charts are mixed from: the charts stage corrects the cells'
+  # colours for them (pipeline/charts/paint_correction.py; shared data, never copied in).
+  paints: ../shared/data/pigments/golden_acrylic_KS.csv
+  primaries: [PhthaloBlueRedShade, PyrroleRed, HansaYellowOpaque, BoneBlack, TitaniumWhite]
 
 decode:
   px_per_mm: 10.0

@@ -43,8 +43,8 @@ def clone_checkout(
         A directory that does not exist yet.
     edit_params
         Changes ``params.yaml`` in place before the commit (a smaller sample, say).
-        ``sample.paints`` is made absolute first: the measured paints sit beside the
-        checkout (``../shared``), not beside the copy.
+        ``sample.paints`` and ``charts.paints`` are made absolute first: the measured
+        paints sit beside the checkout (``../shared``), not beside the copy.
 
     Returns
     -------
@@ -58,7 +58,8 @@ def clone_checkout(
             (target / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(source / name, target / name)
     params = yaml.safe_load((target / "params.yaml").read_text())
-    params["sample"]["paints"] = str((source / params["sample"]["paints"]).resolve())
+    for section in ("sample", "charts"):
+        params[section]["paints"] = str((source / params[section]["paints"]).resolve())
     if edit_params is not None:
         edit_params(params)
     (target / "params.yaml").write_text(yaml.safe_dump(params))

@@ -218,8 +218,16 @@ def _cmd_charts(args: argparse.Namespace) -> int:
     if args.params:
         from pipeline.params import load_params
 
-        args.n = int(load_params("charts")["n"])
-    return run_charts(inputs, args.out, args.grid, args.n)
+        params = load_params("charts")
+        args.n, args.paints = int(params["n"]), Path(params["paints"])
+        args.primaries = ",".join(params["primaries"])
+    paints = None
+    if args.paints is not None:
+        from pipeline.pigment.paints import PRIMARIES, read_paints, select_paints
+
+        names = args.primaries.split(",") if args.primaries else PRIMARIES
+        paints = select_paints(read_paints(args.paints), names, args.paints)
+    return run_charts(inputs, args.out, args.grid, args.n, paints)
 
 
 def _latest_release(name: str) -> Path:
@@ -338,7 +346,10 @@ def _cmd_release(args: argparse.Namespace) -> int:
         from pipeline.release.pigment import assemble_pigment_library
 
         chart = args.chart or _one_chart(entry.get("captures", args.name))
-        params = {"library": entry, "charts": load_params("charts")}
+        # Where the paints file lies is no part of the library (the chart, a hashed source,
+        # carries what the paints did to its colours): the record stays machine-independent.
+        charts = {k: v for k, v in load_params("charts").items() if k != "paints"}
+        params = {"library": entry, "charts": charts}
         target = assemble_pigment_library(args.name, args.version, chart, params, Path(args.out))
         return _published(target, args)
     stages = {s: Path("processed", s, args.name) for s in ("mask", "vectorize", "precompute")}
@@ -543,8 +554,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", type=Path, help="decoded .exr files or folders")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--n", type=int, help="base paints (grid N+1 × N+1); default: detected")
-    p.add_argument("--params", action="store_true", help="take --n from params.yaml: charts.n")
+    p.add_argument(
+        "--params",
+        action="store_true",
+        help="take --n, --paints, --primaries from params.yaml: charts.*",
+    )
     p.add_argument("--grid", choices=["auto", "sheet", "detect", "colorchecker"], default="auto")
+    p.add_argument(
+        "--paints",
+        type=Path,
+        help="K/S table (CSV) of the paints the chart is mixed from: corrects the colours "
+        "for them (the camera's sensitivities must be known)",
+    )
+    p.add_argument(
+        "--primaries",
+        help="comma-separated names in --paints that were mixed (default: the five of §5.4)",
+    )
     p.set_defaults(func=_cmd_charts)
 
     p = sub.add_parser("render", help="paint strokes from a released library (the runtime)")

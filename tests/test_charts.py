@@ -43,7 +43,9 @@ def charts(tmp_path_factory) -> dict:
     for illuminant, seed, extra in CHARTS:
         _simulate(root / "raw", illuminant, seed, *extra)
     assert run_pipeline("decode", root / "raw", "--out", root / "decoded").returncode == 0
-    result = run_pipeline("charts", root / "decoded", "--out", root / "charts", "--n", "8")
+    result = run_pipeline(
+        "charts", root / "decoded", "--out", root / "charts", "--n", "8", "--paints", PAINTS
+    )
     assert result.returncode == 0, result.stderr
     return {"root": root, "stderr": result.stderr}
 
@@ -57,39 +59,64 @@ def _evaluate(root: Path, stem: str, charts_dir: str = "charts") -> dict:
 
 
 def test_cell_extraction_against_truth(charts):
-    """Each chart within 0.5 ΔE2000 (mean) of what the camera allows; the glare cell flagged.
+    """Under D65 mean ≤ 1.0 and max ≤ 2.5 ΔE2000; under A and FL11 within 0.5 (mean) of the
+    decode evaluation's oracle; the glare cell flagged; the light recognised.
 
-    The absolute D65 goal (mean ≤ 1.0, max ≤ 2.5) holds where the camera renders D65
-    colours exactly (the ideal colorimeter). The simulated Nikon 5100 with a
-    ColorChecker-fitted correction cannot reach it on these paints: its oracle is above it
-    (printed), and the extraction stays within 0.2 of that oracle.
+    The oracle: a noise-free camera through the decoder's ColorChecker-fitted correction.
+    The paint-aware correction (the chart's paints declared) goes below it, because it
+    knows which spectra to expect.
     """
     root = charts["root"]
-    print("\nchart cells vs truth, ΔE2000 (oracle: noise-free camera, same correction):")
+    print("\nchart cells vs truth, ΔE2000 (decode oracle: noise-free camera, its correction):")
     for stem in sorted(p.name for p in (root / "charts").iterdir() if p.is_dir()):
         r = _evaluate(root, stem)
+        correction = json.loads((root / "charts" / stem / "chart.json").read_text())[
+            "colour_correction"
+        ]
         print(
             f"  {r['camera']:20s} {r['illuminant']:5s} tilt {r['tilt_deg']:4.1f}°: "
             f"mean {r['delta_e2000_mean']:.2f} max {r['delta_e2000_max']:.2f} | "
-            f"oracle mean {r['delta_e2000_mean_limit']:.2f} "
-            f"max {r['delta_e2000_max_limit']:.2f} | flagged {r['flagged']}"
+            f"decode oracle mean {r['delta_e2000_mean_limit']:.2f} "
+            f"max {r['delta_e2000_max_limit']:.2f} | light {correction['illuminant']} | "
+            f"flagged {r['flagged']}"
         )
+        assert correction["method"] == "paints" and correction["illuminant"] == r["illuminant"]
         assert r["delta_e2000_mean"] <= r["delta_e2000_mean_limit"] + 0.5
-        assert r["delta_e2000_max"] <= r["delta_e2000_max_limit"] + 1.0
-        if r["camera"] == COLORIMETER:
+        if r["illuminant"] == "D65":
             assert r["delta_e2000_mean"] <= 1.0 and r["delta_e2000_max"] <= 2.5
-            assert r["flagged"] == [], r["flagged"]
-        elif r["illuminant"] == "D65":
+        if r["illuminant"] == "D65" and r["camera"] != COLORIMETER:
             assert r["glare_cell_flagged"], r["flagged"]
-            assert r["delta_e2000_mean"] <= r["delta_e2000_mean_limit"] + 0.2
-            print(
-                f"  D65 goal mean ≤ 1.0 / max ≤ 2.5: ours {r['delta_e2000_mean']:.2f} / "
-                f"{r['delta_e2000_max']:.2f}, camera limit {r['delta_e2000_mean_limit']:.2f} / "
-                f"{r['delta_e2000_max_limit']:.2f}"
-            )
         else:
             assert r["flagged"] == [], r["flagged"]
     assert "r3c4: clipped" in charts["stderr"]
+
+
+def test_without_declared_paints_the_decoder_colours_stay(charts, tmp_path):
+    """No ``--paints``: the cells keep the decoder's colours (said in chart.json and on
+    stderr), within 0.2 ΔE2000 (mean) of that correction's oracle under each light — above
+    the D65 goal on the Nikon, which is what the paint-aware correction is for."""
+    root = charts["root"]
+    decoded = sorted((root / "decoded").glob("*nikon5100*.exr"))
+    result = run_pipeline("charts", *decoded, "--out", tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.count("colours as decoded: no paints declared (pass --paints") == 3
+    print("\nNikon, decoder's colours vs paint-aware, ΔE2000 mean / max:")
+    for exr in decoded:
+        chart = json.loads((tmp_path / exr.stem / "chart.json").read_text())
+        assert chart["colour_correction"]["method"] == "decode"
+        r = evaluate_chart_capture(
+            root / "raw" / f"{exr.stem}.truth.json",
+            tmp_path / exr.stem / "chart.json",
+            root / "decoded" / f"{exr.stem}.json",
+        )
+        ours = _evaluate(root, exr.stem)
+        print(
+            f"  {r['illuminant']:5s}: {r['delta_e2000_mean']:.2f} / {r['delta_e2000_max']:.2f} "
+            f"(oracle {r['delta_e2000_mean_limit']:.2f}) vs "
+            f"{ours['delta_e2000_mean']:.2f} / {ours['delta_e2000_max']:.2f}"
+        )
+        assert abs(r["delta_e2000_mean"] - r["delta_e2000_mean_limit"]) <= 0.2
+        assert ours["delta_e2000_mean"] < r["delta_e2000_mean"] - 0.5
 
 
 def test_chart_json_layout(charts):
@@ -106,7 +133,12 @@ def test_chart_json_layout(charts):
 
 
 def test_chart_photographed_without_the_sheet(charts):
-    """Grid found from the painted area's outline in the unrectified photo (perspective)."""
+    """Grid found from the painted area's outline in the unrectified photo (perspective).
+
+    Without the sheet there is no flat field (the lens's vignetting stays) and the light is
+    read off a ColorChecker photographed in a corner, so the cells are further from the
+    truth than with the sheet, but within 2.2 ΔE2000 mean.
+    """
     root = charts["root"]
     stem = next((root / "charts").glob("*D65-s11")).name
     assert (
@@ -116,18 +148,26 @@ def test_chart_photographed_without_the_sheet(charts):
         == 0
     )
     result = run_pipeline(
-        "charts", root / "nosheet" / f"{stem}.exr", "--out", root / "detected", "--grid", "detect"
-    )
+        "charts", root / "nosheet" / f"{stem}.exr", "--out", root / "detected",
+        "--grid", "detect", "--paints", PAINTS,
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     chart = json.loads((root / "detected" / stem / "chart.json").read_text())
     assert chart["grid"] == "detected" and chart["n"] == 8  # N detected from the gutters
-    sheet = json.loads((root / "charts" / stem / "chart.json").read_text())
-    ours = np.array([c["lab"] for c in chart["cells"] if not c["flags"]])
-    ref = np.array([c["lab"] for c in sheet["cells"] if not c["flags"]])
-    de = np.asarray(colour.delta_E(ours, ref, method="CIE 2000"))
-    print(f"\nwithout the sheet vs with it: ΔE2000 mean {de.mean():.2f}, max {de.max():.2f}")
-    assert len(ours) == len(ref) == 80
-    assert de.mean() <= 1.5
+    assert chart["colour_correction"]["method"] == "paints"
+    assert len([c for c in chart["cells"] if not c["flags"]]) == 80
+    detected = evaluate_chart_capture(
+        root / "raw" / f"{stem}.truth.json",
+        root / "detected" / stem / "chart.json",
+        root / "nosheet" / f"{stem}.json",
+    )
+    sheet = _evaluate(root, stem)
+    print(
+        f"\ncells vs truth, ΔE2000 mean / max: without the sheet "
+        f"{detected['delta_e2000_mean']:.2f} / {detected['delta_e2000_max']:.2f}, "
+        f"with it {sheet['delta_e2000_mean']:.2f} / {sheet['delta_e2000_max']:.2f}"
+    )
+    assert detected["delta_e2000_mean"] <= 2.2
 
 
 def test_real_colorchecker_as_a_one_row_chart(tmp_path):
@@ -135,11 +175,12 @@ def test_real_colorchecker_as_a_one_row_chart(tmp_path):
     assert run_pipeline("decode", REAL_DNG, "--out", tmp_path, "--no-sheet").returncode == 0
     result = run_pipeline(
         "charts", tmp_path / "colorchart_canon550d.exr", "--out", tmp_path / "c", "--grid",
-        "colorchecker",
+        "colorchecker", "--paints", PAINTS,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     chart = json.loads((tmp_path / "c" / "colorchart_canon550d" / "chart.json").read_text())
     assert chart["kind"] == "colorchecker" and len(chart["patches"]) == 24
+    assert "not painted" in chart["colour_correction"]["reason"]
     de = np.asarray(
         colour.delta_E(np.array(chart["patches"]), colorchecker_reference_Lab(), method="CIE 2000")
     )

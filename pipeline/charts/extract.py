@@ -32,6 +32,8 @@ GUTTER_TOPHAT = 0.08
 """A gutter is this much brighter (relative, in some channel) than the cells beside it."""
 NON_UNIFORM_DE = 4.0
 """A cell whose samples lie a median ΔE76 above this from its mean is ``non_uniform``."""
+UNMEASURED = (np.full(3, np.nan), np.full(3, np.nan), np.nan)
+"""Lab, rgb and spread of a cell that could not be measured."""
 UNIT = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 
 
@@ -47,11 +49,13 @@ class ChartGrid:
 
 @dataclass(frozen=True)
 class CellColour:
-    """One cell's measured colour and how trustworthy it is."""
+    """One cell's measured colour (CIELAB; ``rgb``: the trimmed mean in decoded linear
+    Rec.709) and how trustworthy it is."""
 
     row: int
     col: int
     Lab: np.ndarray
+    rgb: np.ndarray
     spread_de76: float
     clipped_fraction: float
     flags: tuple[str, ...]
@@ -203,12 +207,12 @@ def measure_cell(samples: np.ndarray, row: int, col: int) -> CellColour:
     finite = np.all(np.isfinite(samples), axis=1)
     samples = samples[finite]
     if len(samples) == 0:
-        return CellColour(row, col, np.full(3, np.nan), np.nan, 1.0, ("outside",))
+        return CellColour(row, col, *UNMEASURED, 1.0, ("outside",))
     clipped = (samples @ REC709_TO_XYZ[1] >= CLIP_Y) | (samples.max(axis=1) >= CLIP_Y)
     clipped_fraction = float(clipped.mean())
     usable = samples[~clipped]
     if len(usable) < USABLE_MIN * len(samples):
-        return CellColour(row, col, np.full(3, np.nan), np.nan, clipped_fraction, ("clipped",))
+        return CellColour(row, col, *UNMEASURED, clipped_fraction, ("clipped",))
     lo, hi = np.percentile(usable, [10, 90], axis=0)
     inside = (usable >= lo) & (usable <= hi)
     mean = np.sum(np.where(inside, usable, 0.0), axis=0) / np.maximum(inside.sum(axis=0), 1)
@@ -219,7 +223,7 @@ def measure_cell(samples: np.ndarray, row: int, col: int) -> CellColour:
         flags.append("clipped")
     if spread > NON_UNIFORM_DE:
         flags.append("non_uniform")
-    return CellColour(row, col, Lab, spread, clipped_fraction, tuple(flags))
+    return CellColour(row, col, Lab, mean, spread, clipped_fraction, tuple(flags))
 
 
 def measure_grid(rgb_linear: np.ndarray, grid: ChartGrid) -> list[CellColour]:

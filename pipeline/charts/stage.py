@@ -1,8 +1,8 @@
 """The ``charts`` stage: decoded chart photos → ``chart.json`` (dissertation §5.4, §5.5).
 
-``python -m pipeline charts DECODED.exr... --out DIR [--n N] [--grid auto|sheet|detect|...]``
-writes ``DIR/<stem>/chart.json`` and ``DIR/<stem>/cells.png`` (the measured regions over
-the photo; flagged cells red) per capture, and ``DIR/contact_sheet.png``.
+``python -m pipeline charts DECODED.exr... --out DIR [--n N] [--grid auto|sheet|detect|...]
+[--paints CSV]`` writes ``DIR/<stem>/chart.json`` and ``DIR/<stem>/cells.png`` (the measured
+regions over the photo; flagged cells red) per capture, and ``DIR/contact_sheet.png``.
 
 ``chart.json`` (painted charts)::
 
@@ -12,7 +12,14 @@ the photo; flagged cells red) per capture, and ``DIR/contact_sheet.png``.
      "base_row": [[L, a, b] × N],      # paint j alone (row 0), a second measurement of B
      "composites": [[[L, a, b] × N] × N],   # C_ij: paint j glazed over paint i
      "cells": [{"row", "col", "lab", "spread_de76", "clipped_fraction", "flags"}, ...],
-     "flagged": ["r3c4: clipped", ...]}
+     "flagged": ["r3c4: clipped", ...],
+     "colour_correction": {"method": "paints", "camera", "illuminant", "light_residual",
+                           "paints": [...]}   # or {"method": "decode", "reason": ...}}
+
+With ``--paints`` (the K/S table of the paints the chart is mixed from) the cells' colours
+are corrected for those paints (:mod:`pipeline.charts.paint_correction`), where the
+camera's sensitivities are known and decode measured a ColorChecker; otherwise they are the
+decoder's, and ``chart.json`` says why.
 
 A ColorChecker (``--grid colorchecker``) is a one-row chart of its 24 patches
 (``"kind": "colorchecker"``, ``"patches"``). Failures name the cells: a grid of another
@@ -23,6 +30,7 @@ beyond measuring.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -42,11 +50,21 @@ from pipeline.charts.extract import (
     painted_area_grid,
     sheet_grid,
 )
+from pipeline.charts.paint_correction import (
+    LIGHT_RESIDUAL_MAX,
+    estimate_light,
+    fit_paint_correction,
+    known_camera,
+    paint_corrected_Lab,
+)
 from pipeline.colorimetry.colour_science import colour
+from pipeline.colorimetry.correction import ColourCorrection, invert_correction
 from pipeline.contact_sheet import finish_stage, thumbnail
+from pipeline.decode.calibration import REC709_TO_XYZ
 from pipeline.errors import InputError
 from pipeline.geometry import apply_homography
 from pipeline.image_io import read_image, to_srgb8, write_png
+from pipeline.pigment.paints import Paints
 from pipeline.progress import progress, report
 
 SCHEMA_VERSION = 1
@@ -111,6 +129,55 @@ def locate_chart(image: np.ndarray, meta: dict, grid: str, n: int | None, where:
     if grid == "sheet":
         return sheet_grid(area, n, float(meta["px_per_mm"]))
     return ChartGrid(n + 1, n + 1, located.unit_to_image, located.source)
+
+
+def paint_correction_refused(meta: dict, grid: ChartGrid, paints: Paints | None) -> str | None:
+    """Why the paint-aware correction cannot be used on this capture (None: it can)."""
+    model = meta.get("camera", {}).get("model")
+    if paints is None:
+        return "no paints declared (pass --paints, the K/S table of the paints mixed)"
+    if grid.source == "colorchecker":
+        return "a ColorChecker is not painted from the paints"
+    if known_camera(model) is None:
+        return f"the spectral sensitivities of camera {model!r} are not known"
+    if "colorchecker_rgb" not in meta.get("colour_correction", {}):
+        return "decode measured no ColorChecker, so the light is unknown"
+    return None
+
+
+def recolour_cells(
+    cells: list[CellColour], grid: ChartGrid, meta: dict, paints: Paints | None
+) -> tuple[list[CellColour], dict]:
+    """Cells with their CIELAB from the paint-aware correction where it applies.
+
+    The decoded cell colours are taken back to white-balanced camera RGB (inverting the
+    decoder's correction) and corrected for the declared paints under the light the
+    ColorChecker shows (:mod:`pipeline.charts.paint_correction`). Otherwise the cells keep
+    the decoder's colours; the returned record (``chart.json``'s ``"colour_correction"``)
+    says which, and why.
+    """
+    refused = paint_correction_refused(meta, grid, paints)
+    decoded = meta.get("colour_correction", {})
+    if refused is None:
+        camera = known_camera(meta["camera"]["model"])
+        light = estimate_light(camera, decoded["colorchecker_rgb"])
+        if light.residual > LIGHT_RESIDUAL_MAX:
+            refused = f"no library light explains the ColorChecker (residual {light.residual:.3f})"
+    if refused is not None:
+        return cells, {"method": "decode", "reason": refused}
+    measured = [c for c in cells if np.all(np.isfinite(c.rgb))]
+    decoder = ColourCorrection(decoded["method"], np.array(decoded["matrix"]))
+    rgb = invert_correction(decoder, np.array([c.rgb for c in measured]) @ REC709_TO_XYZ.T)
+    Lab = paint_corrected_Lab(fit_paint_correction(paints, camera, light.illuminant), light, rgb)
+    corrected = {(c.row, c.col): replace(c, Lab=v) for c, v in zip(measured, Lab, strict=True)}
+    record = {
+        "method": "paints",
+        "camera": camera,
+        "illuminant": light.illuminant,
+        "light_residual": round(light.residual, 6),
+        "paints": list(paints.names),
+    }
+    return [corrected.get((c.row, c.col), c) for c in cells], record
 
 
 def chart_record(cells: list[CellColour], grid: ChartGrid, meta: dict, where: str) -> dict:
@@ -197,8 +264,14 @@ def cells_picture(
     return picture
 
 
-def extract_chart(path: Path, grid: str = "auto", n: int | None = None) -> tuple[dict, np.ndarray]:
-    """``chart.json`` object and cells picture of one decoded capture (``<stem>.exr``)."""
+def extract_chart(
+    path: Path, grid: str = "auto", n: int | None = None, paints: Paints | None = None
+) -> tuple[dict, np.ndarray]:
+    """``chart.json`` object and cells picture of one decoded capture (``<stem>.exr``).
+
+    ``paints``: the paints the chart is mixed from (K and S), for the paint-aware colour
+    correction (:func:`recolour_cells`).
+    """
     path = Path(path)
     meta_path = path.with_suffix(".json")
     try:
@@ -210,17 +283,34 @@ def extract_chart(path: Path, grid: str = "auto", n: int | None = None) -> tuple
         ) from exc
     image = image[..., :3]
     located = locate_chart(image, meta, grid, n, str(path))
-    cells = measure_grid(image, located)
-    return chart_record(cells, located, meta, str(path)), cells_picture(image, located, cells)
+    cells, correction = recolour_cells(measure_grid(image, located), located, meta, paints)
+    record = {**chart_record(cells, located, meta, str(path)), "colour_correction": correction}
+    return record, cells_picture(image, located, cells)
 
 
-def run_charts(inputs: list[Path], out_dir: Path, grid: str = "auto", n: int | None = None) -> int:
+def _correction_line(correction: dict) -> str:
+    if correction["method"] == "paints":
+        return (
+            f"colours corrected for {len(correction['paints'])} paints, "
+            f"{correction['camera']} under {correction['illuminant']} "
+            f"(light residual {correction['light_residual']:.3f})"
+        )
+    return f"colours as decoded: {correction['reason']}"
+
+
+def run_charts(
+    inputs: list[Path],
+    out_dir: Path,
+    grid: str = "auto",
+    n: int | None = None,
+    paints: Paints | None = None,
+) -> int:
     """Extract every decoded chart; one line per failure; exit status 2 when any failed."""
     out_dir.mkdir(parents=True, exist_ok=True)
     failed, tiles = 0, []
     for path in progress(inputs, desc="charts", unit="chart"):
         try:
-            record, picture = extract_chart(path, grid, n)
+            record, picture = extract_chart(path, grid, n, paints)
         except InputError as exc:
             report(f"error: {exc}")
             failed += 1
@@ -230,6 +320,7 @@ def run_charts(inputs: list[Path], out_dir: Path, grid: str = "auto", n: int | N
             write_png(tmp / "cells.png", picture)
         for line in record["flagged"]:
             report(f"note: {Path(path).stem}: {line}")
+        report(f"note: {Path(path).stem}: {_correction_line(record['colour_correction'])}")
         tiles.append(
             (thumbnail(picture, 420), [Path(path).stem[-40:], f"{len(record['flagged'])} flagged"])
         )

@@ -113,3 +113,50 @@ def fit_correction(
 def apply_correction(correction: ColourCorrection, rgb: np.ndarray) -> np.ndarray:
     """XYZ of white-balanced camera RGB ``(..., 3)`` under a fitted correction."""
     return CORRECTION_METHODS[correction.method](rgb) @ correction.matrix
+
+
+def invert_correction(
+    correction: ColourCorrection, XYZ: np.ndarray, iterations: int = 30
+) -> np.ndarray:
+    """White-balanced camera RGB ``(m, 3)`` that ``correction`` maps onto ``XYZ`` ``(m, 3)``.
+
+    Newton's method on all colours at once, with central-difference Jacobians of the
+    term expansion (any registered model), from the 3×3 solution of the linearised model
+    at neutral (for the root-polynomial, √(xy) ≈ (x + y) / 2). Lets a later stage recover
+    the camera's responses from a decoded (corrected) image, e.g. to correct them again
+    with a better model (:mod:`pipeline.charts.paint_correction`).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(1)
+    >>> rgb = rng.uniform(0.02, 0.9, (24, 3))
+    >>> fit = fit_correction(rgb, rgb @ np.array([[0.5, 0.3, 0.1], [0.3, 0.6, 0.1],
+    ...                                          [0.15, 0.1, 0.9]]) + 0.01 * rgb**2)
+    >>> back = invert_correction(fit, apply_correction(fit, rgb))
+    >>> bool(np.allclose(back, rgb, atol=1e-9))
+    True
+    """
+    XYZ = np.asarray(XYZ, np.float64).reshape(-1, 3)
+    expand, M = CORRECTION_METHODS[correction.method], correction.matrix
+    rgb = XYZ @ np.linalg.inv(_jacobian(expand, M, np.ones((1, 3)))[0])
+    for _ in range(iterations):
+        rgb = np.maximum(rgb, 1e-9)
+        residual = expand(rgb) @ M - XYZ
+        J = _jacobian(expand, M, rgb)
+        delta = np.linalg.solve(np.transpose(J, (0, 2, 1)), residual[..., None])[..., 0]
+        rgb = rgb - delta
+        if np.abs(delta).max() < 1e-13:
+            break
+    return rgb
+
+
+def _jacobian(expand: Callable[[np.ndarray], np.ndarray], M: np.ndarray, rgb: np.ndarray):
+    """``d XYZ / d rgb`` ``(m, 3 rgb, 3 XYZ)`` of ``expand(rgb) @ M``, central differences."""
+    step = 1e-7 * np.maximum(np.abs(rgb), 1e-3)
+    columns = []
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = 1.0
+        h = step[:, k : k + 1]
+        columns.append((expand(rgb + h * e) - expand(rgb - h * e)) @ M / (2 * h))
+    return np.stack(columns, axis=1)

@@ -10,6 +10,7 @@ Functions
 - :func:`illuminant_sd`, :func:`camera_sensitivities`
 - :func:`camera_weights`, :func:`xyz_weights_d65`
 - :func:`reflectances_colorchecker`, :func:`reflectances_test_swatches`, :func:`flat_reflectance`
+- :func:`to_wavelength_grid`
 - :func:`colorchecker_reference_Lab`
 """
 
@@ -137,6 +138,14 @@ def reflectance_to_Lab_d65(reflectance: np.ndarray) -> np.ndarray:
 def XYZ_to_Lab_d65(XYZ: np.ndarray) -> np.ndarray:
     """CIELAB of XYZ (Y_white = 1) relative to the D65 white."""
     return colour.XYZ_to_Lab(XYZ, colour.xyY_to_xy(colour.XYZ_to_xyY(D65_WHITE_XYZ)))
+
+
+def to_wavelength_grid(values: np.ndarray, wavelengths_nm: np.ndarray) -> np.ndarray:
+    """Spectra ``(..., L)`` sampled at ``wavelengths_nm``, resampled to
+    :data:`WAVELENGTHS_NM` (linear; the ends held flat)."""
+    rows = values.reshape(-1, values.shape[-1])
+    resampled = np.stack([np.interp(WAVELENGTHS_NM, wavelengths_nm, v) for v in rows])
+    return resampled.reshape(*values.shape[:-1], len(WAVELENGTHS_NM))
 
 
 def flat_reflectance(value: float) -> np.ndarray:

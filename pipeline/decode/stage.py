@@ -129,15 +129,17 @@ def _decode_sheet(
             cc_rgb, _colorchecker_reference_XYZ(), params["correction_model"]
         )
         cc_source = "colorchecker"
+        samples = {"colorchecker_rgb": np.round(cc_rgb, 9).tolist()}
     else:
         correction, cc_source = _matrix_correction(capture, gains)
+        samples = {}
     meta.update(
         mode="sheet",
         sheet=detection.to_json(),
         px_per_mm=ppm,
         flat_field_min=round(float(field_.min()), 6),
         white_balance={"source": wb_source, "multipliers": np.round(gains, 9).tolist()},
-        colour_correction={"source": cc_source, **correction.to_json()},
+        colour_correction={"source": cc_source, **correction.to_json(), **samples},
     )
     overlays = [
         (_rect_px(r, ppm), (255, 0, 255))
@@ -181,7 +183,9 @@ def _decode_unrectified(
             "delta_e2000_max": round(float(delta_e.max()), 4),
         }
         overlays.append((box, (255, 0, 255)))
+        samples = {"colorchecker_rgb": np.round(cc_raw * gains, 9).tolist()}
     else:
+        samples = {}
         if capture.as_shot_multipliers is not None:
             gains, wb_source = np.asarray(capture.as_shot_multipliers), "as_shot"
         else:
@@ -192,7 +196,7 @@ def _decode_unrectified(
     meta.update(
         mode="no_sheet",
         white_balance={"source": wb_source, "multipliers": np.round(gains, 9).tolist()},
-        colour_correction={"source": cc_source, **correction.to_json()},
+        colour_correction={"source": cc_source, **correction.to_json(), **samples},
     )
     image = apply_to_image(correction, rgb * gains.astype(np.float32))
     if capture.px_per_mm is None:

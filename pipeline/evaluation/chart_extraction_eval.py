@@ -1,9 +1,11 @@
 """Evaluate the ``charts`` stage against the simulator's chart truth (house rule 3).
 
 Per simulated chart capture: ΔE2000 of every measured cell against its true D65 CIELAB
-(the glare cell left out), beside the oracle limit of the same camera, light and colour
+(the glare cell left out), beside the oracle limit of the same camera, light and decoder
 correction (:func:`pipeline.evaluation.decode_eval.oracle_Lab`) for the same cells — how
-well any extraction could do with what the camera saw.
+well any extraction through the decoder's colours could do with what the camera saw. The
+paint-aware correction (``chart.json``'s ``"colour_correction"``, method ``paints``) knows
+which spectra to expect and goes below that limit.
 """
 
 from __future__ import annotations

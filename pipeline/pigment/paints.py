@@ -72,6 +72,24 @@ def read_paints(path: Path | None = None) -> Paints:
     return Paints(names, wavelengths, K, S)
 
 
+def select_paints(paints: Paints, names: list[str] | tuple[str, ...], where: Path) -> Paints:
+    """The named paints of a table.
+
+    Raises
+    ------
+    InputError
+        A name the table ``where`` does not hold (the message lists the ones it does).
+    """
+    unknown = [n for n in names if n not in paints.names]
+    if unknown:
+        raise InputError(
+            where,
+            f"no paint named {', '.join(unknown)}",
+            f"choose among {', '.join(paints.names)}",
+        )
+    return paints.select(tuple(names))
+
+
 def d65_weights(wavelengths_nm: np.ndarray) -> SpectralWeights:
     """Reflectance → XYZ under D65 (CIE 1931 2°) at the given wavelengths (Riemann sum)."""
     shape = colour.SpectralShape(wavelengths_nm[0], wavelengths_nm[-1], 10)

@@ -20,7 +20,11 @@ import numpy as np
 
 from pipeline.capture.chart_grid import chart_cells_mm
 from pipeline.capture.sheet import Rect
-from pipeline.colorimetry.spectra import WAVELENGTHS_NM, flat_reflectance, reflectance_to_Lab_d65
+from pipeline.colorimetry.spectra import (
+    flat_reflectance,
+    reflectance_to_Lab_d65,
+    to_wavelength_grid,
+)
 from pipeline.pigment.km import layer_reflectance
 from pipeline.pigment.paints import PRIMARIES, Paints
 
@@ -33,13 +37,6 @@ POOLING = 0.3
 POOLING_MM = 0.8
 GLARE_REFLECTANCE = 8.0
 """A specular highlight: far brighter than a perfect white diffuser, so it clips."""
-
-
-def to_simulator_grid(values: np.ndarray, wavelengths_nm: np.ndarray) -> np.ndarray:
-    """Spectra ``(..., L)`` resampled to the simulator's 380–780 nm grid (ends held flat)."""
-    return np.stack(
-        [np.interp(WAVELENGTHS_NM, wavelengths_nm, v) for v in values.reshape(-1, values.shape[-1])]
-    ).reshape(*values.shape[:-1], len(WAVELENGTHS_NM))
 
 
 @dataclass(frozen=True)
@@ -129,8 +126,8 @@ def painted_chart(
     """
     primaries = paints.select(PRIMARIES)
     concentrations = np.random.default_rng(chart_seed).dirichlet(np.full(len(PRIMARIES), 0.7), n)
-    K = to_simulator_grid(concentrations @ primaries.K, paints.wavelengths_nm)
-    S = to_simulator_grid(concentrations @ primaries.S, paints.wavelengths_nm)
+    K = to_wavelength_grid(concentrations @ primaries.K, paints.wavelengths_nm)
+    S = to_wavelength_grid(concentrations @ primaries.S, paints.wavelengths_nm)
     h = thickness * SCALES[:, None, None]  # (levels, 1, 1)
     base = layer_reflectance(K[None], S[None], h, paper[None, None])  # (levels, N, L)
     over = layer_reflectance(K[None, None], S[None, None], h[..., None], base[:, :, None])

@@ -1,0 +1,153 @@
+"""Paint-aware colour correction of chart cells (dissertation §5.4; ARCHITECTURE.md §2, §8).
+
+The decoder's correction, fitted on a ColorChecker, maps camera RGB to XYZ with one smooth
+function for every spectrum. A camera that is not colorimetric sees some spectra alike that
+an eye tells apart (metamerism), so paint colours keep an error no such fit removes: on the
+simulated Nikon 5100 under D65, 1.5 ΔE2000 mean on chart paints for a noise-free camera.
+
+A chart's colours are not arbitrary spectra, though: they are Kubelka–Munk mixtures and
+glazes (Eq. 5.1) of the paints the painter mixed from. Where the camera's spectral
+sensitivities are known (colour-science's measured cameras, or the ideal colorimeter), and
+the decoder measured a ColorChecker, the cells are corrected for those paints:
+
+1. :func:`estimate_light`: the library illuminant whose predicted ColorChecker responses
+   match the decoded ones best, up to one gain per channel (the white balance);
+2. :func:`training_reflectances`: :data:`TRAINING_SAMPLES` spectra of one or two layers of
+   random mixtures of the declared paints, at random thickness, over a family of papers —
+   no chart's own mixtures or thickness;
+3. :func:`fit_paint_correction`: a local thin-plate-spline RBF (scipy) from the cube root
+   of white-balanced camera RGB under that light to D65 CIELAB.
+
+On noise-free cells of simulated charts this leaves 0.25 ΔE2000 mean (the ColorChecker
+fit: 1.4–1.9), and it moved by less than 0.04 when the camera's sensitivities in the
+training were off by smooth 5 % errors (the white balance absorbs most of it). The light's
+fit costs 0.1 s and the correction's 0.3 s per chart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import RBFInterpolator
+
+from pipeline.colorimetry.spectra import (
+    WAVELENGTHS_NM,
+    camera_names,
+    camera_weights,
+    illuminant_names,
+    reflectance_to_Lab_d65,
+    reflectances_colorchecker,
+    to_wavelength_grid,
+)
+from pipeline.pigment.km import layer_reflectance
+from pipeline.pigment.paints import Paints
+
+TRAINING_SAMPLES = 20000
+TRAINING_SEED = 0
+THICKNESS_RANGE = (0.05, 1.5)
+"""Layer thickness of the training spectra, in the paint data's units (thin chart 0.25,
+thick 0.75)."""
+PAPER_LEVEL = (0.6, 0.95)
+PAPER_TILT = 0.05
+"""Training papers: flat reflectance in :data:`PAPER_LEVEL`, tilted by up to ± this over
+each 200 nm (warm or cool)."""
+SHARES = (0.7, 0.95)
+"""Training spectra below the first share are a glaze over a base, up to the second a
+single layer on paper, the rest bare paper."""
+DIRICHLET = 1.0
+RBF_NEIGHBOURS = 50
+RBF_SMOOTHING = 1e-3
+"""Chosen on noise-free held-out charts (seeds 100–109, thin and thick, Nikon, D65):
+0.25 ΔE2000 mean; 20000 or 50000 samples, 50 to 200 neighbours all within 0.01 of it,
+Dirichlet(0.5) 0.3–0.34, less smoothing 0.26–0.28."""
+LIGHT_RESIDUAL_MAX = 0.03
+"""Above this RMS log-ratio, no library light explains the ColorChecker's responses."""
+
+
+@dataclass(frozen=True)
+class LightEstimate:
+    """The best library illuminant, the per-channel gains and the RMS log residual."""
+
+    illuminant: str
+    gains: np.ndarray
+    residual: float
+
+
+def known_camera(model: str) -> str | None:
+    """The camera of a decoded capture's ``model`` whose sensitivities are known, if any."""
+    return model if model in camera_names() else None
+
+
+def _white_balanced(reflectance: np.ndarray, camera: str, illuminant: str) -> np.ndarray:
+    """Camera RGB of ``reflectance`` (..., L), a perfect white reading (1, 1, 1)."""
+    weights = camera_weights(camera, illuminant)
+    return reflectance @ weights / weights.sum(axis=0)
+
+
+def estimate_light(camera: str, colorchecker_rgb: np.ndarray) -> LightEstimate:
+    """The library illuminant under which ``camera`` best explains the ColorChecker.
+
+    Parameters
+    ----------
+    camera
+        A name of :func:`pipeline.colorimetry.spectra.camera_names`.
+    colorchecker_rgb
+        ``(24, 3)`` white-balanced camera RGB of the sheet's ColorChecker (decode meta).
+
+    Returns
+    -------
+    LightEstimate
+        Gains take the predicted responses to the observed ones (per channel, the mean log
+        ratio); the residual is what remains (RMS of the log ratios, all channels).
+    """
+    observed = np.log(np.maximum(np.asarray(colorchecker_rgb, np.float64), 1e-4))
+    reflectance = reflectances_colorchecker()
+    best = None
+    for name in illuminant_names():
+        predicted = np.log(np.maximum(_white_balanced(reflectance, camera, name), 1e-4))
+        log_gain = (observed - predicted).mean(axis=0)
+        residual = float(np.sqrt(np.mean((observed - predicted - log_gain) ** 2)))
+        if best is None or residual < best.residual:
+            best = LightEstimate(name, np.exp(log_gain), residual)
+    return best
+
+
+def training_reflectances(paints: Paints, n: int = TRAINING_SAMPLES) -> np.ndarray:
+    """``(n, L)`` spectra on :data:`WAVELENGTHS_NM`: layers of mixtures of ``paints``.
+
+    A glaze of one random mixture over another on a random paper, a single layer on paper,
+    or bare paper (:data:`SHARES`); mixtures Dirichlet(:data:`DIRICHLET`) over the paints,
+    thickness uniform in :data:`THICKNESS_RANGE`. Seeded: the same paints give the same set.
+    """
+    rng = np.random.default_rng(TRAINING_SEED)
+    K = to_wavelength_grid(paints.K, paints.wavelengths_nm)
+    S = to_wavelength_grid(paints.S, paints.wavelengths_nm)
+    tilt = (WAVELENGTHS_NM - WAVELENGTHS_NM.mean()) / 200.0
+    paper = rng.uniform(*PAPER_LEVEL, (n, 1)) + rng.uniform(-PAPER_TILT, PAPER_TILT, (n, 1)) * tilt
+    mixtures = rng.dirichlet(np.full(len(paints.names), DIRICHLET), (2, n))
+    thickness = rng.uniform(*THICKNESS_RANGE, (2, n, 1))
+    base = layer_reflectance(mixtures[0] @ K, mixtures[0] @ S, thickness[0], paper)
+    glaze = layer_reflectance(mixtures[1] @ K, mixtures[1] @ S, thickness[1], base)
+    kind = rng.random((n, 1))
+    return np.where(kind < SHARES[0], glaze, np.where(kind < SHARES[1], base, paper))
+
+
+def fit_paint_correction(paints: Paints, camera: str, illuminant: str) -> RBFInterpolator:
+    """RBF from ``cbrt`` of white-balanced camera RGB to D65 CIELAB, for these paints."""
+    reflectance = training_reflectances(paints)
+    rgb = _white_balanced(reflectance, camera, illuminant)
+    return RBFInterpolator(
+        np.cbrt(rgb),
+        reflectance_to_Lab_d65(reflectance),
+        neighbors=RBF_NEIGHBOURS,
+        smoothing=RBF_SMOOTHING,
+        kernel="thin_plate_spline",
+    )
+
+
+def paint_corrected_Lab(
+    correction: RBFInterpolator, light: LightEstimate, rgb: np.ndarray
+) -> np.ndarray:
+    """D65 CIELAB ``(m, 3)`` of decoded white-balanced camera RGB ``(m, 3)``."""
+    return correction(np.cbrt(np.maximum(np.asarray(rgb, np.float64) / light.gains, 0.0)))

@@ -479,7 +479,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--medium", default="dry_brush")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
-        "--illuminant", default="D65", help="colour-science illuminant, e.g. D65, A, FL2, FL11"
+        "--illuminant",
+        default="D65",
+        help="colour-science illuminant (D65, A, FL2, FL11...) or 'Planckian T K' (a black body)",
     )
     p.add_argument(
         "--camera",

@@ -15,13 +15,14 @@ from pipeline.evaluation.chart_extraction_eval import evaluate_chart_capture
 
 PAINTS = SHARED_DATA / "pigments" / "golden_acrylic_KS.csv"
 REAL_DNG = SHARED_DATA / "real_raw" / "colorchart_canon550d.dng"
-# (illuminant, seed, extra simulate arguments): tilts up to 25°, one cell under glare; the
-# last through an ideal colorimetric camera (exact D65 rendition: the error is extraction's).
+# (illuminant, seed, extra simulate arguments): tilts up to 25°, one cell under glare; one
+# through an ideal colorimetric camera (exact D65 rendition: the error is extraction's).
 CHARTS = [
     ("D65", 11, ["--glare-cell", "3,4"]),
     ("A", 12, []),
     ("FL11", 13, []),
     ("D65", 14, ["--camera", COLORIMETER]),
+    ("Planckian 4350 K", 15, []),  # a tungsten-like light between the library's
 ]
 
 
@@ -59,8 +60,9 @@ def _evaluate(root: Path, stem: str, charts_dir: str = "charts") -> dict:
 
 
 def test_cell_extraction_against_truth(charts):
-    """Under D65 mean ≤ 1.0 and max ≤ 2.5 ΔE2000; under A and FL11 within 0.5 (mean) of the
-    decode evaluation's oracle; the glare cell flagged; the light recognised.
+    """Under D65 mean ≤ 1.0 and max ≤ 2.5 ΔE2000; under A, FL11 and a 4350 K black body
+    within 0.5 (mean) of the decode evaluation's oracle; the glare cell flagged; the light
+    recognised.
 
     The oracle: a noise-free camera through the decoder's ColorChecker-fitted correction.
     The paint-aware correction (the chart's paints declared) goes below it, because it
@@ -80,7 +82,11 @@ def test_cell_extraction_against_truth(charts):
             f"max {r['delta_e2000_max_limit']:.2f} | light {correction['illuminant']} | "
             f"flagged {r['flagged']}"
         )
-        assert correction["method"] == "paints" and correction["illuminant"] == r["illuminant"]
+        assert correction["method"] == "paints"
+        if r["illuminant"].startswith("Planckian"):  # the nearest black body of the grid
+            assert correction["illuminant"] in ("Planckian 4300 K", "Planckian 4400 K")
+        else:
+            assert correction["illuminant"] == r["illuminant"]
         assert r["delta_e2000_mean"] <= r["delta_e2000_mean_limit"] + 0.5
         if r["illuminant"] == "D65":
             assert r["delta_e2000_mean"] <= 1.0 and r["delta_e2000_max"] <= 2.5
@@ -99,7 +105,7 @@ def test_without_declared_paints_the_decoder_colours_stay(charts, tmp_path):
     decoded = sorted((root / "decoded").glob("*nikon5100*.exr"))
     result = run_pipeline("charts", *decoded, "--out", tmp_path)
     assert result.returncode == 0, result.stderr
-    assert result.stderr.count("colours as decoded: no paints declared (pass --paints") == 3
+    assert result.stderr.count("colours as decoded: no paints declared (pass --paints") == 4
     print("\nNikon, decoder's colours vs paint-aware, ΔE2000 mean / max:")
     for exr in decoded:
         chart = json.loads((tmp_path / exr.stem / "chart.json").read_text())

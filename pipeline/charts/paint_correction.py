@@ -10,8 +10,9 @@ glazes (Eq. 5.1) of the paints the painter mixed from. Where the camera's spectr
 sensitivities are known (colour-science's measured cameras, or the ideal colorimeter), and
 the decoder measured a ColorChecker, the cells are corrected for those paints:
 
-1. :func:`estimate_light`: the library illuminant whose predicted ColorChecker responses
-   match the decoded ones best, up to one gain per channel (the white balance);
+1. :func:`estimate_light`: the illuminant (colour-science's named ones and black bodies
+   every 100 K) whose predicted ColorChecker responses match the decoded ones best, up to
+   one gain per channel (the white balance);
 2. :func:`training_reflectances`: :data:`TRAINING_SAMPLES` spectra of one or two layers of
    random mixtures of the declared paints, at random thickness, over a family of papers —
    no chart's own mixtures or thickness;
@@ -19,9 +20,10 @@ the decoder measured a ColorChecker, the cells are corrected for those paints:
    of white-balanced camera RGB under that light to D65 CIELAB.
 
 On noise-free cells of simulated charts this leaves 0.25 ΔE2000 mean (the ColorChecker
-fit: 1.4–1.9), and it moved by less than 0.04 when the camera's sensitivities in the
-training were off by smooth 5 % errors (the white balance absorbs most of it). The light's
-fit costs 0.1 s and the correction's 0.3 s per chart.
+fit: 1.4–1.9). It moved by less than 0.04 when the camera's sensitivities in the training
+were off by smooth 5 % errors (the white balance absorbs most of it), and by 0.06 for
+smooth 20 % errors in the paints' K and S. Per chart, reading the light costs 0.05 s and
+fitting and applying the correction 0.2 s.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from pipeline.colorimetry.spectra import (
     camera_names,
     camera_weights,
     illuminant_names,
+    parametric_illuminant_names,
     reflectance_to_Lab_d65,
     reflectances_colorchecker,
     to_wavelength_grid,
@@ -62,7 +65,7 @@ RBF_SMOOTHING = 1e-3
 0.25 ΔE2000 mean; 20000 or 50000 samples, 50 to 200 neighbours all within 0.01 of it,
 Dirichlet(0.5) 0.3–0.34, less smoothing 0.26–0.28."""
 LIGHT_RESIDUAL_MAX = 0.03
-"""Above this RMS log-ratio, no library light explains the ColorChecker's responses."""
+"""Above this RMS log-ratio, no candidate light explains the ColorChecker's responses."""
 
 
 @dataclass(frozen=True)
@@ -86,7 +89,9 @@ def _white_balanced(reflectance: np.ndarray, camera: str, illuminant: str) -> np
 
 
 def estimate_light(camera: str, colorchecker_rgb: np.ndarray) -> LightEstimate:
-    """The library illuminant under which ``camera`` best explains the ColorChecker.
+    """The illuminant under which ``camera`` best explains the ColorChecker: a named one
+    (:func:`~pipeline.colorimetry.spectra.illuminant_names`) or a black body
+    (:func:`~pipeline.colorimetry.spectra.parametric_illuminant_names`).
 
     Parameters
     ----------
@@ -104,7 +109,7 @@ def estimate_light(camera: str, colorchecker_rgb: np.ndarray) -> LightEstimate:
     observed = np.log(np.maximum(np.asarray(colorchecker_rgb, np.float64), 1e-4))
     reflectance = reflectances_colorchecker()
     best = None
-    for name in illuminant_names():
+    for name in illuminant_names() + parametric_illuminant_names():
         predicted = np.log(np.maximum(_white_balanced(reflectance, camera, name), 1e-4))
         log_gain = (observed - predicted).mean(axis=0)
         residual = float(np.sqrt(np.mean((observed - predicted - log_gain) ** 2)))

@@ -162,7 +162,7 @@ def recolour_cells(
         camera = known_camera(meta["camera"]["model"])
         light = estimate_light(camera, decoded["colorchecker_rgb"])
         if light.residual > LIGHT_RESIDUAL_MAX:
-            refused = f"no library light explains the ColorChecker (residual {light.residual:.3f})"
+            refused = f"no known light explains the ColorChecker (residual {light.residual:.3f})"
     if refused is not None:
         return cells, {"method": "decode", "reason": refused}
     measured = [c for c in cells if np.all(np.isfinite(c.rgb))]

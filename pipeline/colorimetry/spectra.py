@@ -16,6 +16,7 @@ Functions
 
 from __future__ import annotations
 
+import re
 from functools import cache
 
 import numpy as np
@@ -49,8 +50,35 @@ def _resample_reflectance(sd: colour.SpectralDistribution) -> np.ndarray:
 
 
 def illuminant_names() -> list[str]:
-    """Names accepted by :func:`illuminant_sd` (colour-science's ``SDS_ILLUMINANTS``)."""
+    """The named illuminants of :func:`illuminant_sd` (colour-science's ``SDS_ILLUMINANTS``)."""
     return sorted(colour.SDS_ILLUMINANTS)
+
+
+PARAMETRIC_ILLUMINANT = re.compile(r"Planckian (\d+) K")
+"""``Planckian T K``: a black body (tungsten light) of any temperature T in kelvin, for
+lights between the named ones (CIE daylights between D50 and D75 are named every 500 K)."""
+PLANCKIAN_CCTS = tuple(range(2000, 10001, 100))
+
+
+def parametric_illuminant_names() -> list[str]:
+    """Black bodies every 100 K of :data:`PLANCKIAN_CCTS`."""
+    return [f"Planckian {t} K" for t in PLANCKIAN_CCTS]
+
+
+def resolve_illuminant(name: str) -> str:
+    """A named illuminant (exact, or a unique prefix) or a parametric one, as given.
+
+    Raises
+    ------
+    ValueError
+        With the valid names when nothing or more than one thing matches.
+    """
+    if PARAMETRIC_ILLUMINANT.fullmatch(name):
+        return name
+    try:
+        return resolve_name(name, illuminant_names(), "illuminant")
+    except ValueError as exc:
+        raise ValueError(f"{exc}; or 'Planckian T K' (T in kelvin)") from None
 
 
 def measured_camera_names() -> list[str]:
@@ -98,8 +126,14 @@ def resolve_name(name: str, choices: list[str], what: str) -> str:
 
 @cache
 def illuminant_sd(name: str) -> np.ndarray:
-    """Relative spectral power of illuminant ``name`` on the grid, normalised to max 1."""
-    sd = colour.SDS_ILLUMINANTS[resolve_name(name, illuminant_names(), "illuminant")]
+    """Relative spectral power of illuminant ``name`` (:func:`resolve_illuminant`) on the
+    grid, normalised to max 1."""
+    name = resolve_illuminant(name)
+    parametric = PARAMETRIC_ILLUMINANT.fullmatch(name)
+    if parametric is None:
+        sd = colour.SDS_ILLUMINANTS[name]
+    else:
+        sd = colour.sd_blackbody(float(parametric[1]), colour.SpectralShape(380, 780, 5))
     values = _resample(sd)
     return values / values.max()
 

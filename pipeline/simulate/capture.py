@@ -29,9 +29,9 @@ from pipeline.colorimetry.spectra import (
     camera_names,
     camera_weights,
     flat_reflectance,
-    illuminant_names,
     reflectances_colorchecker,
     reflectances_test_swatches,
+    resolve_illuminant,
     resolve_name,
     xyz_weights_d65,
 )
@@ -234,7 +234,7 @@ def simulate_capture(
         medium = chart.thickness_name
     elif medium not in MEDIA:
         raise ValueError(f"unknown medium {medium!r}; choose one of {', '.join(MEDIA)}")
-    illuminant = resolve_name(illuminant, illuminant_names(), "illuminant")
+    illuminant = resolve_illuminant(illuminant)
     camera = resolve_name(camera, camera_names(), "camera")
     layout_name, make_exemplars = KINDS[kind]
     sheet = sheet_layout(paper, layout_name)

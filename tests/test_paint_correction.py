@@ -12,11 +12,13 @@ from pipeline.charts.paint_correction import (
     estimate_light,
     fit_paint_correction,
     paint_corrected_Lab,
+    paper_from_substrate,
 )
 from pipeline.charts.stage import paint_correction_refused
 from pipeline.colorimetry.colour_science import colour
 from pipeline.colorimetry.correction import apply_correction, fit_correction
 from pipeline.colorimetry.spectra import (
+    WAVELENGTHS_NM,
     XYZ_to_Lab_d65,
     reflectance_to_Lab_d65,
     reflectances_colorchecker,
@@ -44,32 +46,42 @@ def test_the_light_is_recognised_from_a_noisy_colorchecker(illuminant):
     assert light.residual < 0.02
 
 
-def _chart_reflectances(seed: int, thickness: float, paints) -> np.ndarray:
-    """A §5.4 chart's cells on the simulator's paper (as the chart simulator paints it)."""
+CREAM = np.clip(0.62 + 0.25 / (1 + np.exp(-(WAVELENGTHS_NM - 470) / 25)), 0, 1)
+"""A cream paper: Lab ≈ (94, -3, 11), against the simulator's (93, 0, 1)."""
+
+
+def _chart_reflectances(seed: int, thickness: float, paints, paper: np.ndarray) -> np.ndarray:
+    """A §5.4 chart's cells on ``paper`` (as the chart simulator paints it); the last is
+    the bare paper."""
     K = to_wavelength_grid(paints.K, paints.wavelengths_nm)
     S = to_wavelength_grid(paints.S, paints.wavelengths_nm)
     c = np.random.default_rng(seed).dirichlet(np.full(len(PRIMARIES), 0.7), 8)
-    paper = paper_reflectance()
     base = layer_reflectance(c @ K, c @ S, thickness, paper)
     over = layer_reflectance((c @ K)[None], (c @ S)[None], thickness, base[:, None])
     return np.concatenate([base, over.reshape(-1, base.shape[-1]), paper[None]])
 
 
-def test_paint_correction_beats_the_colorchecker_fit_on_noise_free_cells():
-    """Noise-free Nikon responses of thick and thin charts under D65: the paint-aware
-    correction is within 0.4 / 1.5 ΔE2000 (mean / max); the ColorChecker fit is not."""
+@pytest.mark.parametrize("paper_name", ["simulator's paper", "cream paper"])
+def test_paint_correction_beats_the_colorchecker_fit_on_noise_free_cells(paper_name):
+    """Noise-free Nikon responses of thick and thin charts under D65, on the simulator's
+    paper and on a cream one: the paint-aware correction (its paper read off the bare-paper
+    cell) is within 0.4 / 1.5 ΔE2000 (mean / max); the ColorChecker fit is not."""
+    paper = {"simulator's paper": paper_reflectance(), "cream paper": CREAM}[paper_name]
     paints = read_paints(require_shared(PAINTS)).select(PRIMARIES)
-    correction = fit_paint_correction(paints, NIKON, "D65")
     cc = reflectances_colorchecker()
+    light = estimate_light(NIKON, _white_balanced(cc, NIKON, "D65"))
     colorchecker_fit = fit_correction(
         _white_balanced(cc, NIKON, "D65"), cc @ xyz_weights_d65(), "root_polynomial_2"
     )
-    print("\nnoise-free Nikon D65, ΔE2000 mean / max: paint-aware | ColorChecker fit")
+    print(f"\nnoise-free Nikon D65, {paper_name}, ΔE2000 mean / max: paint-aware | ColorChecker")
     for thickness in (0.25, 0.75):
-        reflectance = np.concatenate([_chart_reflectances(s, thickness, paints) for s in (1, 2)])
+        reflectance = np.concatenate(
+            [_chart_reflectances(s, thickness, paints, paper) for s in (1, 2)]
+        )
         truth = reflectance_to_Lab_d65(reflectance)
         rgb = _white_balanced(reflectance, NIKON, "D65")
-        light = estimate_light(NIKON, _white_balanced(cc, NIKON, "D65"))
+        read_paper = paper_from_substrate(rgb[-1] / light.gains, NIKON, light.illuminant)
+        correction = fit_paint_correction(paints, NIKON, "D65", read_paper)
         ours = colour.delta_E(paint_corrected_Lab(correction, light, rgb), truth, "CIE 2000")
         fitted = XYZ_to_Lab_d65(apply_correction(colorchecker_fit, rgb))
         theirs = colour.delta_E(fitted, truth, "CIE 2000")

@@ -13,17 +13,18 @@ the decoder measured a ColorChecker, the cells are corrected for those paints:
 1. :func:`estimate_light`: the illuminant (colour-science's named ones and black bodies
    every 100 K) whose predicted ColorChecker responses match the decoded ones best, up to
    one gain per channel (the white balance);
-2. :func:`training_reflectances`: :data:`TRAINING_SAMPLES` spectra of one or two layers of
-   random mixtures of the declared paints, at random thickness, over a family of papers —
-   no chart's own mixtures or thickness;
-3. :func:`fit_paint_correction`: a local thin-plate-spline RBF (scipy) from the cube root
+2. :func:`paper_from_substrate`: the chart's paper, from its bare-paper cell;
+3. :func:`training_reflectances`: :data:`TRAINING_SAMPLES` spectra of one or two layers of
+   random mixtures of the declared paints, at random thickness, on that paper — no
+   chart's own mixtures or thickness;
+4. :func:`fit_paint_correction`: a local thin-plate-spline RBF (scipy) from the cube root
    of white-balanced camera RGB under that light to D65 CIELAB.
 
-On noise-free cells of simulated charts this leaves 0.25 ΔE2000 mean (the ColorChecker
-fit: 1.4–1.9). It moved by less than 0.04 when the camera's sensitivities in the training
-were off by smooth 5 % errors (the white balance absorbs most of it), and by 0.06 for
-smooth 20 % errors in the paints' K and S. Per chart, reading the light costs 0.05 s and
-fitting and applying the correction 0.2 s.
+On noise-free cells of simulated charts this leaves 0.2–0.3 ΔE2000 mean (the ColorChecker
+fit: 1.5–2.2), on the simulator's paper or a cream one. Trained with camera sensitivities
+off by smooth 5 % errors it left 0.30 instead of 0.22, with the paints' K and S off by
+smooth 20 % errors 0.28. Per chart, reading the light costs 0.05 s, fitting and applying
+the correction 0.2 s.
 """
 
 from __future__ import annotations
@@ -51,19 +52,20 @@ TRAINING_SEED = 0
 THICKNESS_RANGE = (0.05, 1.5)
 """Layer thickness of the training spectra, in the paint data's units (thin chart 0.25,
 thick 0.75)."""
-PAPER_LEVEL = (0.6, 0.95)
-PAPER_TILT = 0.05
-"""Training papers: flat reflectance in :data:`PAPER_LEVEL`, tilted by up to ± this over
-each 200 nm (warm or cool)."""
+PAPER_SCALE = (0.93, 1.07)
+PAPER_TILT = 0.02
+"""Training papers: the chart's own paper (:func:`paper_from_substrate`) scaled within
+:data:`PAPER_SCALE` (light falloff, exposure) and tilted by up to ± this over each 200 nm."""
 SHARES = (0.7, 0.95)
 """Training spectra below the first share are a glaze over a base, up to the second a
 single layer on paper, the rest bare paper."""
 DIRICHLET = 1.0
 RBF_NEIGHBOURS = 50
 RBF_SMOOTHING = 1e-3
-"""Chosen on noise-free held-out charts (seeds 100–109, thin and thick, Nikon, D65):
-0.25 ΔE2000 mean; 20000 or 50000 samples, 50 to 200 neighbours all within 0.01 of it,
-Dirichlet(0.5) 0.3–0.34, less smoothing 0.26–0.28."""
+"""Chosen on noise-free held-out charts (seeds 100–109, thin and thick, Nikon, D65; then
+seeds 100–105 on the simulator's and a cream paper): 0.19 ΔE2000 mean; 50 or 100
+neighbours, smoothing 1e-3 or 1e-2, the paper scaled ±3 % or ±7 % all within 0.005 of
+it; Dirichlet(0.7) 0.21, smoothing 1e-4 0.21."""
 LIGHT_RESIDUAL_MAX = 0.03
 """Above this RMS log-ratio, no candidate light explains the ColorChecker's responses."""
 
@@ -118,29 +120,54 @@ def estimate_light(camera: str, colorchecker_rgb: np.ndarray) -> LightEstimate:
     return best
 
 
-def training_reflectances(paints: Paints, n: int = TRAINING_SAMPLES) -> np.ndarray:
+def _wavelength_tilt() -> np.ndarray:
+    return (WAVELENGTHS_NM - WAVELENGTHS_NM.mean()) / 200.0
+
+
+def paper_from_substrate(substrate_rgb: np.ndarray, camera: str, illuminant: str) -> np.ndarray:
+    """The smoothest paper that reads ``substrate_rgb``: a reflectance quadratic in
+    wavelength (three unknowns for three channels), clipped to (0.01, 1).
+
+    ``substrate_rgb`` is the bare-paper cell's white-balanced camera RGB, the light's gains
+    divided out.
+    """
+    tilt = _wavelength_tilt()
+    basis = np.stack([np.ones_like(tilt), tilt, tilt * tilt], axis=1)  # (L, 3)
+    weights = camera_weights(camera, illuminant)
+    response = basis.T @ (weights / weights.sum(axis=0))  # (3 terms, 3 channels)
+    coefficients = np.linalg.solve(response.T, np.asarray(substrate_rgb, np.float64))
+    return np.clip(basis @ coefficients, 0.01, 1.0)
+
+
+def training_reflectances(
+    paints: Paints, paper: np.ndarray, n: int = TRAINING_SAMPLES
+) -> np.ndarray:
     """``(n, L)`` spectra on :data:`WAVELENGTHS_NM`: layers of mixtures of ``paints``.
 
-    A glaze of one random mixture over another on a random paper, a single layer on paper,
-    or bare paper (:data:`SHARES`); mixtures Dirichlet(:data:`DIRICHLET`) over the paints,
-    thickness uniform in :data:`THICKNESS_RANGE`. Seeded: the same paints give the same set.
+    A glaze of one random mixture over another on the paper, a single layer on it, or the
+    bare paper (:data:`SHARES`); mixtures Dirichlet(:data:`DIRICHLET`) over the paints,
+    thickness uniform in :data:`THICKNESS_RANGE`, the paper varied as
+    :data:`PAPER_SCALE`, :data:`PAPER_TILT` say. Seeded: the same inputs, the same set.
     """
     rng = np.random.default_rng(TRAINING_SEED)
     K = to_wavelength_grid(paints.K, paints.wavelengths_nm)
     S = to_wavelength_grid(paints.S, paints.wavelengths_nm)
-    tilt = (WAVELENGTHS_NM - WAVELENGTHS_NM.mean()) / 200.0
-    paper = rng.uniform(*PAPER_LEVEL, (n, 1)) + rng.uniform(-PAPER_TILT, PAPER_TILT, (n, 1)) * tilt
+    tilt = rng.uniform(-PAPER_TILT, PAPER_TILT, (n, 1)) * _wavelength_tilt()
+    papers = np.asarray(paper)[None] * rng.uniform(*PAPER_SCALE, (n, 1)) + tilt
     mixtures = rng.dirichlet(np.full(len(paints.names), DIRICHLET), (2, n))
     thickness = rng.uniform(*THICKNESS_RANGE, (2, n, 1))
-    base = layer_reflectance(mixtures[0] @ K, mixtures[0] @ S, thickness[0], paper)
+    base = layer_reflectance(mixtures[0] @ K, mixtures[0] @ S, thickness[0], papers)
     glaze = layer_reflectance(mixtures[1] @ K, mixtures[1] @ S, thickness[1], base)
     kind = rng.random((n, 1))
-    return np.where(kind < SHARES[0], glaze, np.where(kind < SHARES[1], base, paper))
+    return np.where(kind < SHARES[0], glaze, np.where(kind < SHARES[1], base, papers))
 
 
-def fit_paint_correction(paints: Paints, camera: str, illuminant: str) -> RBFInterpolator:
-    """RBF from ``cbrt`` of white-balanced camera RGB to D65 CIELAB, for these paints."""
-    reflectance = training_reflectances(paints)
+def fit_paint_correction(
+    paints: Paints, camera: str, illuminant: str, paper: np.ndarray
+) -> RBFInterpolator:
+    """RBF from ``cbrt`` of white-balanced camera RGB to D65 CIELAB, for these paints on
+    this paper."""
+    reflectance = training_reflectances(paints, paper)
     rgb = _white_balanced(reflectance, camera, illuminant)
     return RBFInterpolator(
         np.cbrt(rgb),

@@ -14,7 +14,8 @@ regions over the photo; flagged cells red) per capture, and ``DIR/contact_sheet.
      "cells": [{"row", "col", "lab", "spread_de76", "clipped_fraction", "flags"}, ...],
      "flagged": ["r3c4: clipped", ...],
      "colour_correction": {"method": "paints", "camera", "illuminant", "light_residual",
-                           "paints": [...]}   # or {"method": "decode", "reason": ...}}
+                           "paints": [...], "paper_lab": [L, a, b]}
+                           # or {"method": "decode", "reason": ...}}
 
 With ``--paints`` (the K/S table of the paints the chart is mixed from) the cells' colours
 are corrected for those paints (:mod:`pipeline.charts.paint_correction`), where the
@@ -56,9 +57,11 @@ from pipeline.charts.paint_correction import (
     fit_paint_correction,
     known_camera,
     paint_corrected_Lab,
+    paper_from_substrate,
 )
 from pipeline.colorimetry.colour_science import colour
 from pipeline.colorimetry.correction import ColourCorrection, invert_correction
+from pipeline.colorimetry.spectra import reflectance_to_Lab_d65
 from pipeline.contact_sheet import finish_stage, thumbnail
 from pipeline.decode.calibration import REC709_TO_XYZ
 from pipeline.errors import InputError
@@ -151,8 +154,9 @@ def recolour_cells(
     """Cells with their CIELAB from the paint-aware correction where it applies.
 
     The decoded cell colours are taken back to white-balanced camera RGB (inverting the
-    decoder's correction) and corrected for the declared paints under the light the
-    ColorChecker shows (:mod:`pipeline.charts.paint_correction`). Otherwise the cells keep
+    decoder's correction) and corrected for the declared paints on the paper of the
+    bare-paper cell, under the light the ColorChecker shows
+    (:mod:`pipeline.charts.paint_correction`). Otherwise the cells keep
     the decoder's colours; the returned record (``chart.json``'s ``"colour_correction"``)
     says which, and why.
     """
@@ -163,12 +167,16 @@ def recolour_cells(
         light = estimate_light(camera, decoded["colorchecker_rgb"])
         if light.residual > LIGHT_RESIDUAL_MAX:
             refused = f"no known light explains the ColorChecker (residual {light.residual:.3f})"
+    measured = [c for c in cells if np.all(np.isfinite(c.rgb))]
+    if refused is None and (not measured or (measured[0].row, measured[0].col) != (0, 0)):
+        refused = "the bare-paper cell r0c0 could not be measured"
     if refused is not None:
         return cells, {"method": "decode", "reason": refused}
-    measured = [c for c in cells if np.all(np.isfinite(c.rgb))]
     decoder = ColourCorrection(decoded["method"], np.array(decoded["matrix"]))
     rgb = invert_correction(decoder, np.array([c.rgb for c in measured]) @ REC709_TO_XYZ.T)
-    Lab = paint_corrected_Lab(fit_paint_correction(paints, camera, light.illuminant), light, rgb)
+    paper = paper_from_substrate(rgb[0] / light.gains, camera, light.illuminant)
+    model = fit_paint_correction(paints, camera, light.illuminant, paper)
+    Lab = paint_corrected_Lab(model, light, rgb)
     corrected = {(c.row, c.col): replace(c, Lab=v) for c, v in zip(measured, Lab, strict=True)}
     record = {
         "method": "paints",
@@ -176,6 +184,7 @@ def recolour_cells(
         "illuminant": light.illuminant,
         "light_residual": round(light.residual, 6),
         "paints": list(paints.names),
+        "paper_lab": np.round(reflectance_to_Lab_d65(paper), 4).tolist(),
     }
     return [corrected.get((c.row, c.col), c) for c in cells], record
 

@@ -78,6 +78,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             chart=chart,
             smear_paints=tuple(args.smear_paints.split(",")),
             smudge_state=args.smudge_state,
+            paper_colour=args.paper_colour,
             pose_seed=args.pose_seed,
             exposure=args.exposure,
             pairs_painted=args.pairs,
@@ -490,6 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
         "ideal colorimetric camera); unique prefix accepted",
     )
     p.add_argument("--paper", choices=list(PAPERS_MM), default="a4")
+    p.add_argument("--paper-colour", default="bright", help="the sheet's paper: bright, cream")
     p.add_argument("--tilt-max", type=float, default=25.0, help="largest camera tilt, degrees")
     p.add_argument("--no-colorchecker", action="store_true")
     p.add_argument("--truth-px-per-mm", type=float, default=10.0)

@@ -23,6 +23,7 @@ CHARTS = [
     ("FL11", 13, []),
     ("D65", 14, ["--camera", COLORIMETER]),
     ("Planckian 4350 K", 15, []),  # a tungsten-like light between the library's
+    ("D65", 16, ["--paper-colour", "cream"]),  # the sheet on cream paper
 ]
 
 
@@ -60,9 +61,9 @@ def _evaluate(root: Path, stem: str, charts_dir: str = "charts") -> dict:
 
 
 def test_cell_extraction_against_truth(charts):
-    """Under D65 mean ≤ 1.0 and max ≤ 2.5 ΔE2000; under A, FL11 and a 4350 K black body
-    within 0.5 (mean) of the decode evaluation's oracle; the glare cell flagged; the light
-    recognised.
+    """Under D65 mean ≤ 1.0 and max ≤ 2.5 ΔE2000 (also on cream paper); under A, FL11 and
+    a 4350 K black body within 0.5 (mean) of the decode evaluation's oracle; the glare cell
+    flagged; the light recognised.
 
     The oracle: a noise-free camera through the decoder's ColorChecker-fitted correction.
     The paint-aware correction (the chart's paints declared) goes below it, because it
@@ -76,7 +77,8 @@ def test_cell_extraction_against_truth(charts):
             "colour_correction"
         ]
         print(
-            f"  {r['camera']:20s} {r['illuminant']:5s} tilt {r['tilt_deg']:4.1f}°: "
+            f"  {r['camera']:20s} {r['illuminant']:5s} {r['paper_colour']:6s} "
+            f"tilt {r['tilt_deg']:4.1f}°: "
             f"mean {r['delta_e2000_mean']:.2f} max {r['delta_e2000_max']:.2f} | "
             f"decode oracle mean {r['delta_e2000_mean_limit']:.2f} "
             f"max {r['delta_e2000_max_limit']:.2f} | light {correction['illuminant']} | "
@@ -90,7 +92,7 @@ def test_cell_extraction_against_truth(charts):
         assert r["delta_e2000_mean"] <= r["delta_e2000_mean_limit"] + 0.5
         if r["illuminant"] == "D65":
             assert r["delta_e2000_mean"] <= 1.0 and r["delta_e2000_max"] <= 2.5
-        if r["illuminant"] == "D65" and r["camera"] != COLORIMETER:
+        if r["glare_cell"] is not None:
             assert r["glare_cell_flagged"], r["flagged"]
         else:
             assert r["flagged"] == [], r["flagged"]
@@ -105,7 +107,7 @@ def test_without_declared_paints_the_decoder_colours_stay(charts, tmp_path):
     decoded = sorted((root / "decoded").glob("*nikon5100*.exr"))
     result = run_pipeline("charts", *decoded, "--out", tmp_path)
     assert result.returncode == 0, result.stderr
-    assert result.stderr.count("colours as decoded: no paints declared (pass --paints") == 4
+    assert result.stderr.count("colours as decoded: no paints declared (pass --paints") == 5
     print("\nNikon, decoder's colours vs paint-aware, ΔE2000 mean / max:")
     for exr in decoded:
         chart = json.loads((tmp_path / exr.stem / "chart.json").read_text())
@@ -117,7 +119,8 @@ def test_without_declared_paints_the_decoder_colours_stay(charts, tmp_path):
         )
         ours = _evaluate(root, exr.stem)
         print(
-            f"  {r['illuminant']:5s}: {r['delta_e2000_mean']:.2f} / {r['delta_e2000_max']:.2f} "
+            f"  {r['illuminant']:5s} {r['paper_colour']:6s}: "
+            f"{r['delta_e2000_mean']:.2f} / {r['delta_e2000_max']:.2f} "
             f"(oracle {r['delta_e2000_mean_limit']:.2f}) vs "
             f"{ours['delta_e2000_mean']:.2f} / {ours['delta_e2000_max']:.2f}"
         )

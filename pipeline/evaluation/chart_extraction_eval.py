@@ -42,6 +42,7 @@ def evaluate_chart_capture(truth_path: Path, chart_path: Path, decoded_meta_path
     return {
         "camera": truth["camera"],
         "illuminant": truth["illuminant"],
+        "paper_colour": truth["paper_colour"],
         "tilt_deg": truth["pose"]["tilt_deg"],
         "cells": len(cells),
         "delta_e2000_mean": float(de.mean()),
@@ -50,5 +51,6 @@ def evaluate_chart_capture(truth_path: Path, chart_path: Path, decoded_meta_path
         "delta_e2000_max_limit": float(limit.max()),
         "extraction_excess_mean": float(np.abs(de - limit).mean()),
         "flagged": chart["flagged"],
+        "glare_cell": list(glare) if glare != (-1, -1) else None,
         "glare_cell_flagged": glare != (-1, -1) and "clipped" in measured[glare]["flags"],
     }

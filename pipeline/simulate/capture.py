@@ -181,6 +181,7 @@ def simulate_capture(
     pose_seed: int | None = None,
     exposure: float = EXPOSURE,
     pairs_painted: int | None = None,
+    paper_colour: str = "bright",
 ) -> Path:
     """Render, photograph and write one simulated capture; return the DNG path.
 
@@ -219,6 +220,9 @@ def simulate_capture(
     pairs_painted
         For ``smear`` and ``smudge``: paint only the first this many cells (the others stay
         empty); the pairs painted are the same as on a full sheet of the same seed.
+    paper_colour
+        :data:`pipeline.simulate.scene.PAPER_COLOURS`: the sheet printed on bright or on
+        cream paper (the stem carries a colour other than bright).
     """
     if kind not in KINDS:
         raise ValueError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
@@ -238,6 +242,7 @@ def simulate_capture(
     camera = resolve_name(camera, camera_names(), "camera")
     layout_name, make_exemplars = KINDS[kind]
     sheet = sheet_layout(paper, layout_name)
+    paper_spectrum = paper_reflectance(paper_colour)
     seeds = np.random.SeedSequence(seed).spawn(4)
     rng_strokes, rng_pose, rng_noise, rng_sheet = (np.random.default_rng(s) for s in seeds)
     if pose_seed is not None:  # the same sheet from another pose (and with other noise)
@@ -252,7 +257,7 @@ def simulate_capture(
     elif kind == "smudge":
         pairs = smudge_pairs(sheet.cells[:pairs_painted], rng_strokes, smear_paints[1])
         after = smudge_state == "after"
-        painted = [DensityLayer(p, after, paper_reflectance()) for p in pairs]
+        painted = [DensityLayer(p, after, paper_spectrum) for p in pairs]
     if kind == "chart":
         painted, chart_truth = painted_chart(
             sheet.cells[0],
@@ -260,7 +265,7 @@ def simulate_capture(
             chart.n,
             chart.thickness,
             chart.chart_seed,
-            paper_reflectance(),
+            paper_spectrum,
             rng_strokes,
         )
         painted = [c for c in painted if (c.row, c.col) not in chart.missing_cells]
@@ -289,7 +294,9 @@ def simulate_capture(
         (e.render(SCENE_PX_PER_MM), e.cell_rect, e.medium) for e in exemplars
     ]
     weights = camera_weights(camera, illuminant)
-    scene = render_scene(sheet, surfaces, strokes, weights, SCENE_PX_PER_MM, texture, painted)
+    scene = render_scene(
+        sheet, surfaces, strokes, weights, SCENE_PX_PER_MM, texture, painted, paper_spectrum
+    )
 
     sensor = SENSORS[camera]
     H, pose = camera_homography(rng_pose, sheet, sensor, tilt_max_deg)
@@ -306,7 +313,8 @@ def simulate_capture(
     as_shot = neutral / neutral.max() * (1.0 + rng_pose.normal(0.0, 0.02, 3))
 
     out_dir = Path(out_dir)
-    stem = capture_stem(kind, medium, camera, illuminant, seed)
+    on_paper = medium if paper_colour == "bright" else f"{medium}-{paper_colour}"
+    stem = capture_stem(kind, on_paper, camera, illuminant, seed)
     if kind == "smudge":
         stem = f"{stem}-{smudge_state}"
     dng_path = out_dir / f"{stem}.dng"
@@ -356,6 +364,7 @@ def simulate_capture(
         "camera": camera,
         "illuminant": illuminant,
         "paper": paper,
+        "paper_colour": paper_colour,
         "layout": layout_name,
         "colorchecker": colorchecker,
         "capture_size": [sensor.width, sensor.height],

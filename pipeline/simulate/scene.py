@@ -37,9 +37,23 @@ INK_REFLECTANCE = 0.04
 TABLE_REFLECTANCE = 0.12
 
 
-def paper_reflectance() -> np.ndarray:
-    """A bright, slightly warm drawing paper without optical brighteners."""
-    return 0.80 + 0.06 * (WAVELENGTHS_NM - 380.0) / 400.0
+PAPER_COLOURS = ("bright", "cream")
+
+
+def paper_reflectance(colour_name: str = "bright") -> np.ndarray:
+    """The sheet's paper: ``bright``, a slightly warm drawing paper without optical
+    brighteners (D65 Lab ≈ 93, 0, 1), or ``cream`` (≈ 94, −3, 11: it absorbs the blues).
+
+    Raises
+    ------
+    ValueError
+        Another name.
+    """
+    if colour_name == "bright":
+        return 0.80 + 0.06 * (WAVELENGTHS_NM - 380.0) / 400.0
+    if colour_name == "cream":
+        return 0.62 + 0.25 / (1.0 + np.exp(-(WAVELENGTHS_NM - 470.0) / 25.0))
+    raise ValueError(f"unknown paper colour {colour_name!r}; choose one of {PAPER_COLOURS}")
 
 
 @dataclass(frozen=True)
@@ -131,6 +145,7 @@ def render_scene(
     px_per_mm: float,
     paper_texture: np.ndarray,
     painted: Sequence[PaintedPatch] = (),
+    paper: np.ndarray | None = None,
 ) -> np.ndarray:
     """Camera RGB of the sheet under the capture light, noise-free, at ``px_per_mm``.
 
@@ -150,12 +165,14 @@ def render_scene(
         ``(H, W)`` multiplicative achromatic paper texture (≈ 1).
     painted
         Patches of varying thickness, painted last (chart cells, then glare).
+    paper
+        The paper's reflectance (default: :func:`paper_reflectance`).
 
     Returns
     -------
     ``(H, W, 3)`` float32
     """
-    paper = paper_reflectance()
+    paper = paper_reflectance() if paper is None else paper
     rgb_paper = (paper @ weights).astype(np.float32)
     shape = paper_texture.shape
     scene = np.empty((*shape, 3), np.float32)

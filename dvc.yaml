@@ -1,8 +1,10 @@
 stages:
   sample:
     # The sample session is generated, not committed: deterministic per params.yaml seed.
+    # ${sample.paints} and ${charts.paints}: the measured paints, beside the checkout.
     cmd: python -m pipeline sample --out raw/sample
     deps:
+      - ${sample.paints}
       - pipeline/simulate
       - pipeline/colorimetry
       - pipeline/capture/sheet.py
@@ -186,6 +188,7 @@ stages:
   charts:
     cmd: python -m pipeline charts processed/decode/chart-*.exr --params --out processed/charts
     deps:
+      - ${charts.paints}
       - processed/decode
       - pipeline/charts
       - pipeline/image_io.py

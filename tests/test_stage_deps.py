@@ -69,3 +69,13 @@ def test_every_stage_depends_on_the_code_it_runs():
         if gaps:
             missing[name] = gaps
     assert len(stages) >= 12 and not missing, f"add to dvc.yaml's deps: {missing}"
+
+
+def test_the_stages_that_read_the_measured_paints_depend_on_them():
+    """The paint table lies beside the checkout, not in it; a stage that reads it names it
+    (through its params path) among its deps, so editing the table reruns the stage."""
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    for name in ("sample", "charts"):
+        assert "paints" in params[name], name
+        assert f"${{{name}.paints}}" in stages[name]["deps"], name

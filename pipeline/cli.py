@@ -220,14 +220,14 @@ def _cmd_charts(args: argparse.Namespace) -> int:
         from pipeline.params import load_params
 
         params = load_params("charts")
-        args.n, args.paints = int(params["n"]), Path(params["paints"])
-        args.primaries = ",".join(params["primaries"])
+        args.n, args.paints, names = int(params["n"]), Path(params["paints"]), params["primaries"]
+    else:
+        names = args.primaries.split(",") if args.primaries else None
     paints = None
     if args.paints is not None:
         from pipeline.pigment.paints import PRIMARIES, read_paints, select_paints
 
-        names = args.primaries.split(",") if args.primaries else PRIMARIES
-        paints = select_paints(read_paints(args.paints), names, args.paints)
+        paints = select_paints(read_paints(args.paints), names or PRIMARIES, args.paints)
     return run_charts(inputs, args.out, args.grid, args.n, paints)
 
 

@@ -80,7 +80,7 @@ def test_paint_correction_beats_the_colorchecker_fit_on_noise_free_cells(paper_n
         )
         truth = reflectance_to_Lab_d65(reflectance)
         rgb = _white_balanced(reflectance, NIKON, "D65")
-        read_paper = paper_from_substrate(rgb[-1] / light.gains, NIKON, light.illuminant)
+        read_paper = paper_from_substrate(rgb[-1], NIKON, light)
         correction = fit_paint_correction(paints, NIKON, "D65", read_paper)
         ours = colour.delta_E(paint_corrected_Lab(correction, light, rgb), truth, "CIE 2000")
         fitted = XYZ_to_Lab_d65(apply_correction(colorchecker_fit, rgb))

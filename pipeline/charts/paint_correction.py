@@ -30,6 +30,7 @@ the correction 0.2 s.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 from scipy.interpolate import RBFInterpolator
@@ -84,10 +85,16 @@ def known_camera(model: str) -> str | None:
     return model if model in camera_names() else None
 
 
+@cache
+def _white_balanced_weights(camera: str, illuminant: str) -> np.ndarray:
+    """``(L, 3)``: white-balanced camera RGB = reflectance @ these (a perfect white: 1)."""
+    weights = camera_weights(camera, illuminant)
+    return weights / weights.sum(axis=0)
+
+
 def _white_balanced(reflectance: np.ndarray, camera: str, illuminant: str) -> np.ndarray:
     """Camera RGB of ``reflectance`` (..., L), a perfect white reading (1, 1, 1)."""
-    weights = camera_weights(camera, illuminant)
-    return reflectance @ weights / weights.sum(axis=0)
+    return reflectance @ _white_balanced_weights(camera, illuminant)
 
 
 def estimate_light(camera: str, colorchecker_rgb: np.ndarray) -> LightEstimate:
@@ -124,19 +131,18 @@ def _wavelength_tilt() -> np.ndarray:
     return (WAVELENGTHS_NM - WAVELENGTHS_NM.mean()) / 200.0
 
 
-def paper_from_substrate(substrate_rgb: np.ndarray, camera: str, illuminant: str) -> np.ndarray:
-    """The smoothest paper that reads ``substrate_rgb``: a reflectance quadratic in
-    wavelength (three unknowns for three channels), clipped to (0.01, 1).
-
-    ``substrate_rgb`` is the bare-paper cell's white-balanced camera RGB, the light's gains
-    divided out.
+def paper_from_substrate(
+    substrate_rgb: np.ndarray, camera: str, light: LightEstimate
+) -> np.ndarray:
+    """The smoothest paper that reads ``substrate_rgb`` (the bare-paper cell's decoded
+    white-balanced camera RGB) under ``light``: a reflectance quadratic in wavelength
+    (three unknowns for three channels), clipped to (0.01, 1).
     """
     tilt = _wavelength_tilt()
     basis = np.stack([np.ones_like(tilt), tilt, tilt * tilt], axis=1)  # (L, 3)
-    weights = camera_weights(camera, illuminant)
-    response = basis.T @ (weights / weights.sum(axis=0))  # (3 terms, 3 channels)
-    coefficients = np.linalg.solve(response.T, np.asarray(substrate_rgb, np.float64))
-    return np.clip(basis @ coefficients, 0.01, 1.0)
+    response = basis.T @ _white_balanced_weights(camera, light.illuminant)  # (terms, channels)
+    rgb = np.asarray(substrate_rgb, np.float64) / light.gains
+    return np.clip(basis @ np.linalg.solve(response.T, rgb), 0.01, 1.0)
 
 
 def training_reflectances(

@@ -174,7 +174,7 @@ def recolour_cells(
         return cells, {"method": "decode", "reason": refused}
     decoder = ColourCorrection(decoded["method"], np.array(decoded["matrix"]))
     rgb = invert_correction(decoder, np.array([c.rgb for c in measured]) @ REC709_TO_XYZ.T)
-    paper = paper_from_substrate(rgb[0] / light.gains, camera, light.illuminant)
+    paper = paper_from_substrate(rgb[0], camera, light)
     model = fit_paint_correction(paints, camera, light.illuminant, paper)
     Lab = paint_corrected_Lab(model, light, rgb)
     corrected = {(c.row, c.col): replace(c, Lab=v) for c, v in zip(measured, Lab, strict=True)}

@@ -1,7 +1,7 @@
 stages:
   sample:
     # The sample session is generated, not committed: deterministic per params.yaml seed.
-    # ${sample.paints} and ${charts.paints}: the measured paints, beside the checkout.
+    # ${sample.paints} and ${charts.paints}: the measured paint table the charts are mixed from.
     cmd: python -m pipeline sample --out raw/sample
     deps:
       - ${sample.paints}
@@ -30,37 +30,41 @@ stages:
     outs:
       - raw/sample
   decode:
-    cmd: python -m pipeline decode raw/sample --out processed/decode
-    deps:
-      - raw/sample
-      - pipeline/decode
-      - pipeline/colorimetry
-      - pipeline/capture/sheet.py
-      - pipeline/image_io.py
-      - pipeline/__init__.py
-      - pipeline/__main__.py
-      - pipeline/atomic.py
-      - pipeline/capture/__init__.py
-      - pipeline/cli.py
-      - pipeline/contact_sheet.py
-      - pipeline/errors.py
-      - pipeline/geometry.py
-      - pipeline/hashing.py
-      - pipeline/parallel.py
-      - pipeline/params.py
-      - pipeline/progress.py
-    params:
-      - decode
-    outs:
-      - processed/decode
+    foreach: ${sessions}
+    do:
+      cmd: >-
+        python -m pipeline decode raw/${key} --capture ${item.capture}
+        --out processed/decode/${key}
+      deps:
+        - raw/${key}
+        - pipeline/decode
+        - pipeline/colorimetry
+        - pipeline/capture/sheet.py
+        - pipeline/image_io.py
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/atomic.py
+        - pipeline/capture/__init__.py
+        - pipeline/cli.py
+        - pipeline/contact_sheet.py
+        - pipeline/errors.py
+        - pipeline/geometry.py
+        - pipeline/hashing.py
+        - pipeline/parallel.py
+        - pipeline/params.py
+        - pipeline/progress.py
+      params:
+        - decode
+      outs:
+        - processed/decode/${key}
   mask:
     foreach: ${libraries}
     do:
       cmd: >-
-        python -m pipeline mask processed/decode/${item.captures}-*.exr
+        python -m pipeline mask processed/decode/${item.session}/${item.captures}*.exr
         --matte ${item.matte} --out processed/mask/${key}
       deps:
-        - processed/decode
+        - processed/decode/${item.session}
         - pipeline/masking
         - pipeline/image_io.py
         - pipeline/capture/sheet.py
@@ -92,12 +96,12 @@ stages:
         - processed/mask/${key}
         - raw/annotations/${key}
         - pipeline/vectorize
-        - pipeline/annotation/model.py
+        - pipeline/formats/annotation.py
         - pipeline/image_io.py
-        - pipeline/annotation/proposal.py
+        - pipeline/vectorize/endpoints.py
         - pipeline/__init__.py
         - pipeline/__main__.py
-        - pipeline/annotation/__init__.py
+        - pipeline/formats/__init__.py
         - pipeline/atomic.py
         - pipeline/cli.py
         - pipeline/contact_sheet.py
@@ -186,43 +190,47 @@ stages:
       outs:
         - processed/libraries/${key}/${item.version}
   charts:
-    cmd: python -m pipeline charts processed/decode/chart-*.exr --params --out processed/charts
-    deps:
-      - ${charts.paints}
-      - processed/decode
-      - pipeline/charts
-      - pipeline/image_io.py
-      - pipeline/capture/chart_grid.py
-      - pipeline/__init__.py
-      - pipeline/__main__.py
-      - pipeline/atomic.py
-      - pipeline/capture/__init__.py
-      - pipeline/capture/sheet.py
-      - pipeline/cli.py
-      - pipeline/colorimetry
-      - pipeline/contact_sheet.py
-      - pipeline/decode/__init__.py
-      - pipeline/decode/calibration.py
-      - pipeline/decode/colorchecker.py
-      - pipeline/errors.py
-      - pipeline/geometry.py
-      - pipeline/params.py
-      - pipeline/pigment/__init__.py
-      - pipeline/pigment/km.py
-      - pipeline/pigment/paints.py
-      - pipeline/progress.py
-    params:
-      - charts.n
-      - charts.paints
-      - charts.primaries
-    outs:
-      - processed/charts
+    foreach: ${pigments}
+    do:
+      cmd: >-
+        python -m pipeline charts processed/decode/${item.session}/${item.captures}*.exr
+        --params --out processed/charts/${key}
+      deps:
+        - ${charts.paints}
+        - processed/decode/${item.session}
+        - pipeline/charts
+        - pipeline/image_io.py
+        - pipeline/capture/chart_grid.py
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/atomic.py
+        - pipeline/capture/__init__.py
+        - pipeline/capture/sheet.py
+        - pipeline/cli.py
+        - pipeline/colorimetry
+        - pipeline/contact_sheet.py
+        - pipeline/decode/__init__.py
+        - pipeline/decode/calibration.py
+        - pipeline/decode/colorchecker.py
+        - pipeline/errors.py
+        - pipeline/geometry.py
+        - pipeline/params.py
+        - pipeline/pigment/__init__.py
+        - pipeline/pigment/km.py
+        - pipeline/pigment/paints.py
+        - pipeline/progress.py
+      params:
+        - charts.n
+        - charts.paints
+        - charts.primaries
+      outs:
+        - processed/charts/${key}
   release_pigment:
     foreach: ${pigments}
     do:
       cmd: python -m pipeline release --kind pigment --name ${key} --version ${item.version}
       deps:
-        - processed/charts
+        - processed/charts/${key}
         - pipeline/release
         - pipeline/image_io.py
         - pipeline/pigment
@@ -249,19 +257,19 @@ stages:
     foreach: ${smears}
     do:
       cmd: >-
-        python -m pipeline interactions processed/decode/${item.captures}-*.exr
+        python -m pipeline interactions processed/decode/${item.session}/${item.captures}*.exr
         --out processed/interactions/${key}
       deps:
-        - processed/decode
+        - processed/decode/${item.session}
         - pipeline/interactions
         - pipeline/vectorize
         - pipeline/capture/sheet.py
         - pipeline/image_io.py
         - pipeline/__init__.py
         - pipeline/__main__.py
-        - pipeline/annotation/__init__.py
-        - pipeline/annotation/model.py
-        - pipeline/annotation/proposal.py
+        - pipeline/formats/__init__.py
+        - pipeline/formats/annotation.py
+        - pipeline/vectorize/endpoints.py
         - pipeline/atomic.py
         - pipeline/capture/__init__.py
         - pipeline/cli.py
@@ -292,20 +300,20 @@ stages:
     do:
       # Each before photo is registered to its after photo (raw), rectified by its decode.
       cmd: >-
-        python -m pipeline smudges raw/sample/${item.captures}-*-before.dng
-        --decoded processed/decode --out processed/smudges/${key}
+        python -m pipeline smudges raw/${item.session}/${item.captures}*-before.dng
+        --decoded processed/decode/${item.session} --out processed/smudges/${key}
       deps:
-        - raw/sample
-        - processed/decode
+        - raw/${item.session}
+        - processed/decode/${item.session}
         - pipeline/interactions
         - pipeline/vectorize
         - pipeline/decode/raw_input.py
         - pipeline/image_io.py
         - pipeline/__init__.py
         - pipeline/__main__.py
-        - pipeline/annotation/__init__.py
-        - pipeline/annotation/model.py
-        - pipeline/annotation/proposal.py
+        - pipeline/formats/__init__.py
+        - pipeline/formats/annotation.py
+        - pipeline/vectorize/endpoints.py
         - pipeline/atomic.py
         - pipeline/capture/__init__.py
         - pipeline/capture/sheet.py

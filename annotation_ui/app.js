@@ -1,4 +1,4 @@
-// The annotation UI (ARCHITECTURE.md §4): queue, canvas, tools, saves with conflicts.
+// The annotation UI (docs/architecture.md §4): queue, canvas, tools, saves with conflicts.
 // Names and comments are only ever set as text (textContent / value), never as HTML.
 
 import { api, ApiError } from "./api.js";

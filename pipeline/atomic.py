@@ -1,6 +1,7 @@
 """Atomic file output: write to a temporary file beside the target, fsync, then rename.
 
-A crash or an error part-way never leaves a half-written output (house rule 4).
+A crash or an error part-way never leaves a half-written output (docs/architecture.md §0,
+bad input).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Benchmarks (house rule 5): each prints medians and a ratio to a baseline run alongside.
+"""Benchmarks (docs/architecture.md §0, speed): medians and a ratio to a baseline run alongside.
 
 ``python -m pipeline bench interactions``: seconds per smear pair and per smudge pair
 (registration included) beside their baselines (vectorising the foreground alone; OpenCV

@@ -1,8 +1,9 @@
 """A checkout copied into a new git repository, for builds that must not touch the original.
 
 ``python -m pipeline bench library`` and the test suite's sample builds both rebuild the
-sample session from scratch in such a copy (house rule 6: a release rebuilds from what is
-committed, so the copy holds exactly the tracked and unignored files).
+sample session from scratch in such a copy (docs/architecture.md §0, reproducible: a
+release rebuilds from what is committed, so the copy holds exactly the tracked and unignored
+files).
 """
 
 from __future__ import annotations
@@ -43,8 +44,6 @@ def clone_checkout(
         A directory that does not exist yet.
     edit_params
         Changes ``params.yaml`` in place before the commit (a smaller sample, say).
-        ``sample.paints`` and ``charts.paints`` are made absolute first: the measured
-        paints sit beside the checkout (``../shared``), not beside the copy.
 
     Returns
     -------
@@ -57,12 +56,10 @@ def clone_checkout(
         if (source / name).is_file():
             (target / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(source / name, target / name)
-    params = yaml.safe_load((target / "params.yaml").read_text())
-    for section in ("sample", "charts"):
-        params[section]["paints"] = str((source / params[section]["paints"]).resolve())
     if edit_params is not None:
+        params = yaml.safe_load((target / "params.yaml").read_text())
         edit_params(params)
-    (target / "params.yaml").write_text(yaml.safe_dump(params))
+        (target / "params.yaml").write_text(yaml.safe_dump(params))
     identity = ["-c", "user.name=clone", "-c", "user.email=clone@exemplar.local"]
     _git("init", "-q", cwd=target)
     _git(*identity, "add", "-A", cwd=target)

@@ -37,7 +37,7 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
 
 
 def _cmd_protocols(args: argparse.Namespace) -> int:
-    from pipeline.capture.protocols import write_protocols
+    from pipeline.simulate.protocols import write_protocols
 
     for path in write_protocols(args.out):
         print(f"wrote {path}")
@@ -153,6 +153,10 @@ def _cmd_sample(args: argparse.Namespace) -> int:
     return 0
 
 
+SESSION_NOTES = (".md", ".txt")
+"""Files of a session folder that are notes, not captures."""
+
+
 def _cmd_decode(args: argparse.Namespace) -> int:
     from pipeline.decode.stage import run_decode
     from pipeline.params import load_params
@@ -161,14 +165,20 @@ def _cmd_decode(args: argparse.Namespace) -> int:
     for item in args.inputs:
         path = Path(item)
         if path.is_dir():
+            # A session folder may carry the simulator's truth and its own notes (a README,
+            # a licence): neither is a capture.
             inputs += sorted(
                 p
                 for p in path.iterdir()
-                if p.is_file() and not p.name.startswith(".") and ".truth" not in p.name
+                if p.is_file()
+                and not p.name.startswith(".")
+                and ".truth" not in p.name
+                and p.suffix.lower() not in SESSION_NOTES
             )
         else:
             inputs.append(path)
-    return run_decode(inputs, Path(args.out), load_params("decode"), no_sheet=args.no_sheet)
+    no_sheet = args.no_sheet or args.capture == "scan"
+    return run_decode(inputs, Path(args.out), load_params("decode"), no_sheet=no_sheet)
 
 
 def _inputs(items: list[str], suffix: str) -> list[Path]:
@@ -176,6 +186,12 @@ def _inputs(items: list[str], suffix: str) -> list[Path]:
     paths: list[Path] = []
     for item in items:
         path = Path(item)
+        if any(c in item for c in "*?[") and not path.exists():
+            raise InputError(
+                path,
+                "no file matches this pattern",
+                "check the session and the captures prefix of the library in params.yaml",
+            )
         paths += sorted(path.glob(f"*{suffix}")) if path.is_dir() else [path]
     return paths
 
@@ -248,7 +264,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     try:
         if args.demo:
-            brushes = {name: load(_latest_release(name)) for name in ("dry_brush", "watercolour")}
+            names = ["dry_brush", "watercolour"]
+            if Path("processed/libraries/real_dry_brush").is_dir():  # the real scan's library
+                names.append("real_dry_brush")
+            brushes = {name: load(_latest_release(name)) for name in names}
             pigment = load(_latest_release("acrylic_thin"))
             smear, smudge = (load(_latest_release(name)) for name in ("smear", "smudge"))
             canvas = demo_picture(brushes, pigment, smear, smudge)
@@ -346,7 +365,7 @@ def _cmd_release(args: argparse.Namespace) -> int:
     if kind == "pigment":
         from pipeline.release.pigment import assemble_pigment_library
 
-        chart = args.chart or _one_chart(entry.get("captures", args.name))
+        chart = args.chart or _one_chart(args.name)
         # Where the paints file lies is no part of the library (the chart, a hashed source,
         # carries what the paints did to its colours): the record stays machine-independent.
         charts = {k: v for k, v in load_params("charts").items() if k != "paints"}
@@ -362,12 +381,12 @@ def _cmd_release(args: argparse.Namespace) -> int:
     return _published(target, args)
 
 
-def _one_chart(prefix: str) -> Path:
-    """The one ``processed/charts/<prefix>*/chart.json`` a pigment library is built from."""
-    found = sorted(Path("processed/charts").glob(f"{prefix}*/chart.json"))
+def _one_chart(name: str) -> Path:
+    """The one ``processed/charts/<name>/*/chart.json`` a pigment library is built from."""
+    found = sorted(Path("processed/charts", name).glob("*/chart.json"))
     if len(found) != 1:
         raise InputError(
-            f"processed/charts/{prefix}*",
+            f"processed/charts/{name}",
             f"{len(found)} charts match (a pigment library is fitted on one)",
             "pass --chart PATH/chart.json, or run dvc repro first",
         )
@@ -435,12 +454,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo_summary(args: argparse.Namespace) -> int:
-    decoded = Path("processed/decode")
     print("\n== demo outputs")
     print(f"sample session (simulated DNGs + truth): {Path('raw/sample').resolve()}")
-    for exr in sorted(decoded.glob("*.exr")):
-        print(f"decoded: {exr}  (preview {exr.with_suffix('.preview.png')})")
-    print(f"contact sheet: {(decoded / 'contact_sheet.png').resolve()}")
+    for decoded in sorted(p for p in Path("processed/decode").iterdir() if p.is_dir()):
+        for exr in sorted(decoded.glob("*.exr")):
+            print(f"decoded: {exr}  (preview {exr.with_suffix('.preview.png')})")
+        print(
+            f"contact sheet of session {decoded.name}: {(decoded / 'contact_sheet.png').resolve()}"
+        )
     for stage in ("mask", "vectorize", "interactions", "smudges"):
         for sheet in sorted(Path("processed", stage).glob("*/contact_sheet.png")):
             count = len(list(sheet.parent.glob("*/")))
@@ -495,7 +516,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tilt-max", type=float, default=25.0, help="largest camera tilt, degrees")
     p.add_argument("--no-colorchecker", action="store_true")
     p.add_argument("--truth-px-per-mm", type=float, default=10.0)
-    p.add_argument("--paints", help="chart: measured K/S of the paints (default: ../shared)")
+    p.add_argument(
+        "--paints", help="chart: measured K/S of the paints (default: the shipped Golden table)"
+    )
     p.add_argument("--chart-n", type=int, default=8, help="chart: base paints")
     p.add_argument("--chart-thickness", choices=["thin", "thick"], default="thin")
     p.add_argument("--chart-seed", type=int, default=1, help="chart: seeds the paint mixtures")
@@ -523,6 +546,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-sheet",
         action="store_true",
         help="no rectification (a ColorChecker photo, a flatbed scan)",
+    )
+    p.add_argument(
+        "--capture",
+        choices=["sheet", "scan"],
+        default="sheet",
+        help="how the session was captured (params.yaml: sessions): scan = --no-sheet",
     )
     p.set_defaults(func=_cmd_decode)
 
@@ -632,7 +661,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--paints",
         help="charts: measured K/S of the paints the synthetic charts are made of "
-        "(default ../shared/data/pigments/golden_acrylic_KS.csv)",
+        "(default: the Golden acrylic table shipped in pipeline/pigment/data/)",
     )
     p.add_argument("--n", type=int, default=8, help="charts: base pigments per chart")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="charts: chart seeds")

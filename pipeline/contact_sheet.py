@@ -1,4 +1,4 @@
-"""Contact sheets: the pictures that show a stage's quality (house rule 7).
+"""Contact sheets: the pictures that show a stage's quality (docs/architecture.md §0, pictures).
 
 A grid of labelled thumbnails, each carrying the stage's overlays; deterministic bytes.
 """

@@ -6,7 +6,8 @@ from pathlib import Path
 
 
 class InputError(Exception):
-    """Bad input for a stage: the message names the file and the fix (house rule 4)."""
+    """Bad input for a stage: the message names the file and the fix (docs/architecture.md §0,
+    bad input)."""
 
     def __init__(self, path: Path | str, problem: str, fix: str) -> None:
         self.path = str(path)

@@ -1,4 +1,5 @@
-"""Content hashes of a stage's inputs, so unchanged exemplars are not rebuilt (house rule 6)."""
+"""Content hashes of a stage's inputs, so unchanged exemplars are not rebuilt
+(docs/architecture.md §0, reproducible)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Progress bars for long work (house rule 7): one per stage, counting exemplars or captures."""
+"""Progress bars for long work (docs/architecture.md §0, pictures): one per stage, counting
+exemplars or captures."""
 
 from __future__ import annotations
 

@@ -18,7 +18,11 @@ REPO = Path(__file__).resolve().parent.parent
 # One job per stage: the suite already runs two pytest workers on two cores. The sample
 # build "a" and tests/test_parallel.py use more, and check the outputs are the same.
 os.environ.setdefault("PIPELINE_JOBS", "1")
-SHARED_DATA = REPO.parent / "shared" / "data"
+TEST_DATA = REPO / "tests" / "data"
+LIBRARY_SCHEMA = REPO / "docs" / "formats" / "library.schema.json"
+"""Real files the tests read (licence and credit in its LICENSE.md)."""
+REAL_SCAN = REPO / "raw" / "real_scan" / "brushstroke_sheet01_400dpi.jpg"
+"""The real scan shipped as the session ``real_scan`` (raw/real_scan/LICENSE.md)."""
 
 # Every (camera, illuminant) of the acceptance matrix, each with its own seed and pose.
 CAPTURE_MATRIX = [
@@ -51,15 +55,6 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         names = names or [item.module.__name__.rsplit(".", 1)[-1]]
         if "@" not in item.nodeid.rsplit("]", 1)[-1]:
             item._id = coerce_node_id(f"{item.nodeid}@{'_'.join(names)}")
-
-
-def require_shared(path: Path) -> Path:
-    """A file of ``../shared/data``: skip without it, but fail in CI (CI must have it)."""
-    if not path.is_file():
-        if os.environ.get("CI"):
-            pytest.fail(f"{path} is missing: CI must have ../shared/data beside the clone")
-        pytest.skip(f"{path} not present (../shared/data is not beside this checkout)")
-    return path
 
 
 def imported(code: str, modules: tuple[str, ...]) -> list[str]:
@@ -136,6 +131,7 @@ def fresh_clone(target: Path) -> Path:
         params["sample"]["decorative_sheets"] = 1
         params["sample"]["pairs_per_sheet"] = PAIRS_IN_CLONES
         params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "decorative")}
+        params["sessions"] = {"sample": params["sessions"]["sample"]}
 
     return clone_checkout(REPO, target, smaller_sample)
 
@@ -149,7 +145,6 @@ def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str, dict[str, dict
     of every file of the sample session and of the stage outputs (by folder, then path),
     taken before any test runs.
     """
-    require_shared(SHARED_DATA / "pigments" / "golden_acrylic_KS.csv")  # the sample's chart
     root = tmp_path_factory.mktemp("builds")
     clones = {k: fresh_clone(root / k) for k in ("a", "b")}
     runs = {

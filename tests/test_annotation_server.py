@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from conftest import ServerProcess, run_pipeline
 
-from pipeline.annotation.model import load_annotation
+from pipeline.formats.annotation import load_annotation
 from pipeline.image_io import read_grey, write_png
 
 # Runs in one test worker with the other users of its session fixture (./run test).

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from conftest import REPO, ServerProcess
 
-from pipeline.annotation.model import load_annotation
 from pipeline.evaluation.spine_eval import spine_distance
+from pipeline.formats.annotation import load_annotation
 
 # Runs in one test worker with the other users of its session fixture (./run test).
 pytestmark = pytest.mark.xdist_group("matrix")

@@ -7,14 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA, require_shared, run_pipeline
+from conftest import LIBRARY_SCHEMA, TEST_DATA, run_pipeline
 
 from pipeline.colorimetry.colour_science import colour
 from pipeline.colorimetry.spectra import COLORIMETER, colorchecker_reference_Lab
 from pipeline.evaluation.chart_extraction_eval import evaluate_chart_capture
+from pipeline.pigment.paints import DEFAULT_PAINTS_CSV
 
-PAINTS = SHARED_DATA / "pigments" / "golden_acrylic_KS.csv"
-REAL_DNG = SHARED_DATA / "real_raw" / "colorchart_canon550d.dng"
+PAINTS = DEFAULT_PAINTS_CSV
+REAL_DNG = TEST_DATA / "colorchart_canon550d.dng"
 # (illuminant, seed, extra simulate arguments): tilts up to 25°, one cell under glare; one
 # through an ideal colorimetric camera (exact D65 rendition: the error is extraction's).
 CHARTS = [
@@ -40,7 +41,6 @@ def _simulate(out: Path, illuminant: str, seed: int, *extra: str) -> Path:
 def charts(tmp_path_factory) -> dict:
     """Four photographed charts (D65 with a glare cell, A, FL11; D65 through the ideal
     colorimeter): simulate → decode → charts."""
-    require_shared(PAINTS)
     root = tmp_path_factory.mktemp("charts")
     for illuminant, seed, extra in CHARTS:
         _simulate(root / "raw", illuminant, seed, *extra)
@@ -180,7 +180,6 @@ def test_chart_photographed_without_the_sheet(charts):
 
 
 def test_real_colorchecker_as_a_one_row_chart(tmp_path):
-    require_shared(REAL_DNG)
     assert run_pipeline("decode", REAL_DNG, "--out", tmp_path, "--no-sheet").returncode == 0
     result = run_pipeline(
         "charts", tmp_path / "colorchart_canon550d.exr", "--out", tmp_path / "c", "--grid",
@@ -252,7 +251,7 @@ def test_pigment_library_release_is_reproducible(charts, tmp_path):
     assert a.manifest["manifest_sha256"] == b.manifest["manifest_sha256"]
     for name in a.manifest["files"]:
         assert (a.path / name).read_bytes() == (b.path / name).read_bytes(), name
-    schema = json.loads((Path(__file__).parents[1] / "docs" / "library.schema.json").read_text())
+    schema = json.loads(LIBRARY_SCHEMA.read_text())
     jsonschema.validate(a.manifest, schema)
     chart = json.loads(chart_json.read_text())
     B, C = np.array(chart["base"]), np.array(chart["composites"])

@@ -35,13 +35,13 @@ def test_dvc_repro_in_a_fresh_clone(sample_builds):
     clone, first, _ = sample_builds["a"]
     for stage in (
         "sample",
-        "decode",
+        "decode@sample",
         "mask@charcoal",
         "vectorize@charcoal",
         "precompute@charcoal",
         "release@charcoal",
         "release@decorative",
-        "charts",
+        "charts@acrylic_thin",
         "release_pigment@acrylic_thin",
         "interactions@smear",
         "smudges@smudge",
@@ -50,7 +50,7 @@ def test_dvc_repro_in_a_fresh_clone(sample_builds):
     ):
         assert f"Running stage '{stage}'" in first, stage
     # charcoal, decorative, the chart, the smear sheet, the smudge sheet before and after
-    assert len(list((clone / "processed" / "decode").glob("*.exr"))) == 6
+    assert len(list((clone / "processed" / "decode" / "sample").glob("*.exr"))) == 6
     vectors = list((clone / "processed" / "vectorize" / "charcoal").glob("*/vector.json"))
     assert len(vectors) == 16
     second = dvc("repro", cwd=clone)

@@ -8,7 +8,7 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
-from conftest import REPO, run_pipeline
+from conftest import LIBRARY_SCHEMA, run_pipeline
 
 from pipeline.colorimetry.spectra import reflectances_colorchecker, xyz_weights_d65
 from pipeline.decode.calibration import REC709_TO_XYZ
@@ -181,7 +181,7 @@ def test_smear_library_release(smears, tmp_path):
         manifests.append((tmp_path / out / "smear" / "1.0.0" / "library.json").read_bytes())
     assert manifests[0] == manifests[1]
     library = load(tmp_path / "a" / "smear" / "1.0.0")
-    schema = json.loads((REPO / "docs" / "library.schema.json").read_text())
+    schema = json.loads(LIBRARY_SCHEMA.read_text())
     jsonschema.validate(library.manifest, schema)
     assert library.kind == "smear" and len(library.exemplars) == 12
     exemplar = library.exemplars[0]

@@ -15,7 +15,7 @@ from pipeline.hashing import sha256_tree
 from pipeline.library import LibraryError, load
 from pipeline.library.features import END_WEIGHT, matching_features
 from pipeline.precompute.fields import gaussian_pyramid, signed_distance
-from tests.conftest import PAIRS_IN_CLONES, REPO, dvc, imported
+from tests.conftest import LIBRARY_SCHEMA, PAIRS_IN_CLONES, dvc, imported
 
 # Runs in one test worker with the other users of its session fixture (./run test).
 pytestmark = pytest.mark.xdist_group("builds")
@@ -117,7 +117,7 @@ def test_builds_from_scratch_are_byte_identical(sample_builds):
 
 def test_manifest_follows_the_schema(sample_builds):
     jsonschema = pytest.importorskip("jsonschema")
-    schema = json.loads((REPO / "docs" / "library.schema.json").read_text())
+    schema = json.loads(LIBRARY_SCHEMA.read_text())
     for name in ("charcoal", "decorative", "acrylic_thin", "smear", "smudge"):
         jsonschema.validate(
             json.loads((_release(sample_builds["a"][0], name) / "library.json").read_text()), schema

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from pipeline.annotation.model import Annotation, save_annotation
 from pipeline.evaluation.mask_eval import evaluate_mask, true_exemplar, visible_true_spine
 from pipeline.evaluation.spine_eval import spine_distance
+from pipeline.formats.annotation import Annotation, save_annotation
 from pipeline.image_io import read_grey, read_image
 from pipeline.vectorize.ribs import rib_crossings
 from tests.conftest import run_pipeline

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA, require_shared
 
 from pipeline.charts.extract import ChartGrid
 from pipeline.charts.paint_correction import (
@@ -26,10 +25,10 @@ from pipeline.colorimetry.spectra import (
     xyz_weights_d65,
 )
 from pipeline.pigment.km import layer_reflectance
-from pipeline.pigment.paints import PRIMARIES, read_paints
+from pipeline.pigment.paints import DEFAULT_PAINTS_CSV, PRIMARIES, read_paints
 from pipeline.simulate.scene import paper_reflectance
 
-PAINTS = SHARED_DATA / "pigments" / "golden_acrylic_KS.csv"
+PAINTS = DEFAULT_PAINTS_CSV
 NIKON = "Nikon 5100 (NPL)"
 
 
@@ -67,7 +66,7 @@ def test_paint_correction_beats_the_colorchecker_fit_on_noise_free_cells(paper_n
     paper and on a cream one: the paint-aware correction (its paper read off the bare-paper
     cell) is within 0.4 / 1.5 ΔE2000 (mean / max); the ColorChecker fit is not."""
     paper = {"simulator's paper": paper_reflectance(), "cream paper": CREAM}[paper_name]
-    paints = read_paints(require_shared(PAINTS)).select(PRIMARIES)
+    paints = read_paints(PAINTS).select(PRIMARIES)
     cc = reflectances_colorchecker()
     light = estimate_light(NIKON, _white_balanced(cc, NIKON, "D65"))
     colorchecker_fit = fit_correction(

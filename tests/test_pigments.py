@@ -10,14 +10,13 @@ import pytest
 from pipeline.evaluation.chart_eval import evaluate_charts, table_5_1
 from pipeline.pigment.km import layer_reflectance
 from pipeline.pigment.models import Chart, fit, predict
-from tests.conftest import SHARED_DATA, require_shared
+from pipeline.pigment.paints import DEFAULT_PAINTS_CSV
 
-PAINTS = SHARED_DATA / "pigments" / "golden_acrylic_KS.csv"
+PAINTS = DEFAULT_PAINTS_CSV
 
 
 @pytest.fixture(scope="module")
 def paints():
-    require_shared(PAINTS)
     from pipeline.pigment.paints import d65_weights, read_paints
 
     measured = read_paints(PAINTS)
@@ -33,7 +32,6 @@ def test_kubelka_munk_limits():
 
 def test_hold_one_out_against_table_5_1(monkeypatch):
     """N = 8, chart seeds 1–3 (mean ΔE76): the issue's targets, printed like Table 5.1."""
-    require_shared(PAINTS)
     monkeypatch.setenv("PIPELINE_JOBS", "2")  # six charts: the longest test, on both cores
     result = evaluate_charts(PAINTS, n=8)
     print("\nhold-one-out ΔE76, N = 8, chart seeds 1-3 (mean):\n" + table_5_1(result))

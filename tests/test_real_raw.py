@@ -7,13 +7,12 @@ import json
 import numpy as np
 
 from pipeline.image_io import read_image
-from tests.conftest import SHARED_DATA, require_shared, run_pipeline
+from tests.conftest import TEST_DATA, run_pipeline
 
-REAL_DNG = SHARED_DATA / "real_raw" / "colorchart_canon550d.dng"
+REAL_DNG = TEST_DATA / "colorchart_canon550d.dng"
 
 
 def test_real_dng_colorchecker_calibration(tmp_path):
-    require_shared(REAL_DNG)
     result = run_pipeline("decode", REAL_DNG, "--out", tmp_path, "--no-sheet")
     assert result.returncode == 0, result.stderr
     meta = json.loads((tmp_path / "colorchart_canon550d.json").read_text())

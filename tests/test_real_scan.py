@@ -11,9 +11,9 @@ import pytest
 
 from pipeline.evaluation.spine_eval import centring_offsets, inside_fraction, principal_span
 from pipeline.vectorize.stage import closed_region
-from tests.conftest import REPO, SHARED_DATA, require_shared, run_pipeline
+from tests.conftest import REAL_SCAN, REPO, run_pipeline
 
-SCAN = SHARED_DATA / "real_scans" / "brushstroke_sheet01_400dpi.jpg"
+SCAN = REAL_SCAN
 # The printed grid of this sheet, read off the scan by a person (px at 10 px/mm after the
 # scan's declared 400 dpi is resampled): row and column lines. Cell k (01–20, row-major)
 # holds printed number k in its lower-right corner.
@@ -23,7 +23,6 @@ GRID_COLS_PX = (24, 534, 1040, 1546, 2056)
 
 @pytest.fixture(scope="module")
 def scan_outputs(tmp_path_factory):
-    require_shared(SCAN)
     root = tmp_path_factory.mktemp("scan")
     for args in (
         ("decode", SCAN, "--out", root / "decoded"),

@@ -8,7 +8,7 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
-from conftest import REPO, run_pipeline
+from conftest import LIBRARY_SCHEMA, run_pipeline
 
 from pipeline.evaluation.smudge_eval import operator_error, registration_error
 from pipeline.interactions.exemplar import ATTENUATED_SIDES
@@ -126,9 +126,7 @@ def test_smudge_library_release(smudged, tmp_path):
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     library = load(tmp_path / "smudge" / "1.0.0")
-    jsonschema.validate(
-        library.manifest, json.loads((REPO / "docs" / "library.schema.json").read_text())
-    )
+    jsonschema.validate(library.manifest, json.loads(LIBRARY_SCHEMA.read_text()))
     assert library.kind == "smudge" and len(library.exemplars) == 12
     assert {s["capture"] for s in library.manifest["sources"]} == {
         f"{STEM}-before",

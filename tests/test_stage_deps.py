@@ -72,10 +72,11 @@ def test_every_stage_depends_on_the_code_it_runs():
 
 
 def test_the_stages_that_read_the_measured_paints_depend_on_them():
-    """The paint table lies beside the checkout, not in it; a stage that reads it names it
-    (through its params path) among its deps, so editing the table reruns the stage."""
+    """A stage that reads the paint table names it (through its params path) among its
+    deps, so editing the table, or pointing params at another, reruns the stage."""
     stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
     params = yaml.safe_load((REPO / "params.yaml").read_text())
     for name in ("sample", "charts"):
         assert "paints" in params[name], name
-        assert f"${{{name}.paints}}" in stages[name]["deps"], name
+        stage = stages[name].get("do", stages[name])
+        assert f"${{{name}.paints}}" in stage["deps"], name

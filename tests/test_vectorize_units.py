@@ -8,14 +8,14 @@ import cv2
 import numpy as np
 import pytest
 
-from pipeline.annotation.model import (
+from pipeline.formats.annotation import (
     AnnotationError,
     annotation_path,
     load_annotation,
     parse_annotation,
 )
-from pipeline.annotation.proposal import propose_endpoints
 from pipeline.params import load_params
+from pipeline.vectorize.endpoints import propose_endpoints
 from pipeline.vectorize.etf import edge_tangent_flow
 from pipeline.vectorize.graph_baseline import baseline_path_cost
 from pipeline.vectorize.spine import SpineWeights, disc_maximum, shortest_path, spine_graph

@@ -1,4 +1,4 @@
-"""The exemplars an annotator can work on, per library, with their state (ARCHITECTURE.md §4).
+"""The exemplars an annotator can work on, per library, with their state (docs/architecture.md §4).
 
 The index is built from the mask stage's output, ``<masks>/<library>/<exemplar_id>/``
 (each with an ``exemplar.json``). Requests name exemplars by library and id; only names
@@ -11,7 +11,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.annotation.model import ID_PATTERN, Annotation
+from pipeline.formats.annotation import ID_PATTERN, Annotation
 
 STATES = ("todo", "done", "rejected", "flagged")
 """An exemplar's state in the queue: annotation status ``accepted`` shows as ``done``."""

@@ -1,6 +1,6 @@
 """The annotation server: exemplar queue, pictures, spine proposals and revision-checked saves.
 
-``python -m pipeline serve`` runs :func:`create_app` under uvicorn (ARCHITECTURE.md §4).
+``python -m pipeline serve`` runs :func:`create_app` under uvicorn (docs/architecture.md §4).
 API (JSON unless said otherwise; every error is ``{"error": ..., "fix": ...}``):
 
 - ``GET /api/libraries``: libraries with their exemplar counts per state;
@@ -34,15 +34,15 @@ from fastapi.staticfiles import StaticFiles
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from pipeline.annotation.index import STATES, ExemplarEntry, ExemplarIndex, state_of
-from pipeline.annotation.model import (
+from pipeline.annotation.spine_service import SpineService, exemplar_picture
+from pipeline.annotation.store import AnnotationStore, StaleRevisionError
+from pipeline.errors import InputError
+from pipeline.formats.annotation import (
     SCHEMA_VERSION,
     Annotation,
     AnnotationError,
     parse_annotation,
 )
-from pipeline.annotation.spine_service import SpineService, exemplar_picture
-from pipeline.annotation.store import AnnotationStore, StaleRevisionError
-from pipeline.errors import InputError
 from pipeline.image_io import png_bytes
 
 MAX_BODY_BYTES = 1 << 20

@@ -19,7 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.annotation.model import Annotation
+from pipeline.formats.annotation import Annotation
 from pipeline.image_io import read_grey, read_image, to_srgb8
 from pipeline.vectorize.stage import (
     PreparedExemplar,

@@ -1,4 +1,4 @@
-"""Revision-checked annotation files, safe for several annotators at once (ARCHITECTURE.md §4).
+"""Revision-checked annotation files, safe for several annotators at once (docs/architecture.md §4).
 
 A save names the revision it was based on. Under the library folder's lock the store
 reads the file's current revision; if the base is stale the save is refused with the
@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
-from pipeline.annotation.model import (
+from pipeline.formats.annotation import (
     Annotation,
     annotation_path,
     load_annotation,

@@ -2,7 +2,7 @@
 
 One geometry serves the printer (PDF/PNG at 300 dpi), the simulator (which paints a
 photographed sheet from it) and the decoder (which rectifies onto it and samples its
-reference patches), so the three can never disagree (ARCHITECTURE.md §2).
+reference patches), so the three can never disagree (docs/architecture.md §2).
 
 Every sheet has six ArUco markers (DICT_4X4_50) — four corners, top and bottom centre — at
 exact mm positions; their ids encode the paper and layout: ``id = 6 * layout_code + k``.

@@ -1,4 +1,4 @@
-"""Cell colours of a photographed compositing chart (dissertation §5.4, ARCHITECTURE.md §8).
+"""Cell colours of a photographed compositing chart (dissertation §5.4, docs/architecture.md §8).
 
 A chart is located as a homography from the *chart unit square* (cells ``cols × rows``) to
 decoded image px: from the sheet's geometry (fiducials), from the painted area's outline

@@ -1,4 +1,4 @@
-"""Paint-aware colour correction of chart cells (dissertation §5.4; ARCHITECTURE.md §2, §8).
+"""Paint-aware colour correction of chart cells (dissertation §5.4; docs/architecture.md §2, §8).
 
 The decoder's correction, fitted on a ColorChecker, maps camera RGB to XYZ with one smooth
 function for every spectrum. A camera that is not colorimetric sees some spectra alike that

@@ -10,7 +10,7 @@ Two models sit behind one registry and dispatcher (:data:`CORRECTION_METHODS`,
 
 Both are fitted by least squares in XYZ with an exact *white-preserving* constraint: a
 perfectly white-balanced neutral maps onto the D65 white axis, so neutrals stay neutral
-(ARCHITECTURE.md §2). colour-science's own fitters (``matrix_colour_correction``) have no
+(docs/architecture.md §2). colour-science's own fitters (``matrix_colour_correction``) have no
 such constraint, which is why the solve is written here (a 3-line KKT system).
 """
 

@@ -3,7 +3,7 @@
 Defines the wavelength grid the simulator renders on, reflectance sets built from
 colour-science's bundled measurements (ColorChecker, CIE test colour samples, CQS samples),
 illuminants and camera sensitivities, and precomputed weight matrices so that
-``reflectance @ W`` gives camera RGB or XYZ (ARCHITECTURE.md §2).
+``reflectance @ W`` gives camera RGB or XYZ (docs/architecture.md §2).
 
 Functions
 ---------

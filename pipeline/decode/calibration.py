@@ -1,6 +1,6 @@
 """Photometric calibration of a decoded capture: flat field, white balance, colour correction.
 
-Pure functions on arrays (ARCHITECTURE.md §2):
+Pure functions on arrays (docs/architecture.md §2):
 
 - :func:`patch_mean`: robust mean of a sheet patch in the rectified image;
 - :func:`flat_field`: smooth illumination/vignetting field fitted on blank paper, so

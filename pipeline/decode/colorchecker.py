@@ -2,7 +2,7 @@
 
 OpenCV's ``mcc`` detector finds the chart on an 8-bit rendition; the 24 patch centres
 follow from the chart's corner quad (6 × 4 grid), and the *linear* image is sampled
-there, over the central 40 % of each patch (ARCHITECTURE.md §2).
+there, over the central 40 % of each patch (docs/architecture.md §2).
 """
 
 from __future__ import annotations

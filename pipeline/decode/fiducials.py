@@ -1,4 +1,4 @@
-"""Find the capture sheet in a photo: ArUco markers → layout → homography (ARCHITECTURE.md §2).
+"""Find the capture sheet in a photo: ArUco markers → layout → homography (docs/architecture.md §2).
 
 Markers are detected on a half-resolution 8-bit rendition (fast) and their corners refined
 to sub-pixel accuracy on the full-resolution image. The marker ids say which sheet this is;

@@ -5,7 +5,7 @@ and white level are removed per CFA site; a 2×2 Bayer mosaic is demosaiced with
 edge-aware interpolation (an order of magnitude faster than LibRaw's AHD, which is kept
 for other CFAs such as X-Trans). Images (JPEG, PNG, TIFF, EXR): read as float and
 linearised through the sRGB curve unless they declare a linear colour space
-(ARCHITECTURE.md §2).
+(docs/architecture.md §2).
 """
 
 from __future__ import annotations
@@ -123,7 +123,7 @@ def _normalised_mosaic(mosaic: np.ndarray, black: np.ndarray, white: float) -> n
 
     ``black`` is the ``(2, 2)`` black level of the four sites. Raw values are integers, so
     each site maps through a 65536-entry table: one lookup per pixel instead of float
-    arithmetic over the whole frame (ARCHITECTURE.md §2).
+    arithmetic over the whole frame (docs/architecture.md §2).
     """
     levels = np.arange(65536, dtype=np.float32)
     out = np.empty(mosaic.shape, np.uint16)

@@ -1,6 +1,6 @@
 """The ``decode`` stage: captures → rectified, white-balanced, colour-corrected linear EXR.
 
-Per capture (ARCHITECTURE.md §2): linear decode (:mod:`raw_input`), sheet location
+Per capture (docs/architecture.md §2): linear decode (:mod:`raw_input`), sheet location
 (:mod:`fiducials`), rectification to ``px_per_mm``, flat field and white balance from the
 sheet's white card, colour correction (a ColorChecker fit when one is visible, else the
 camera matrix), linear Rec.709/D65. Without a sheet (``--no-sheet``, or no marker visible)

@@ -1,4 +1,4 @@
-"""Evaluate the ``charts`` stage against the simulator's chart truth (house rule 3).
+"""Evaluate the ``charts`` stage against the simulator's chart truth (docs/architecture.md §0).
 
 Per simulated chart capture: ΔE2000 of every measured cell against its true D65 CIELAB
 (the glare cell left out), beside the oracle limit of the same camera, light and decoder

@@ -1,4 +1,4 @@
-"""Evaluate decoded captures against the simulator's truth (house rule 3).
+"""Evaluate decoded captures against the simulator's truth (docs/architecture.md §0, ground truth).
 
 ``python -m pipeline eval decode --truth DIR --decoded DIR --json`` prints one JSON
 object. Per capture:

@@ -1,4 +1,5 @@
-"""Evaluate the mask stage against the simulator's truth masks and coverage (house rule 3).
+"""Evaluate the mask stage against the simulator's truth masks and coverage (docs/architecture.md
+§0, ground truth).
 
 For each exemplar whose capture has a ``<stem>.truth.json``: the true mask and alpha of its
 cell are placed in rectified px (the truth's ``origin_px``) and compared with the exemplar's

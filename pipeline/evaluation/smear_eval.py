@@ -1,4 +1,4 @@
-"""Evaluate smear interaction exemplars against the simulator's truth (house rule 3).
+"""Evaluate smear interaction exemplars against the simulator's truth (docs/architecture.md §0).
 
 Per pair: Ω IoU and Ψ IoU against the true regions — Ω = F ∩ B of the true masks, Ψ the
 components of F \\ Ω beyond Ω along the true brush direction — and the smearing operator's

@@ -1,4 +1,4 @@
-"""Evaluate smudge exemplars against the simulator's truth (house rule 3).
+"""Evaluate smudge exemplars against the simulator's truth (docs/architecture.md §0, ground truth).
 
 - registration: the estimated before → after homography against the true one (from the
   two captures' true sheet homographies), as the largest error at the frame's corners;

@@ -1,4 +1,4 @@
-"""Measures of a spine against truth or against its stroke region (house rule 3).
+"""Measures of a spine against truth or against its stroke region (docs/architecture.md §0).
 
 - :func:`spine_distance`: symmetric mean and max distance between two polylines (px);
 - :func:`inside_fraction`: share of a spine's length inside the stroke region;

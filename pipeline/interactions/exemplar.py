@@ -16,9 +16,9 @@ import numpy as np
 from scipy import ndimage
 from scipy.special import ndtr
 
-from pipeline.annotation.model import Annotation
 from pipeline.colorimetry.cielab import f_lab
 from pipeline.decode.calibration import REC709_TO_XYZ
+from pipeline.formats.annotation import Annotation
 from pipeline.interactions.region import (
     POLYLINE_NAMES,
     RIM_PX,

@@ -23,12 +23,12 @@ import numpy as np
 from scipy import ndimage
 
 from pipeline import __version__
-from pipeline.annotation.model import Annotation
 from pipeline.atomic import write_json_atomic
 from pipeline.capture.sheet import mm_to_px_matrix, rect_to_px_slices, sheet_layout
 from pipeline.contact_sheet import finish_stage
 from pipeline.decode.raw_input import read_linear
 from pipeline.errors import InputError
+from pipeline.formats.annotation import Annotation
 from pipeline.hashing import sha256_file
 from pipeline.image_io import to_srgb8
 from pipeline.interactions.exemplar import (

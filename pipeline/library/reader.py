@@ -1,4 +1,4 @@
-"""Typed, verified, lazily loaded view of a released library (docs/library-format.md)."""
+"""Typed, verified, lazily loaded view of a released library (docs/formats/library.md)."""
 
 from __future__ import annotations
 

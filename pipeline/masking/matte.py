@@ -1,6 +1,6 @@
 """Paper-normalised lightness → alpha matte (coverage 0–1) and a binary stroke mask.
 
-ARCHITECTURE.md §3, dissertation §3.5.1: an exemplar is the grey-scale intensity of a stroke
+docs/architecture.md §3, dissertation §3.5.1: an exemplar is the grey-scale intensity of a stroke
 on white paper. With paper luminance ``Y_paper`` and a fully covered pixel's darkening
 ``D_full``, a pixel that reads ``Y`` has darkening ``D = 1 - Y / Y_paper`` and, for an
 opaque medium, coverage ``alpha = D / D_full`` (area mixing of paint and paper is linear in

@@ -1,4 +1,4 @@
-"""Paper white per capture: a smooth flat field of the blank paper (ARCHITECTURE.md §3).
+"""Paper white per capture: a smooth flat field of the blank paper (docs/architecture.md §3).
 
 The mask stage divides luminance by this field, so uneven light (a lamp to one side, a
 scanner's falloff) does not leak into the alpha matte.

@@ -1,6 +1,6 @@
 """Split a capture into exemplars: printed marks removed, one region per cell or per stroke.
 
-ARCHITECTURE.md §3 and §5 (what segmenting a real sheet needed): printed grid lines are
+docs/architecture.md §3 and §5 (what segmenting a real sheet needed): printed grid lines are
 found as long thin dark lines (a black-hat filter, then openings with long line kernels),
 and the darkening under them is inpainted from a thin band around them, so a stroke that
 crosses a line stays whole; specks, digits, labels and scale bars are dropped because they

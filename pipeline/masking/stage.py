@@ -1,4 +1,4 @@
-"""The ``mask`` stage: decoded captures → one folder per exemplar (ARCHITECTURE.md §3).
+"""The ``mask`` stage: decoded captures → one folder per exemplar (docs/architecture.md §3).
 
 Per exemplar, under ``<out>/<exemplar_id>/`` (fixed names):
 

@@ -1,12 +1,13 @@
 """Measured paints and the synthetic compositing charts made from them (dissertation §5.4).
 
-``../shared/data/pigments/golden_acrylic_KS.csv``: spectral K and S of 19 Golden acrylics
-(380–750 nm, 10 nm). As in §5.4, each of N base pigments is a random mixture of five
-primaries (Phthalo Blue, Pyrrole Red, Hansa Yellow Opaque, Bone Black, Titanium White);
-row i is pigment i as one layer on the substrate, column j is pigment j glazed over it,
-plus a base row and column on the bare substrate; layers have a fixed thickness in the
-data's own units (Titanium White's S ≈ 1 per unit thickness): *thin* h = 0.25, *thick*
-h = 0.75; D65, CIE 1931 2° observer, an ideal white substrate → exact CIELAB tables.
+``pipeline/pigment/data/golden_acrylic_KS.csv`` (shipped with the package, MIT; credit in
+``data/LICENSE.md``): spectral K and S of 19 Golden acrylics (380–750 nm, 10 nm). As in
+§5.4, each of N base pigments is a random mixture of five primaries (Phthalo Blue, Pyrrole
+Red, Hansa Yellow Opaque, Bone Black, Titanium White); row i is pigment i as one layer on
+the substrate, column j is pigment j glazed over it, plus a base row and column on the bare
+substrate; layers have a fixed thickness in the data's own units (Titanium White's S ≈ 1
+per unit thickness): *thin* h = 0.25, *thick* h = 0.75; D65, CIE 1931 2° observer, an ideal
+white substrate → exact CIELAB tables.
 """
 
 from __future__ import annotations
@@ -39,8 +40,8 @@ class Paints:
         return Paints(names, self.wavelengths_nm, self.K[index], self.S[index])
 
 
-DEFAULT_PAINTS_CSV = Path("../shared/data/pigments/golden_acrylic_KS.csv")
-"""Where the measured paints are beside a checkout (shared data, never copied in)."""
+DEFAULT_PAINTS_CSV = Path(__file__).resolve().parent / "data" / "golden_acrylic_KS.csv"
+"""The measured paints shipped with the package."""
 
 
 def read_paints(path: Path | None = None) -> Paints:
@@ -57,7 +58,7 @@ def read_paints(path: Path | None = None) -> Paints:
         raise InputError(
             path,
             "measured paint K/S table not found",
-            f"pass --paints (a checkout expects {DEFAULT_PAINTS_CSV})",
+            f"pass --paints, or check the table shipped at {DEFAULT_PAINTS_CSV}",
         )
     with open(path, newline="") as handle:
         for row in csv.DictReader(handle):

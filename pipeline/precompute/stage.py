@@ -11,8 +11,8 @@ Reads ``<mask dir>/<id>/`` and ``<vector dir>/<id>/``; writes ``<out>/<id>/``:
 - ``precompute.json``: shapes, the params, and the sha256 of everything it was built from.
 
 An exemplar whose inputs and params hash to the recorded value is left untouched, so after
-one annotation changes only that exemplar is rebuilt (house rule 6; the DVC output is
-``persist``-ed for this).
+one annotation changes only that exemplar is rebuilt (docs/architecture.md §0, reproducible;
+the DVC output is ``persist``-ed for this).
 """
 
 from __future__ import annotations

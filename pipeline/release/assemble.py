@@ -1,8 +1,8 @@
-"""Assemble a versioned library release from the stage outputs (ARCHITECTURE.md §9).
+"""Assemble a versioned library release from the stage outputs (docs/architecture.md §9).
 
 ``processed/libraries/<name>/<version>/``::
 
-    library.json                 manifest (docs/library-format.md, docs/library.schema.json)
+    library.json                 manifest (docs/formats/library.md and its JSON Schema)
     exemplars/<id>.npz           what the runtime reads (numpy alone; never pickles)
     exemplars/<id>.json          the exemplar's mask record and vector representation
     previews/<id>.png            16-bit lightness, for people
@@ -116,7 +116,13 @@ def assemble_library(
             mask_dir = Path(stage_dirs["mask"]) / exemplar_id
             vector_dir = Path(stage_dirs["vectorize"]) / exemplar_id
             record = _read_json(mask_dir / "exemplar.json")
-            vector = _read_json(vector_dir / "vector.json")
+            # The stage's rebuild key hashes the code that built it; the library records
+            # what it holds, so a change of code that leaves the exemplar alone leaves it.
+            vector = {
+                k: v
+                for k, v in _read_json(vector_dir / "vector.json").items()
+                if k != "inputs_sha256"
+            }
             put(
                 f"exemplars/{exemplar_id}.npz",
                 (Path(stage_dirs["precompute"]) / exemplar_id / "arrays.npz").read_bytes(),

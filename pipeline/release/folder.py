@@ -1,7 +1,7 @@
 """A release folder being written: every file checksummed, then the manifest (§9).
 
 Used by each kind's assembler inside :func:`pipeline.atomic.atomic_dir`, so a release
-appears whole or not at all. The manifest is the one of docs/library-format.md: sorted
+appears whole or not at all. The manifest is the one of docs/formats/library.md: sorted
 keys, the sha256 of every file, and its own hash over everything but that field.
 """
 

@@ -1,4 +1,4 @@
-"""The thin synthesis runtime: paint new strokes from released libraries (ARCHITECTURE.md §10).
+"""The thin synthesis runtime: paint new strokes from released libraries (docs/architecture.md §10).
 
 What a painting app embeds. It imports the library reader, numpy and scipy — no OpenCV,
 rawpy, OpenImageIO, pycolmap, scikit-image or DVC (a test checks it); pigment models are

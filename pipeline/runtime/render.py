@@ -78,16 +78,21 @@ def demo_picture(
     smear: Library | None = None,
     smudge: Library | None = None,
 ) -> Canvas:
-    """A small picture: strokes from two media, a glaze composited by the KM model, a
-    stroke smeared across the others and a smudge.
+    """A small picture: strokes from two or three media, a glaze composited by the KM
+    model, a stroke smeared across the others and a smudge.
 
-    ``brushes`` maps a name to a stroke library (the first two are used).
+    ``brushes`` maps a name to a stroke library: the first paints the two upper waves, the
+    second the two lower ones, a third (the real scan's library) the third upper wave.
     """
     canvas = Canvas(1200, 800, "#fbfaf6")
-    a, b = (Brush(library) for library in list(brushes.values())[:2])
-    for k, colour in enumerate(("#1c3d8c", "#a3261d", "#2e6b34")):
+    libraries = list(brushes.values())
+    a, b = Brush(libraries[0]), Brush(libraries[1])
+    third = Brush(libraries[2]) if len(libraries) > 2 else a
+    for k, (colour, brush) in enumerate(
+        zip(("#1c3d8c", "#a3261d", "#2e6b34"), (a, a, third), strict=True)
+    ):
         points, pressure = _wave(120, 1080, 170 + 120 * k, 40 + 15 * k, 0.6 + 0.3 * k)
-        canvas.paint(a.stroke(points, pressure, width=60, color=colour))
+        canvas.paint(brush.stroke(points, pressure, width=60, color=colour))
     for k, colour in enumerate(("#d08a1a", "#5a2d82")):
         points, pressure = _wave(160, 1040, 520 + 130 * k, 50, 1.0 + 0.5 * k)
         canvas.paint(b.stroke(points, pressure, width=70, color=colour))

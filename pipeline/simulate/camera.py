@@ -1,7 +1,7 @@
 """A handheld camera: pose and perspective, vignetting, exposure, noise, Bayer mosaic.
 
 Turns the noise-free camera-RGB scene (:mod:`pipeline.simulate.scene`) into the raw CFA
-values a real sensor would record (ARCHITECTURE.md §2): a pinhole camera tilted up to
+values a real sensor would record (docs/architecture.md §2): a pinhole camera tilted up to
 ``tilt_max_deg`` off the sheet normal, cos⁴-like vignetting and a gentle light gradient,
 shot noise (full well) and read noise, quantisation to 12–14 bits, RGGB mosaic.
 """

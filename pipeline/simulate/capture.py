@@ -8,8 +8,8 @@ named camera from a random handheld pose, and writes::
     <out>/<stem>.truth.json     spines, homography, illuminant, camera, patches with true Lab
     <out>/<stem>.truth/         per-exemplar true masks and coverage (PNG, rectified px)
 
-Deterministic per seed (house rule 3). Kinds of sheet are registered in :data:`KINDS`;
-later kinds (decorative, smear, smudge, chart) add an entry.
+Deterministic per seed (docs/architecture.md §0, ground truth). Kinds of sheet are
+registered in :data:`KINDS`; later kinds (decorative, smear, smudge, chart) add an entry.
 """
 
 from __future__ import annotations

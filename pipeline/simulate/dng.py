@@ -1,7 +1,7 @@
 """Write a minimal Bayer DNG that LibRaw (rawpy) decodes bit-exactly.
 
-The simulator's output format (ARCHITECTURE.md §2): an uncompressed 16-bit CFA image with
-the DNG tags that change the decode (STACK_NOTES.md, "rawpy / LibRaw"), written atomically.
+The simulator's output format (docs/architecture.md §2): an uncompressed 16-bit CFA image with
+the DNG tags that change the decode (docs/stack-notes.md, "rawpy / LibRaw"), written atomically.
 """
 
 from __future__ import annotations

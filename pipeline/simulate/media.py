@@ -1,6 +1,6 @@
 """Procedural drawing media swept along known spines.
 
-Three single-stroke media (ARCHITECTURE.md §2; dissertation §3.5.1 captures real ones):
+Three single-stroke media (docs/architecture.md §2; dissertation §3.5.1 captures real ones):
 
 - ``dry_brush``: opaque paint, bristle streaks that break up as the brush runs dry, broken
   edges;

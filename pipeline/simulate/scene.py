@@ -4,7 +4,7 @@ Every surface on the sheet has a reflectance spectrum (paper, ink, reference car
 swatches, ColorChecker patches, paint layers). Camera RGB is linear in reflectance, so the
 scene is composed in camera space: ``rgb = reflectance @ W`` with
 ``W = illuminant × camera sensitivities`` (:func:`pipeline.colorimetry.spectra.camera_weights`),
-and partial coverage mixes reflectances by area (ARCHITECTURE.md §2).
+and partial coverage mixes reflectances by area (docs/architecture.md §2).
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""The straightforward spine solver the compiled one is measured against (house rule 5).
+"""The straightforward spine solver the compiled one is measured against (§0 speed of
+docs/architecture.md).
 
 The same §4.4.2 graph built explicitly in numpy (one CSR matrix of every band edge, costs
 from :func:`pipeline.vectorize.spine.edge_cost`) and solved with

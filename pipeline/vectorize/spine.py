@@ -4,7 +4,7 @@
   pixel grid, edges to the 32 primitive neighbours within 3 px, each weighted
   ``w = |v| (1 + w_f (1 - f^p) + w_c (1 - c) + w_d (1 - DT / DT_max))`` with
   ``f = |v̂ · ETF(midpoint)|``, ``c = |ETF(a) · ETF(b)|`` (the flow bends little along the
-  edge) and the centring term of ARCHITECTURE.md §5 (``DT`` the distance transform of the
+  edge) and the centring term of docs/architecture.md §5 (``DT`` the distance transform of the
   stroke region: the ETF inside a brush stroke says which way to go, not where across the
   width). The penalties are charged per unit length, so long hops are not cheaper.
   The graph is the band around the stroke; Dijkstra runs in compiled code (numba) with

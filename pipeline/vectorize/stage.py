@@ -27,17 +27,17 @@ import numpy as np
 from scipy import ndimage
 
 from pipeline import __version__
-from pipeline.annotation.model import Annotation, AnnotationError, load_annotation
-from pipeline.annotation.proposal import propose_endpoints
 from pipeline.atomic import atomic_dir, remove_stale_dirs, write_json_atomic
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
+from pipeline.formats.annotation import Annotation, AnnotationError, load_annotation
 from pipeline.geometry import arc_length
 from pipeline.image_io import read_grey, read_rgb8, write_exr, write_png
 from pipeline.inputs import inputs_sha256
 from pipeline.morphology import fill_holes
 from pipeline.parallel import ItemResult, run_items
 from pipeline.progress import report
+from pipeline.vectorize.endpoints import propose_endpoints
 from pipeline.vectorize.etf import edge_tangent_flow
 from pipeline.vectorize.ribs import greedy_ribs, outline_polygon
 from pipeline.vectorize.spine import (

@@ -1,4 +1,4 @@
-"""Automatic end points for a stroke, so the pipeline runs unattended (ARCHITECTURE.md §5).
+"""Automatic end points for a stroke, so the pipeline runs unattended (docs/architecture.md §5).
 
 The farthest pair of the region (geodesically) finds the two ends of even a strongly bent
 stroke, but on a blunt brush end it lands in a corner. So the ends are refined as in the
@@ -99,7 +99,7 @@ def propose_endpoints(
     axis = _principal_axis(pts)
     t = (pts - pts.mean(axis=0)) @ axis
     if length <= STRAIGHT_RATIO * (t.max() - t.min()):
-        # Nearly straight: the global principal axis's end slabs (ARCHITECTURE.md §5).
+        # Nearly straight: the global principal axis's end slabs (docs/architecture.md §5).
         low, high = _slab_centroids(pts, axis, slab)
         a_xy = np.array([a[1], a[0]], np.float64)
         if np.linalg.norm(high - a_xy) < np.linalg.norm(low - a_xy):

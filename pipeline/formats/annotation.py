@@ -1,4 +1,4 @@
-"""The annotation of one exemplar: what a person said about it (ARCHITECTURE.md §4).
+"""The annotation of one exemplar: what a person said about it (docs/architecture.md §4).
 
 One JSON file per exemplar, ``raw/annotations/<library>/<exemplar_id>.json``::
 

@@ -1,0 +1,1 @@
+"""File formats both the build side and the tools read: annotations (docs/formats/)."""

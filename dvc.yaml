@@ -188,7 +188,10 @@ stages:
         - vectorize
         - precompute
       outs:
-        - processed/libraries/${key}/${item.version}
+        # Kept: a rerun that builds other bytes under a released version stops and asks
+        # for a version bump instead of changing the release.
+        - processed/libraries/${key}/${item.version}:
+            persist: true
   charts:
     foreach: ${pigments}
     do:
@@ -252,7 +255,10 @@ stages:
         - pigments.${key}
         - charts
       outs:
-        - processed/libraries/${key}/${item.version}
+        # Kept: a rerun that builds other bytes under a released version stops and asks
+        # for a version bump instead of changing the release.
+        - processed/libraries/${key}/${item.version}:
+            persist: true
   interactions:
     foreach: ${smears}
     do:
@@ -375,7 +381,10 @@ stages:
         - vectorize
         - interactions
       outs:
-        - processed/libraries/${key}/${item.version}
+        # Kept: a rerun that builds other bytes under a released version stops and asks
+        # for a version bump instead of changing the release.
+        - processed/libraries/${key}/${item.version}:
+            persist: true
   release_smudge:
     foreach: ${smudges}
     do:
@@ -409,4 +418,7 @@ stages:
         - vectorize
         - interactions
       outs:
-        - processed/libraries/${key}/${item.version}
+        # Kept: a rerun that builds other bytes under a released version stops and asks
+        # for a version bump instead of changing the release.
+        - processed/libraries/${key}/${item.version}:
+            persist: true

@@ -38,6 +38,36 @@ PAIRS_IN_CLONES = 2
 """Smear and smudge pairs painted per sheet in the sample session of a fresh clone."""
 
 
+SLOW_FIXTURES = {
+    "sample_builds": ("slow", "e2e"),
+    "simulated_matrix": ("slow",),
+    "browser": ("slow", "browser"),
+    "charts": ("slow",),
+    "smears": ("slow",),
+    "smudged": ("slow",),
+    "scan_outputs": ("slow", "e2e"),
+}
+"""Session and module fixtures that simulate, decode or build a whole session: a test that
+uses one (directly or through another fixture) gets these markers."""
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    for name, meaning in (
+        ("slow", "simulates, decodes or builds whole sessions (./run test -m 'not slow')"),
+        ("e2e", "runs the pipeline end to end: dvc repro in a fresh clone, a real scan"),
+        ("browser", "drives the annotation UI in headless Chromium"),
+    ):
+        config.addinivalue_line("markers", f"{name}: {meaning}")
+
+
+def pytest_itemcollected(item: pytest.Item) -> None:
+    """Mark a test by the heavy fixtures it needs (:data:`SLOW_FIXTURES`), before ``-m``
+    selects."""
+    for fixture in getattr(item, "fixturenames", ()):
+        for marker in SLOW_FIXTURES.get(fixture, ()):
+            item.add_marker(marker)
+
+
 @pytest.hookimpl(trylast=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Make ``--dist loadgroup`` group again: pytest 9 keeps a node's id in ``_id``, while
@@ -105,8 +135,9 @@ def simulated_matrix(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Pa
     return root / "raw", root / "decoded"
 
 
-def dvc(*args: str, cwd: Path) -> str:
-    """Run ``dvc ARGS`` in ``cwd``; fail with its output if it fails; return all it printed."""
+def dvc(*args: str, cwd: Path, fails: bool = False) -> str:
+    """Run ``dvc ARGS`` in ``cwd``; fail the test with its output if it fails (or, with
+    ``fails``, if it succeeds); return all it printed."""
     result = subprocess.run(
         [sys.executable, "-m", "dvc", *args],
         cwd=cwd,
@@ -115,7 +146,7 @@ def dvc(*args: str, cwd: Path) -> str:
         text=True,
         timeout=900,
     )
-    assert result.returncode == 0, result.stdout + result.stderr
+    assert (result.returncode != 0) == fails, result.stdout + result.stderr
     return result.stdout + result.stderr
 
 

@@ -9,6 +9,7 @@ from pipeline.simulate.capture import simulate_capture
 from tests.conftest import dvc
 
 
+@pytest.mark.slow
 def test_two_generations_are_byte_identical(tmp_path):
     for name in ("a", "b"):
         simulate_capture(
@@ -23,6 +24,7 @@ def test_two_generations_are_byte_identical(tmp_path):
     assert first == second
 
 
+@pytest.mark.slow
 def test_another_seed_gives_another_capture(tmp_path):
     a = simulate_capture(tmp_path, medium="charcoal", seed=1)
     b = simulate_capture(tmp_path, medium="charcoal", seed=2)

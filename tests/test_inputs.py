@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 from pipeline import inputs
 from pipeline.inputs import code_sha256, inputs_sha256
 
@@ -19,5 +22,12 @@ def test_the_hash_changes_with_inputs_params_and_code(tmp_path, monkeypatch):
     assert inputs_sha256([source], {"w_d": 40.0}) != first
 
 
-def test_the_code_hash_reads_the_package_source():
-    assert len(code_sha256()) == 64 and code_sha256() == code_sha256()
+def test_the_code_hash_follows_the_package_source(tmp_path, monkeypatch):
+    package = Path(inputs.__file__).parent
+    copy = tmp_path / "pipeline"
+    shutil.copytree(package, copy, ignore=shutil.ignore_patterns("__pycache__", "data"))
+    monkeypatch.setattr(inputs, "__file__", str(copy / "inputs.py"))
+    same = code_sha256.__wrapped__()
+    assert same == code_sha256()  # the copy holds the same source
+    (copy / "geometry.py").write_text((copy / "geometry.py").read_text() + "\n# an edit\n")
+    assert code_sha256.__wrapped__() != same

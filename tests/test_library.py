@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from pipeline.hashing import sha256_tree
 from pipeline.library import LibraryError, load
@@ -223,23 +224,44 @@ def test_editing_one_annotation_rebuilds_only_that_exemplar(sample_builds):
     }
     path = clone / "raw" / "annotations" / "charcoal" / f"{target}.json"
     path.write_text(json.dumps(annotation))
+    released = _release(clone, "charcoal")
+    released_files = sha256_tree(released)
     began = time.perf_counter()
-    out = dvc("repro", cwd=clone)
+    out = dvc("repro", cwd=clone, fails=True)
     print(f"\nincremental repro after one annotation: {time.perf_counter() - began:.1f} s")
     assert "Running stage 'vectorize@charcoal'" in out
     assert "Running stage 'vectorize@decorative'" not in out
     changed = sorted(p.parent.name for p, t in before.items() if p.stat().st_mtime_ns != t)
     assert changed == [target, target]
     assert "precomputed 1 exemplars (15 unchanged" in out
+    # The released version keeps its bytes; the error asks for the next version.
+    assert "charcoal 0.1.0 is already released with other content" in out
+    assert "bump charcoal's version in params.yaml (e.g. to 0.1.1)" in out
+    assert sha256_tree(released) == released_files
+
+    params = yaml.safe_load((clone / "params.yaml").read_text())
+    params["libraries"]["charcoal"]["version"] = "0.1.1"
+    (clone / "params.yaml").write_text(yaml.safe_dump(params))
+    out = dvc("repro", cwd=clone)
+    ran = sorted(line.split("'")[1] for line in out.splitlines() if "Running stage" in line)
+    assert "release@charcoal" in ran and all(s.endswith("@charcoal") for s in ran), ran
+    bumped = sha256_tree(released.parent / "0.1.1")
+    differing = {name for name in bumped if bumped[name] != released_files.get(name)}
+    # The exemplar's own files, and the two that list every exemplar.
+    assert {"library.json", "contact_sheet.png"} <= differing
+    whole = differing - {"library.json", "contact_sheet.png"}
+    assert {n.split("/")[-1].split(".")[0] for n in whole} == {target}
+    assert sha256_tree(released) == released_files
 
 
 def test_release_never_overwrites_and_prints_how_to_publish(sample_builds):
     from tests.conftest import run_pipeline
 
     clone = sample_builds["b"][0]
+    released = sha256_tree(_release(clone, "charcoal"))
     again = run_pipeline("release", "--name", "charcoal", "--version", "0.1.0", cwd=clone)
-    assert again.returncode == 2
-    assert "0.1.0: this version is already released; bump the version" in again.stderr
+    assert again.returncode == 0, again.stderr  # the same bytes under the same version
+    assert sha256_tree(_release(clone, "charcoal")) == released
     bad = run_pipeline("release", "--name", "charcoal", "--version", "1.0", cwd=clone)
     assert bad.returncode == 2 and "not a semantic version" in bad.stderr
     new = run_pipeline("release", "--name", "charcoal", "--version", "0.2.0", cwd=clone)

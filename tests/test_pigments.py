@@ -30,6 +30,7 @@ def test_kubelka_munk_limits():
     assert layer_reflectance(A, S, 1e3, xi) == pytest.approx(a - np.sqrt(a * a - 1), abs=1e-9)
 
 
+@pytest.mark.slow
 def test_hold_one_out_against_table_5_1(monkeypatch):
     """N = 8, chart seeds 1–3 (mean ΔE76): the issue's targets, printed like Table 5.1."""
     monkeypatch.setenv("PIPELINE_JOBS", "2")  # six charts: the longest test, on both cores

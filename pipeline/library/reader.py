@@ -9,18 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.errors import InputError
 from pipeline.hashing import sha256_bytes, sha256_file
 
 SCHEMA_VERSION = 1
 KINDS = ("shape", "decorative", "smear", "smudge", "pigment")
 
 
-class LibraryError(Exception):
+class LibraryError(InputError):
     """A library that cannot be used: tampered, incomplete, or of an unknown schema."""
-
-    def __init__(self, path: Path | str, problem: str, fix: str) -> None:
-        self.path = str(path)
-        super().__init__(f"{path}: {problem}; {fix}")
 
 
 @dataclass(frozen=True)

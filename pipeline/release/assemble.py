@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
-from pipeline.atomic import atomic_dir, dumps_json
+from pipeline.atomic import dumps_json
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
 from pipeline.image_io import FIXED_DATETIME, png_bytes, read_grey, read_rgb8
 from pipeline.library.reader import KINDS
-from pipeline.release.folder import ReleaseFolder
+from pipeline.release.folder import ReleaseFolder, immutable_release
 
 SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$")
 
@@ -55,23 +55,18 @@ def write_texture(path: Path, lightness: np.ndarray) -> None:
 
 
 def check_release_target(name: str, version: str, out_root: Path) -> Path:
-    """``out_root/<name>/<version>``, after checking the name, the version and that it is new.
+    """``out_root/<name>/<version>``, after checking the name and the version.
 
     Raises
     ------
     InputError
-        Bad name or version, or that version already released.
+        Bad name or version.
     """
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
         raise InputError(name, "not a valid library name", "use letters, digits, _ . -")
     if not SEMVER.match(version):
         raise InputError(version, "not a semantic version", "give MAJOR.MINOR.PATCH, e.g. 1.0.0")
-    target = Path(out_root) / name / version
-    if target.exists():
-        raise InputError(
-            target, "this version is already released", "bump the version; releases never change"
-        )
-    return target
+    return Path(out_root) / name / version
 
 
 def _read_json(path: Path) -> dict:
@@ -109,7 +104,7 @@ def assemble_library(
     if not ids:
         raise InputError(stage_dirs["precompute"], "no precomputed exemplars", "run dvc repro")
     entries, sources, tiles = [], {}, []
-    with atomic_dir(target) as tmp:
+    with immutable_release(target) as tmp:
         folder = ReleaseFolder(tmp)
         put = folder.put
         for exemplar_id in ids:

@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import atomic_dir, dumps_json
+from pipeline.atomic import dumps_json
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
 from pipeline.image_io import png_bytes, read_rgb8
 from pipeline.release.assemble import check_release_target
-from pipeline.release.folder import ReleaseFolder
+from pipeline.release.folder import ReleaseFolder, immutable_release
 
 RECORD = {"smear": "interaction.json", "smudge": "smudge.json"}
 """The record each interaction stage writes beside an exemplar's arrays."""
@@ -70,7 +70,7 @@ def assemble_interaction_library(
             stage_dir, f"no {kind} exemplars", "run the interactions or smudges stage first"
         )
     entries, sources, tiles = [], {}, []
-    with atomic_dir(target) as tmp:
+    with immutable_release(target) as tmp:
         folder = ReleaseFolder(tmp)
         for source_dir in folders:
             exemplar_id = source_dir.name

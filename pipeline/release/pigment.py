@@ -21,7 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.atomic import atomic_dir, dumps_json
+from pipeline.atomic import dumps_json
 from pipeline.colorimetry.colour_science import colour
 from pipeline.contact_sheet import contact_sheet
 from pipeline.errors import InputError
@@ -29,7 +29,7 @@ from pipeline.image_io import png_bytes
 from pipeline.pigment.models import Chart, fit, predict
 from pipeline.pigment.paints import d65_weights
 from pipeline.release.assemble import check_release_target
-from pipeline.release.folder import ReleaseFolder
+from pipeline.release.folder import ReleaseFolder, immutable_release
 
 METHODS = ("alpha", "rbf", "km")
 KM_WAVELENGTHS_NM = np.arange(380.0, 751.0, 10.0)
@@ -99,7 +99,7 @@ def assemble_pigment_library(
     }
     tiles = []
     n = len(chart.B)
-    with atomic_dir(target) as tmp:
+    with immutable_release(target) as tmp:
         folder = ReleaseFolder(tmp)
         put = folder.put
         put("chart/chart.json", dumps_json(record).encode())

@@ -340,6 +340,32 @@ def _cmd_precompute(args: argparse.Namespace) -> int:
     )
 
 
+def _cmd_session(args: argparse.Namespace) -> int:
+    from pipeline.session import add_session
+
+    folder = add_session(args.name, [Path(s) for s in args.sources], args.capture)
+    print(f"added session {args.name}: {len(list(folder.iterdir()))} captures in {folder}")
+    print("next: pipeline library add NAME --session " + args.name + " --kind shape")
+    return 0
+
+
+def _cmd_library(args: argparse.Namespace) -> int:
+    from pipeline.session import add_library
+
+    entry = {
+        "session": args.session,
+        "captures": args.captures,
+        "matte": args.matte,
+        "kind": args.kind,
+        "version": args.version,
+        "sdf": args.sdf,
+    }
+    add_library(args.name, entry)
+    print(f"added library {args.name} (params.yaml: libraries.{args.name})")
+    print(f"next: dvc repro release@{args.name}")
+    return 0
+
+
 def _cmd_release(args: argparse.Namespace) -> int:
     from pipeline.params import load_params
     from pipeline.release.assemble import assemble_library
@@ -635,6 +661,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sdf", action="store_true", help="also the signed distance field (§4.4.1)")
     p.add_argument("--library", help="take the SDF switch from params.yaml: libraries.NAME.sdf")
     p.set_defaults(func=_cmd_precompute)
+
+    p = sub.add_parser("session", help="add a capture session (raw/NAME, params.yaml)")
+    p.add_argument("action", choices=["add"])
+    p.add_argument("name", help="session name (letters, digits, _)")
+    p.add_argument("sources", nargs="+", help="capture files or folders to copy in")
+    p.add_argument("--capture", choices=["sheet", "scan"], default="sheet")
+    p.set_defaults(func=_cmd_session)
+
+    p = sub.add_parser("library", help="add a library built from a session (params.yaml)")
+    p.add_argument("action", choices=["add"])
+    p.add_argument("name", help="library name (letters, digits, _)")
+    p.add_argument("--session", required=True)
+    p.add_argument("--captures", default="", help="file-name prefix of its captures")
+    p.add_argument("--kind", choices=["shape", "decorative"], default="shape")
+    p.add_argument("--matte", choices=["opaque", "glaze"], default="opaque")
+    p.add_argument("--version", default="0.1.0")
+    p.add_argument("--sdf", action="store_true", help="signed distance field (§4.4.1)")
+    p.set_defaults(func=_cmd_library)
 
     p = sub.add_parser("release", help="assemble a versioned library from the stage outputs")
     p.add_argument(

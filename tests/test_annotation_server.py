@@ -217,7 +217,8 @@ def test_security(served, annotation_data):
         assert secret.encode() not in body and b"root:" not in body, path
 
     put = _url("dry_brush", ids[0])
-    with httpx.Client(base_url=server.url, timeout=10) as http:
+    # A cold proposal may compile the solver first: a generous timeout (this is no timed test).
+    with httpx.Client(base_url=server.url, timeout=60) as http:
         ok = http.get(_url("dry_brush", ids[0], "proposal"))
         assert ok.status_code == 200
         assert "script-src 'self'" in ok.headers["content-security-policy"]

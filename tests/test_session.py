@@ -1,0 +1,76 @@
+"""An artist's own session, end to end: ``session add``, ``library add``, ``dvc repro``."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from pipeline.checkout import clone_checkout
+from pipeline.library import load
+from pipeline.runtime.render import render_paths
+from pipeline.session import add_entry
+from tests.conftest import REAL_SCAN, REPO, dvc, run_pipeline
+
+
+def test_an_entry_is_added_at_the_end_of_its_section_and_comments_stay(tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text("# top\nsessions:\n  a: {capture: sheet}\n\n# libraries next\nx: 1\n")
+    add_entry(params, "sessions", "b", {"capture": "scan"})
+    add_entry(params, "libraries", "c", {"session": "b", "version": "0.1.0"})
+    text = params.read_text()
+    assert text.startswith("# top\nsessions:\n  a: {capture: sheet}\n  b: {capture: scan}\n")
+    assert "# libraries next" in text
+    assert yaml.safe_load(text)["libraries"] == {"c": {"session": "b", "version": "0.1.0"}}
+
+
+def test_bad_sessions_and_libraries_are_refused_with_one_line(tmp_path):
+    clone = clone_checkout(REPO, tmp_path / "clone")
+    cases = [
+        (("session", "add", "sample", str(REAL_SCAN)), "this session exists already"),
+        (("session", "add", "notes", str(REPO / "README.md")), "not a capture decode reads"),
+        (("session", "add", "9x", str(REAL_SCAN)), "not a valid session name"),
+        (("library", "add", "b", "--session", "nosuch"), "no such session"),
+        (("library", "add", "charcoal", "--session", "sample"), "name is used already"),
+        (("library", "add", "b", "--session", "real_scan", "--captures", "zz"), "with 'zz'"),
+    ]
+    before = (clone / "params.yaml").read_text()
+    for args, message in cases:
+        result = run_pipeline(*args, cwd=clone)
+        assert result.returncode == 2, args
+        assert result.stderr.startswith("error: ") and message in result.stderr, result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1
+    assert (clone / "params.yaml").read_text() == before
+
+
+@pytest.mark.slow
+@pytest.mark.e2e
+def test_a_scanned_session_becomes_a_released_library(tmp_path):
+    clone = clone_checkout(REPO, tmp_path / "clone")
+    added = run_pipeline("session", "add", "mine", str(REAL_SCAN), "--capture", "scan", cwd=clone)
+    assert added.returncode == 0, added.stderr
+    assert (clone / "raw" / "mine.dvc").is_file()  # versioned by dvc add
+    library = run_pipeline("library", "add", "my_brush", "--session", "mine", cwd=clone)
+    assert library.returncode == 0, library.stderr
+    out = dvc("repro", "release@my_brush", cwd=clone)
+    ran = sorted(line.split("'")[1] for line in out.splitlines() if "Running stage" in line)
+    assert ran == [
+        "decode@mine",
+        "mask@my_brush",
+        "precompute@my_brush",
+        "release@my_brush",
+        "vectorize@my_brush",
+    ]
+    assert "up to date" in dvc("status", "release@my_brush", cwd=clone)
+    released = load(clone / "processed" / "libraries" / "my_brush" / "0.1.0")
+    assert len(released.exemplars) == 20
+    canvas = render_paths(
+        released,
+        {
+            "strokes": [{"points": [[40, 60], [400, 90]], "width": 50}],
+            "canvas": None,
+            "paper": "#ffffff",
+        },
+    )
+    # It paints along the path (how it looks is the runtime's matter: tests/test_runtime.py).
+    nominal_px = 361 * 50
+    assert (canvas.coverage > 0.1).sum() >= 0.5 * nominal_px

@@ -153,11 +153,8 @@ def _cmd_sample(args: argparse.Namespace) -> int:
     return 0
 
 
-SESSION_NOTES = (".md", ".txt")
-"""Files of a session folder that are notes, not captures."""
-
-
 def _cmd_decode(args: argparse.Namespace) -> int:
+    from pipeline.decode.raw_input import NOTE_SUFFIXES
     from pipeline.decode.stage import run_decode
     from pipeline.params import load_params
 
@@ -173,7 +170,7 @@ def _cmd_decode(args: argparse.Namespace) -> int:
                 if p.is_file()
                 and not p.name.startswith(".")
                 and ".truth" not in p.name
-                and p.suffix.lower() not in SESSION_NOTES
+                and p.suffix.lower() not in NOTE_SUFFIXES
             )
         else:
             inputs.append(path)

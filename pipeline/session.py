@@ -21,14 +21,12 @@ from pathlib import Path
 
 import yaml
 
-from pipeline.decode.raw_input import IMAGE_SUFFIXES, RAW_SUFFIXES
+from pipeline.decode.raw_input import IMAGE_SUFFIXES, NOTE_SUFFIXES, RAW_SUFFIXES
 from pipeline.errors import InputError
 
 NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 LIBRARY_SECTIONS = ("libraries", "pigments", "smears", "smudges")
 CAPTURES = ("sheet", "scan")
-NOTES = (".md", ".txt")
-"""Files a session folder may hold beside its captures (decode skips them too)."""
 
 
 def _check_name(name: str, what: str) -> None:
@@ -83,7 +81,9 @@ def capture_files(sources: list[Path]) -> list[Path]:
             files += sorted(
                 p
                 for p in source.iterdir()
-                if p.is_file() and not p.name.startswith(".") and p.suffix.lower() not in NOTES
+                if p.is_file()
+                and not p.name.startswith(".")
+                and p.suffix.lower() not in NOTE_SUFFIXES
             )
         elif source.is_file():
             files.append(source)
@@ -100,9 +100,7 @@ def capture_files(sources: list[Path]) -> list[Path]:
     return files
 
 
-def add_session(
-    name: str, sources: list[Path], capture: str, root: Path = Path("."), dvc: bool = True
-) -> Path:
+def add_session(name: str, sources: list[Path], capture: str, root: Path = Path(".")) -> Path:
     """Copy ``sources`` into ``root/raw/<name>/``, ``dvc add`` it, name it in params.yaml.
 
     Returns
@@ -129,18 +127,32 @@ def add_session(
     names = [p.name for p in files]
     if len(set(names)) != len(names):
         raise InputError(folder, "two captures share a file name", "rename one of them")
-    staging = Path(tempfile.mkdtemp(prefix=f".{name}.tmp", dir=folder.parent))
     try:
-        for path in files:
-            shutil.copy2(path, staging / path.name)
-        staging.rename(folder)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    if dvc:
-        subprocess.run(
-            [sys.executable, "-m", "dvc", "add", "-q", str(folder.relative_to(root))],
-            cwd=root,
-            check=True,
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{name}.tmp", dir=folder.parent))
+        try:
+            for path in files:
+                shutil.copy2(path, staging / path.name)
+            staging.rename(folder)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+    except OSError as exc:
+        raise InputError(
+            folder, f"could not copy the captures in ({exc})", "check space and rights"
+        ) from exc
+    added = subprocess.run(
+        [sys.executable, "-m", "dvc", "add", "-q", str(folder.relative_to(root))],
+        cwd=root,
+        capture_output=True,
+        text=True,
+    )
+    if added.returncode != 0:
+        shutil.rmtree(folder)
+        said = (added.stderr or added.stdout).strip().splitlines()
+        raise InputError(
+            folder,
+            f"dvc add failed ({said[-1] if said else f'exit {added.returncode}'})",
+            "run it from the repository root (a git and DVC repository)",
         )
     add_entry(params_file, "sessions", name, {"capture": capture})
     return folder

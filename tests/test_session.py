@@ -42,6 +42,14 @@ def test_bad_sessions_and_libraries_are_refused_with_one_line(tmp_path):
     assert (clone / "params.yaml").read_text() == before
 
 
+def test_a_session_outside_a_dvc_repository_leaves_nothing_behind(tmp_path):
+    (tmp_path / "params.yaml").write_text((REPO / "params.yaml").read_text())
+    result = run_pipeline("session", "add", "mine", str(REAL_SCAN), cwd=tmp_path)
+    assert result.returncode == 2 and "dvc add failed" in result.stderr, result.stderr
+    assert not (tmp_path / "raw" / "mine").exists()
+    assert (tmp_path / "params.yaml").read_text() == (REPO / "params.yaml").read_text()
+
+
 @pytest.mark.slow
 @pytest.mark.e2e
 def test_a_scanned_session_becomes_a_released_library(tmp_path):

@@ -51,6 +51,8 @@ RAW_SUFFIXES = {
     ".x3f",
 }
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".tif", ".tiff", ".exr"}
+NOTE_SUFFIXES = {".md", ".txt"}
+"""Files a session folder may hold beside its captures (a README, a licence): not decoded."""
 
 # LibRaw's 2×2 pattern (top-left first, row order) → OpenCV's Bayer code.
 _CV_BAYER = {

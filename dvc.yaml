@@ -162,8 +162,11 @@ stages:
         - processed/vectorize/${key}
         - processed/precompute/${key}
         - pipeline/release
+        - pipeline/geometry.py
+        - pipeline/morphology.py
         - pipeline/image_io.py
         - pipeline/library
+        - pipeline/runtime
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
@@ -235,6 +238,9 @@ stages:
       deps:
         - processed/charts/${key}
         - pipeline/release
+        - pipeline/runtime
+        - pipeline/geometry.py
+        - pipeline/morphology.py
         - pipeline/image_io.py
         - pipeline/pigment
         - pipeline/library
@@ -355,6 +361,9 @@ stages:
       deps:
         - processed/interactions/${key}
         - pipeline/release
+        - pipeline/runtime
+        - pipeline/geometry.py
+        - pipeline/morphology.py
         - pipeline/image_io.py
         - pipeline/library
         - pipeline/__init__.py
@@ -392,6 +401,9 @@ stages:
       deps:
         - processed/smudges/${key}
         - pipeline/release
+        - pipeline/runtime
+        - pipeline/geometry.py
+        - pipeline/morphology.py
         - pipeline/image_io.py
         - pipeline/library
         - pipeline/__init__.py

@@ -31,11 +31,11 @@ sessions:
 # these. kind and version go into the release; sdf switches the signed distance field on
 # (§4.4.1).
 libraries:
-  dry_brush: {session: sample, captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.1.0, sdf: false}
-  watercolour: {session: sample, captures: shape-watercolour, matte: glaze, kind: shape, version: 0.1.0, sdf: false}
-  charcoal: {session: sample, captures: shape-charcoal, matte: opaque, kind: shape, version: 0.1.0, sdf: false}
-  decorative: {session: sample, captures: decorative-ink, matte: opaque, kind: decorative, version: 0.1.0, sdf: true}
-  real_dry_brush: {session: real_scan, captures: brushstroke, matte: opaque, kind: shape, version: 0.1.0, sdf: false}
+  dry_brush: {session: sample, captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.2.0, sdf: false}
+  watercolour: {session: sample, captures: shape-watercolour, matte: glaze, kind: shape, version: 0.2.0, sdf: false}
+  charcoal: {session: sample, captures: shape-charcoal, matte: opaque, kind: shape, version: 0.2.0, sdf: false}
+  decorative: {session: sample, captures: decorative-ink, matte: opaque, kind: decorative, version: 0.2.0, sdf: true}
+  real_dry_brush: {session: real_scan, captures: brushstroke, matte: opaque, kind: shape, version: 0.2.0, sdf: false}
 
 # Pigment libraries (kind pigment): the chart capture (session, file-name prefix) they are
 # fitted on.

@@ -418,14 +418,15 @@ def bench_runtime(repeats: int = 5) -> int:
     """
     import numpy as np
 
-    from pipeline.library import load
+    from pipeline.library import LibraryError, latest_release, load
     from pipeline.runtime import Brush, Canvas, Interaction
     from pipeline.runtime.matching import Match
     from pipeline.runtime.query import make_query, query_pixels
 
-    release = Path("processed/libraries/dry_brush/0.1.0")
-    if not (release / "library.json").is_file():
-        print(f"{release} not found: run ./run demo first")
+    try:
+        release = latest_release("dry_brush")
+    except LibraryError as exc:
+        print(f"{exc}")
         return 2
     t = np.linspace(0.0, 1.0, 400)
     points = np.stack([50 + 900 * t, 500 + 200 * np.sin(2.2 * np.pi * t) * t], axis=1)
@@ -465,9 +466,10 @@ def bench_runtime(repeats: int = 5) -> int:
         f"  library load + index + first stroke: {t_first * 1e3:.0f} ms "
         f"({t_first / t_ours:.1f}x of a stroke with the library loaded)"
     )
-    smear_release = Path("processed/libraries/smear/0.1.0")
-    if not (smear_release / "library.json").is_file():
-        print(f"  {smear_release} not found: smear not measured (run ./run demo first)")
+    try:
+        smear_release = latest_release("smear")
+    except LibraryError as exc:
+        print(f"  {exc}: smear not measured")
         return 0
     smear = Interaction(load(smear_release))
     painted = Canvas(1000, 1000)

@@ -244,19 +244,8 @@ def _cmd_charts(args: argparse.Namespace) -> int:
     return run_charts(inputs, args.out, args.grid, args.n, paints)
 
 
-def _latest_release(name: str) -> Path:
-    """``processed/libraries/<name>/<highest version>``."""
-    versions = sorted(
-        Path("processed/libraries", name).glob("*/library.json"),
-        key=lambda p: tuple(int(v) for v in p.parent.name.split(".")),
-    )
-    if not versions:
-        raise InputError(f"processed/libraries/{name}", "no release", "run ./run demo first")
-    return versions[-1].parent
-
-
 def _cmd_render(args: argparse.Namespace) -> int:
-    from pipeline.library import LibraryError, load
+    from pipeline.library import LibraryError, latest_release, load
     from pipeline.runtime.render import demo_picture, read_path_file, render_paths
 
     try:
@@ -264,9 +253,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
             names = ["dry_brush", "watercolour"]
             if Path("processed/libraries/real_dry_brush").is_dir():  # the real scan's library
                 names.append("real_dry_brush")
-            brushes = {name: load(_latest_release(name)) for name in names}
-            pigment = load(_latest_release("acrylic_thin"))
-            smear, smudge = (load(_latest_release(name)) for name in ("smear", "smudge"))
+            brushes = {name: load(latest_release(name)) for name in names}
+            pigment = load(latest_release("acrylic_thin"))
+            smear, smudge = (load(latest_release(name)) for name in ("smear", "smudge"))
             canvas = demo_picture(brushes, pigment, smear, smudge)
             out = args.demo
         else:
@@ -435,6 +424,8 @@ def _published(target: Path, args: argparse.Namespace) -> int:
 def _cmd_eval(args: argparse.Namespace) -> int:
     if args.stage == "charts":
         return _eval_charts(args)
+    if args.stage == "runtime":
+        return _eval_runtime(args)
     from pipeline.evaluation.decode_eval import evaluate_decode
 
     if args.truth is None or args.decoded is None:
@@ -470,6 +461,35 @@ def _eval_charts(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eval_runtime(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.runtime_eval import evaluate_library, report_line
+    from pipeline.library import latest_release, load
+    from pipeline.runtime.brush import STROKE_KINDS
+
+    if args.library:
+        libraries = [load(path) for path in args.library]
+    else:
+        names = sorted(p.name for p in Path("processed/libraries").glob("*") if p.is_dir())
+        libraries = [load(latest_release(name)) for name in names]
+        libraries = [lib for lib in libraries if lib.kind in STROKE_KINDS]
+        if not libraries:
+            raise InputError("processed/libraries", "no stroke library released", "run ./run demo")
+    results = []
+    for library in libraries:
+        if library.kind not in STROKE_KINDS:
+            raise InputError(
+                library.path,
+                f"a {library.kind!r} library paints no strokes",
+                f"give --library a library of kind {' or '.join(STROKE_KINDS)}",
+            )
+        results.append(evaluate_library(library, progress=not args.json))
+        if not args.json:
+            print(report_line(results[-1]), flush=True)
+    if args.json:
+        print(json.dumps(results, indent=2, sort_keys=True))
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from pipeline.bench import BENCHMARKS
 
@@ -497,6 +517,8 @@ def _cmd_demo_summary(args: argparse.Namespace) -> int:
             f"released library {record['name']} {record['version']} ({record['kind']}, "
             f"{len(record['exemplars'])} exemplars): {manifest.parent.resolve()}"
         )
+        if "preview_strokes.png" in record["files"]:
+            print(f"  what it paints: {(manifest.parent / 'preview_strokes.png').resolve()}")
     return 0
 
 
@@ -695,8 +717,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tag", action="store_true", help="also run git tag and dvc push")
     p.set_defaults(func=_cmd_release)
 
-    p = sub.add_parser("eval", help="evaluate a stage against simulator truth")
-    p.add_argument("stage", choices=["decode", "charts"])
+    p = sub.add_parser(
+        "eval", help="evaluate a stage against simulator truth, or the runtime against exemplars"
+    )
+    p.add_argument("stage", choices=["decode", "charts", "runtime"])
     p.add_argument("--truth", type=Path, help="decode: simulator truth folder")
     p.add_argument("--decoded", type=Path, help="decode: decoded folder")
     p.add_argument(
@@ -712,6 +736,13 @@ def build_parser() -> argparse.ArgumentParser:
         choices=range(1, 7),
         metavar="K",
         help="charts: primaries of the KM model, 1-6 (default params.yaml: charts.k)",
+    )
+    p.add_argument(
+        "--library",
+        type=Path,
+        nargs="+",
+        help="runtime: released stroke libraries (default: the latest release of every one "
+        "under processed/libraries)",
     )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval)

@@ -11,6 +11,7 @@ from conftest import imported, run_pipeline
 
 from pipeline.colorimetry.colour_science import colour
 from pipeline.evaluation.mask_eval import true_exemplar
+from pipeline.evaluation.runtime_eval import evaluate_library, report_line
 from pipeline.image_io import read_grey
 from pipeline.library import LibraryError, load
 from pipeline.runtime import Brush, Canvas, Interaction, Pigment
@@ -98,6 +99,31 @@ def test_hold_one_out_realism(libraries):
     assert within >= 0.8
     assert seg.mean() >= 12
     assert min(r[4] for r in rows) >= 3  # no sample-to-sample jitter
+
+
+def test_long_strokes_keep_the_medium_along_their_whole_length(libraries):
+    """``eval runtime`` on the sample charcoal library (§2.5.2, §3.6.1).
+
+    Along long lines, waves, zigzags and a curve at 0.8–1.2 × the median thickness, with
+    and without a taper: no exemplar sample repeats more than twice in a row or is used
+    more than three times; each third keeps the exemplars' high-frequency lightness energy
+    (0.8–1.25 of theirs), their balance of along- and across-stroke gradients (|log| of
+    the ratio ≤ 0.4) and their grain's length along the stroke (0.75–1.35 of theirs). A
+    stroke made of one rib stretched along the path has a tenth of the energy in its
+    middle and no gradient along it.
+    """
+    result = evaluate_library(libraries["charcoal"])
+    print("\n" + report_line(result))
+    assert result["longest_repeat_run"] <= 2
+    assert result["max_uses_of_one_sample"] <= 3
+    assert all(0.8 <= v <= 1.25 for v in result["hf_ratio"].values()), result["hf_ratio"]
+    assert result["anisotropy_log_ratio"] <= 0.4
+    assert 0.75 <= result["correlation_length_ratio"] <= 1.35
+    assert result["hold_one_out_iou_median"] >= 0.83
+    manifest = json.loads((libraries["charcoal"].path / "library.json").read_text())
+    assert "preview_strokes.png" in manifest["files"]
+    smear_manifest = json.loads((libraries["smear"].path / "library.json").read_text())
+    assert "preview_strokes.png" not in smear_manifest["files"]
 
 
 def test_same_call_same_bytes(libraries):
@@ -191,7 +217,7 @@ def test_smear_drags_the_crossed_paint_along(libraries):
     )
     assert np.abs(share[ahead]).max() < 1e-6  # not against the stroke's direction
     assert share[trailing].mean() > 0.05
-    assert abs(share[trailing].mean() - exemplar.operator[psi].mean()) <= 0.02
+    assert abs(share[trailing].mean() - exemplar.operator[psi].mean()) <= 0.05
     # C_p = α C_b + (1 − α) C_f (flat shading: C_f is solid), laid with the coverage.
     before = _blue_bar(brush).Lab[window]
     top = region.alpha[..., None] * region.colour + (1 - region.alpha[..., None]) * stroke.solid

@@ -13,7 +13,16 @@ from pipeline.library.reader import (
     Library,
     LibraryError,
     Samples,
+    latest_release,
     load,
 )
 
-__all__ = ["SCHEMA_VERSION", "Exemplar", "Library", "LibraryError", "Samples", "load"]
+__all__ = [
+    "SCHEMA_VERSION",
+    "Exemplar",
+    "Library",
+    "LibraryError",
+    "Samples",
+    "latest_release",
+    "load",
+]

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import io
 import json
+import re
+import zipfile
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -37,20 +40,30 @@ class Samples:
 
 @dataclass
 class Exemplar:
-    """One exemplar of a library; its arrays load from ``arrays.npz`` on first use."""
+    """One exemplar of a library; its arrays load from its ``.npz`` on first use.
+
+    The archive's bytes are read once, checked against the manifest's sha256 again (the
+    file may have changed since :func:`load`) and parsed from memory.
+    """
 
     id: str
     record: dict
     path: Path
+    sha256: str
+    library: Path
+    files: dict[str, str] = field(repr=False)
     _arrays: dict = field(default_factory=dict, repr=False)
+
+    @cached_property
+    def _npz(self) -> np.lib.npyio.NpzFile:
+        return np.load(io.BytesIO(_verified_bytes(self.path, self.sha256)), allow_pickle=False)
 
     def array(self, name: str) -> np.ndarray:
         """Any array of the exemplar's ``.npz`` by name (``lightness_1``, ``sdf_0``, …)."""
         if name not in self._arrays:
-            with np.load(self.path, allow_pickle=False) as npz:
-                if name not in npz.files:
-                    raise KeyError(f"{self.path}: no array {name!r} (has {', '.join(npz.files)})")
-                self._arrays[name] = npz[name]
+            if name not in self._npz.files:
+                raise KeyError(f"{self.path}: no array {name!r} (has {', '.join(self._npz.files)})")
+            self._arrays[name] = self._npz[name]
         return self._arrays[name]
 
     @cached_property
@@ -94,7 +107,7 @@ class Exemplar:
         For smear and smudge exemplars: ``key_points`` p1…p7, the eight ``polylines`` in
         ``polyline_order``, the ``foreground`` (and ``background``) vectors.
         """
-        return json.loads((self.path.parent.parent / self.record["record"]).read_text())
+        return _verified_json(self.library, self.record["record"], self.files)
 
     @property
     def operator(self) -> np.ndarray:
@@ -139,7 +152,7 @@ class Library:
             raise LibraryError(
                 self.path, f"no pigment model {method!r} (has {', '.join(models)})", _FIX
             )
-        return json.loads((self.path / models[method]).read_text())
+        return _verified_json(self.path, models[method], self.manifest["files"])
 
     def exemplar(self, exemplar_id: str) -> Exemplar:
         """The exemplar with this id."""
@@ -150,17 +163,162 @@ class Library:
 
 
 _FIX = "rebuild or re-fetch the release (dvc pull / dvc get); never edit a release by hand"
+MAX_ARRAY_BYTES = 1 << 30
+"""Largest array a library may declare (1 GiB): a larger one is refused unread."""
+_SHA256 = re.compile(r"^[0-9a-f]{64}$")
+_ARRAY_KINDS = "biuf"
+"""dtype kinds an archive may hold: bool, integers, floats (never objects)."""
+
+
+def _inside(root: Path, name: object) -> Path:
+    """``root / name`` for a relative path that stays inside ``root`` as a regular file
+    (no absolute path, no ``..``, no symlink anywhere on the way), or a LibraryError."""
+    if not isinstance(name, str) or not name or "\\" in name:
+        raise LibraryError(root / "library.json", f"bad file name {name!r}", _FIX)
+    relative = Path(name)
+    if relative.is_absolute() or ".." in relative.parts or relative.parts[0] == "":
+        raise LibraryError(root / "library.json", f"{name!r} lies outside the library", _FIX)
+    file = root / relative
+    at = root
+    for part in relative.parts:
+        at = at / part
+        if at.is_symlink():
+            raise LibraryError(file, "is a symbolic link (a library holds its own files)", _FIX)
+    if not file.is_file():
+        raise LibraryError(file, "missing from the release", _FIX)
+    return file
+
+
+def _verified_bytes(file: Path, expected: str) -> bytes:
+    """The file's bytes, if their sha256 is the manifest's."""
+    try:
+        data = file.read_bytes()
+    except OSError as exc:
+        raise LibraryError(file, f"unreadable ({exc.strerror or exc})", _FIX) from exc
+    if sha256_bytes(data) != expected:
+        raise LibraryError(file, "checksum differs from library.json (tampered)", _FIX)
+    return data
+
+
+def _sha256_of(file: Path) -> str:
+    try:
+        return sha256_file(file)
+    except OSError as exc:
+        raise LibraryError(file, f"unreadable ({exc.strerror or exc})", _FIX) from exc
+
+
+def _verified_json(root: Path, name: str, files: dict[str, str]) -> dict:
+    """A JSON file of the library, checked against the manifest's ``files`` as it is read."""
+    file = _inside(root, name)
+    if name not in files:
+        raise LibraryError(file, "not listed in library.json's files", _FIX)
+    try:
+        return json.loads(_verified_bytes(file, files[name]))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise LibraryError(file, f"not valid JSON ({exc})", _FIX) from exc
+
+
+def _check_archive(file: Path, data: bytes) -> None:
+    """Every member of an ``.npz`` is a ``.npy`` array of a plain dtype within
+    :data:`MAX_ARRAY_BYTES`, checked from its header before anything is decompressed."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            for info in archive.infolist():
+                if not info.filename.endswith(".npy") or info.file_size > MAX_ARRAY_BYTES + 4096:
+                    raise LibraryError(
+                        file, f"member {info.filename!r} is no array or too large", _FIX
+                    )
+                with archive.open(info) as member:
+                    version = np.lib.format.read_magic(member)
+                    read_header = (
+                        np.lib.format.read_array_header_1_0
+                        if version == (1, 0)
+                        else np.lib.format.read_array_header_2_0
+                    )
+                    shape, _, dtype = read_header(member)
+                if dtype.kind not in _ARRAY_KINDS or dtype.hasobject:
+                    raise LibraryError(file, f"array {info.filename!r} has dtype {dtype}", _FIX)
+                if int(np.prod(shape, dtype=object)) * dtype.itemsize > MAX_ARRAY_BYTES:
+                    raise LibraryError(
+                        file, f"array {info.filename!r} declares shape {shape} (too large)", _FIX
+                    )
+    except (zipfile.BadZipFile, ValueError, EOFError) as exc:
+        raise LibraryError(file, f"not a readable .npz archive ({exc})", _FIX) from exc
+
+
+def _manifest_error(manifest_path: Path, what: str) -> LibraryError:
+    return LibraryError(manifest_path, what, _FIX)
+
+
+def _check_structure(manifest: object, manifest_path: Path) -> dict:
+    """The manifest's shape: every field the reader uses, of the type it uses."""
+    for key in ("name", "version"):
+        if not isinstance(manifest.get(key), str):
+            raise _manifest_error(manifest_path, f"has no {key!r} string")
+    files = manifest.get("files")
+    if not isinstance(files, dict) or not files:
+        raise _manifest_error(manifest_path, "no file checksums")
+    for name, digest in files.items():
+        if not isinstance(digest, str) or not _SHA256.match(digest):
+            raise _manifest_error(manifest_path, f"{name!r} has no sha256 checksum")
+    exemplars = manifest.get("exemplars")
+    if not isinstance(exemplars, list):
+        raise _manifest_error(manifest_path, "has no list of exemplars")
+    for entry in exemplars:
+        if not isinstance(entry, dict) or not all(
+            isinstance(entry.get(k), str) for k in ("id", "arrays", "record")
+        ):
+            raise _manifest_error(manifest_path, "has an exemplar without id, arrays and record")
+        for key in ("arrays", "record"):
+            if entry[key] not in files:
+                raise _manifest_error(manifest_path, f"{entry[key]!r} is not listed in files")
+    if manifest["kind"] == "pigment":
+        models = (
+            manifest.get("pigment", {}).get("models")
+            if isinstance(manifest.get("pigment"), dict)
+            else None
+        )
+        if not isinstance(models, dict) or not all(
+            isinstance(v, str) and v in files for v in models.values()
+        ):
+            raise _manifest_error(manifest_path, "has pigment models not listed in files")
+    return manifest
+
+
+def latest_release(name: str, root: Path | str = "processed/libraries") -> Path:
+    """``root/<name>/<highest version>``: the newest release of a library.
+
+    Raises
+    ------
+    LibraryError
+        No version of ``name`` is released under ``root``.
+    """
+    versions = []
+    for manifest in Path(root, name).glob("*/library.json"):
+        parts = manifest.parent.name.split(".")
+        if len(parts) == 3 and all(p.isdigit() for p in parts):
+            versions.append((tuple(int(p) for p in parts), manifest.parent))
+    if not versions:
+        raise LibraryError(Path(root, name), "no release", "run ./run demo or dvc repro first")
+    return max(versions)[1]
 
 
 def load(path: Path | str) -> Library:
     """Open and verify a released library folder (the one holding ``library.json``).
 
+    Trusts nothing it has not checked: the manifest's structure; every file it will open
+    listed in ``files``, a regular file inside the folder (no absolute path, ``..`` or
+    symlink), with the listed sha256 (checked again when an exemplar's arrays are first
+    read); every array declared in an archive of a plain dtype and at most
+    :data:`MAX_ARRAY_BYTES`. Nothing is ever unpickled.
+
     Raises
     ------
     LibraryError
-        No or unreadable ``library.json``, an unknown schema version or kind, a listed file
-        missing, or any file whose sha256 differs from the manifest's; the message names
-        the file.
+        No or unreadable ``library.json``, a malformed manifest, an unknown schema version
+        or kind, a listed file missing or outside the folder, an unlisted file referenced,
+        an oversized or non-numeric array, or any file whose sha256 differs from the
+        manifest's; the message names the file.
     """
     root = Path(path)
     manifest_path = root / "library.json"
@@ -168,8 +326,12 @@ def load(path: Path | str) -> Library:
         manifest = json.loads(manifest_path.read_text())
     except FileNotFoundError as exc:
         raise LibraryError(manifest_path, "not found", "point at a release folder") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise LibraryError(manifest_path, f"not valid JSON ({exc})", _FIX) from exc
+    except OSError as exc:
+        raise LibraryError(manifest_path, f"unreadable ({exc.strerror or exc})", _FIX) from exc
+    if not isinstance(manifest, dict):
+        raise _manifest_error(manifest_path, "is not a JSON object")
     schema = manifest.get("schema_version")
     if schema != SCHEMA_VERSION:
         raise LibraryError(
@@ -179,21 +341,21 @@ def load(path: Path | str) -> Library:
         )
     if manifest.get("kind") not in KINDS:
         raise LibraryError(manifest_path, f"unknown kind {manifest.get('kind')!r}", _FIX)
-    files = manifest.get("files")
-    if not isinstance(files, dict) or not files:
-        raise LibraryError(manifest_path, "no file checksums", _FIX)
+    _check_structure(manifest, manifest_path)
     # The manifest checks itself too: its own hash over everything but that field.
     body = {k: v for k, v in manifest.items() if k != "manifest_sha256"}
     text = json.dumps(body, indent=2, sort_keys=True) + "\n"
     if sha256_bytes(text.encode()) != manifest.get("manifest_sha256"):
         raise LibraryError(manifest_path, "edited after release (manifest hash differs)", _FIX)
+    files = manifest["files"]
     for name, expected in sorted(files.items()):
-        file = root / name
-        if ".." in Path(name).parts or not file.is_file():
-            raise LibraryError(file, "missing from the release", _FIX)
-        if sha256_file(file) != expected:
+        file = _inside(root, name)
+        if name.endswith(".npz"):
+            _check_archive(file, _verified_bytes(file, expected))
+        elif _sha256_of(file) != expected:
             raise LibraryError(file, "checksum differs from library.json (tampered)", _FIX)
     exemplars = tuple(
-        Exemplar(entry["id"], entry, root / entry["arrays"]) for entry in manifest["exemplars"]
+        Exemplar(e["id"], e, _inside(root, e["arrays"]), files[e["arrays"]], root, files)
+        for e in manifest["exemplars"]
     )
     return Library(root, manifest, exemplars)

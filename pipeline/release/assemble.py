@@ -9,6 +9,7 @@
     previews/<id>.spine.png      spine, ribs and outline over it
     textures/<id>.tx.exr         OpenImageIO MIP-mapped texture of the lightness pyramid
     contact_sheet.png            every exemplar with its spine
+    preview_strokes.png          the library painting long strokes (a stroke library's)
 
 Every byte is a function of the inputs, params and code: JSON is written with sorted keys,
 ``.npz`` archives with fixed member dates, textures with a fixed ``DateTime``; a release
@@ -29,8 +30,10 @@ from pipeline.atomic import dumps_json
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
 from pipeline.image_io import FIXED_DATETIME, png_bytes, read_grey, read_rgb8
-from pipeline.library.reader import KINDS
+from pipeline.library.reader import KINDS, load
 from pipeline.release.folder import ReleaseFolder, immutable_release
+from pipeline.runtime.brush import STROKE_KINDS, Brush
+from pipeline.runtime.preview import preview_picture
 
 SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$")
 
@@ -156,9 +159,12 @@ def assemble_library(
                 (thumbnail(read_rgb8(vector_dir / "contact.png"), 220), [exemplar_id[-24:]])
             )
         put("contact_sheet.png", png_bytes(contact_sheet(tiles, columns=6)))
-        folder.write_manifest(
-            name, version, kind, params, [sources[k] for k in sorted(sources)], entries
-        )
+        manifest = (name, version, kind, params, [sources[k] for k in sorted(sources)], entries)
+        folder.write_manifest(*manifest)
+        if kind in STROKE_KINDS:  # painted by the runtime from the release as written
+            picture = preview_picture(Brush(load(tmp))).srgb8()
+            put("preview_strokes.png", png_bytes(picture))
+            folder.write_manifest(*manifest)
     return target
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.ndimage import map_coordinates
+from scipy.ndimage import map_coordinates, spline_filter
 
 from pipeline.library.reader import Library, LibraryError
 from pipeline.runtime.colour import parse_colour
@@ -32,9 +32,17 @@ from pipeline.runtime.matching import (
     Match,
     MatchingWeights,
     build_index,
+    normalise,
     optimal_sequence,
 )
-from pipeline.runtime.query import Query, check_path, make_query, pixels_uv, query_pixels
+from pipeline.runtime.query import (
+    Query,
+    check_path,
+    make_query,
+    pixels_uv,
+    query_pixels,
+    typical_thickness,
+)
 
 STROKE_KINDS = ("shape", "decorative")
 EXTENSION = 3
@@ -42,6 +50,8 @@ EXTENSION = 3
 PROFILE_POINTS = 7
 """Lightness samples across a rib: the appearance a jump compares (§3.6.1)."""
 SHADINGS = ("exemplar", "flat")
+SPLINE_ORDER = 3
+"""Exemplar images are sampled by cubic B-splines (§3.6.2's warp)."""
 PAPER_LAB = np.array([100.0, 0.0, 0.0])
 
 
@@ -115,9 +125,19 @@ class Brush:
         self.exemplars = [e for e in library.exemplars if e.id not in set(exclude)]
         if not self.exemplars:
             raise LibraryError(library.path, "no exemplars left to paint with", "exclude fewer")
-        self.images = [(e.lightness, e.alpha) for e in self.exemplars]
+        # Cubic B-spline coefficients of every exemplar's lightness and alpha: the warp
+        # samples them at fractional positions, where bilinear sampling would blur the
+        # medium's grain (up to half its contrast between pixels).
+        self.images = [
+            tuple(
+                spline_filter(a, SPLINE_ORDER, np.float32, "nearest")
+                for a in (e.lightness, e.alpha)
+            )
+            for e in self.exemplars
+        ]
         features, thickness, profiles, steps = [], [], [], []
-        for e, (lightness, _) in zip(self.exemplars, self.images, strict=True):
+        for e in self.exemplars:
+            lightness = e.lightness
             s = e.samples
             features.append(e.features)
             thickness.append(s.thickness)
@@ -129,9 +149,9 @@ class Brush:
                 ).reshape(len(s.x), PROFILE_POINTS)
             )
             steps.append(np.linalg.norm(np.diff(s.x, axis=0), axis=1))
-        self.index = build_index(features, thickness, profiles)
+        self.index = build_index(features, thickness, profiles, weights)
         self.spacing = float(np.median(np.concatenate(steps)))
-        self.median_thickness = float(np.median(self.index.thickness))
+        self.median_thickness = float(np.median(np.concatenate(thickness)))
 
     def stroke(
         self,
@@ -168,9 +188,14 @@ class Brush:
         if shading not in SHADINGS:
             raise ValueError(f"shading must be one of {', '.join(SHADINGS)}")
         target = parse_colour(color)
-        query = make_query(points, pressure, width, self.spacing)
+        # Texture scales with the stroke's typical thickness, along the stroke as across
+        # it: a query twice the library's thickness takes one exemplar sample per two
+        # spacings.
+        scale = max(typical_thickness(points, pressure, width), 1.0) / self.median_thickness
+        query = make_query(points, pressure, width, self.spacing * scale)
+        features = normalise(query.features, float(np.median(query.thickness)), self.weights)
         match = optimal_sequence(
-            self.index, query.features, query.features[:, 7], self.weights
+            self.index, features, query.features[:, 7], self.weights
         )  # feature 7: the filtered turning angle at the sample itself
         pixels = query_pixels(query, None)
         lightness, coverage = self._warp(query, match, pixels)
@@ -216,10 +241,11 @@ class Brush:
             lightness, alpha = self.images[e]
             lo, hi = max(a - EXTENSION, 0), min(b + EXTENSION, n - 1)
             idx = np.arange(lo, hi + 1)
-            picked = match.sample[a : b + 1].astype(np.float64)
-            beta = np.concatenate(
-                [picked[0] - (a - idx[idx < a]), picked, picked[-1] + (idx[idx > b] - b)]
-            )
+            # The segment's exemplar samples spread evenly over its query samples (a repeat
+            # or a skip stretches the whole segment a little, never one sample a lot).
+            first, last = float(match.sample[a]), float(match.sample[b])
+            rate = (last - first) / (b - a) if b > a else 1.0
+            beta = first + rate * (idx - a)
             beta = np.clip(beta, 0, len(samples.x) - 1)
             span = np.flatnonzero((pixels.s >= lo) & (pixels.s <= hi))
             s_span = pixels.s[span]
@@ -243,8 +269,11 @@ class Brush:
                 pos += (beyond * half_e)[:, None] * tangent
             coords = [pos[:, 1], pos[:, 0]]
             total_w[use] += weight
-            total_l[use] += weight * map_coordinates(lightness, coords, order=1, cval=1.0)
-            total_a[use] += weight * map_coordinates(alpha, coords, order=1, cval=0.0)
+            for total, image in ((total_l, lightness), (total_a, alpha)):
+                sampled = map_coordinates(
+                    image, coords, order=SPLINE_ORDER, mode="nearest", prefilter=False
+                )
+                total[use] += weight * np.clip(sampled, 0.0, 1.0)
         seen = total_w > 0
         out_l = np.ones(len(total_w))
         out_a = np.zeros(len(total_w))

@@ -1,23 +1,27 @@
 """Piecewise matching: the optimal sequence of exemplar samples for a query (§2.5.2, §3.6.1).
 
-For every query sample, candidates are its k nearest library samples in feature space
-(scipy ``cKDTree``) plus the successors and predecessors of its neighbours' candidates
-(so a consecutive run can continue even where it is not among the k nearest). A dynamic
-programme then picks one candidate per sample, minimising
+A dynamic programme picks one library sample per query sample, minimising
 
-- ``e_f``: the feature distance of each pick;
+- ``e_f``: the feature distance of each pick, on features normalised so that turning
+  angle, thickness and end distance all weigh (:func:`normalise`);
 - ``e_s``: ``(C_l + L_min − l)²`` for every segment shorter than ``L_min`` samples;
 - ``e_m``: ``C_e`` times how far the first pick is from its exemplar's start and the last
   from its exemplar's end;
-- ``e_t``: 0 for a consecutive pick, ``C_r`` for repeating a sample, ``C_s`` for skipping
-  one, otherwise a jump: ``C_t`` plus the §3.6.1 transition terms — the appearance
-  difference of the two samples' rib profiles, their thickness difference, and the query's
-  curvature where the jump happens.
+- ``e_t``: 0 for the next sample of the same exemplar; ``C_r`` for repeating a sample and
+  ``C_s`` for skipping one, each allowed once before the run steps on again (§2.5.2:
+  ``b_{i+1} = b_i`` only if ``b_i ≠ b_{i−1}``); otherwise a jump, ``C_t`` plus the §3.6.1
+  transition terms — the appearance difference of the two samples' rib profiles, their
+  relative thickness difference, and the query's turning angle where the jump happens.
 
-The state is (candidate, current run length up to ``L_min``), so the short-segment penalty
-is exact. What does not depend on the costs so far — every step's jump costs and which
-previous candidates continue a run — is computed for all steps at once; each step is then
-a few ``(K, L_min)`` and ``(K, K)`` array operations.
+The state is (library sample, run length up to ``L_min``, whether the last move repeated or
+skipped), so the short-segment and repeat rules are exact. The candidates of a query
+sample are its ``k`` nearest library samples in feature space plus the continuations (next,
+same, after next) of the ``beam`` best states of the sample before: a chosen run goes on
+for as long as it matches, wherever the k-d tree would look.
+
+A segment that paints samples an earlier segment already painted is then moved to the
+best unused run of as many samples (:func:`_spread`): one exemplar's interior painted
+again and again along a long query is the most visible repetition there is.
 """
 
 from __future__ import annotations
@@ -26,11 +30,21 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.distance import cdist
+
+from pipeline.library.features import TAPS
+
+DENSE_DISTANCES = 1 << 22
+"""Query × library samples up to which all feature distances are computed at once."""
+ANGLE = slice(0, 2 * TAPS + 1)
+THICKNESS = slice(2 * TAPS + 1, 2 * (2 * TAPS + 1))
+ENDS = slice(2 * (2 * TAPS + 1), None)
 
 
 @dataclass(frozen=True)
 class MatchingWeights:
-    """§2.5.2's constants (C_l, L_min, C_e, C_r, C_s, C_t) and the §3.6.1 jump terms."""
+    """§2.5.2's constants (C_l, L_min, C_e, C_r, C_s, C_t), the §3.6.1 jump terms and the
+    feature normalisation."""
 
     C_l: float = 3.0
     L_min: int = 12
@@ -40,74 +54,83 @@ class MatchingWeights:
     C_t: float = 50.0
     appearance: float = 40.0
     """Per unit of RMS lightness difference (L*/100) of the two samples' rib profiles."""
-    thickness: float = 0.5
-    """Per px of thickness difference."""
+    thickness: float = 20.0
+    """Per unit of thickness difference relative to each stroke's median."""
     curvature: float = 200.0
     """Per radian of the query's filtered turning angle at the jump."""
+    angle_scale: float = 0.05
+    """Turning angle (rad per sample) that weighs as much as ``thickness_scale``."""
+    thickness_scale: float = 0.15
+    """Relative thickness difference that weighs one unit of feature distance per tap."""
+    end_scale: float = 0.15
+    """End-feature difference that weighs one unit."""
     k: int = 24
+    beam: int = 32
+    jump_sources: int = 12
+    """The cheapest ended runs of the previous sample a jump may come from."""
 
 
 DEFAULT_WEIGHTS = MatchingWeights()
+
+
+def normalise(features: np.ndarray, median_thickness: float, w: MatchingWeights) -> np.ndarray:
+    """§3.6.1 features with each group on a comparable scale.
+
+    Turning angles over ``angle_scale``, thicknesses relative to the stroke's own median
+    (so a query matches exemplars by the shape of its thickness, at any width) over
+    ``thickness_scale``, end features over ``end_scale``; each tap group is divided by the
+    square root of its taps, so a whole group off by its scale counts one unit.
+    """
+    taps = np.sqrt(2 * TAPS + 1)
+    out = np.empty_like(features, dtype=np.float64)
+    out[:, ANGLE] = features[:, ANGLE] / (w.angle_scale * taps)
+    relative = features[:, THICKNESS] / max(median_thickness, 1e-9) - 1.0
+    out[:, THICKNESS] = relative / (w.thickness_scale * taps)
+    out[:, ENDS] = features[:, ENDS] / (w.end_scale * np.sqrt(features[:, ENDS].shape[1]))
+    return out
 
 
 @dataclass(frozen=True)
 class LibraryIndex:
     """All exemplar samples of a library, flattened, with what the transitions need."""
 
-    features: np.ndarray  # (N, 32)
+    features: np.ndarray  # (N, 32) normalised
     exemplar: np.ndarray  # (N,) exemplar number
     sample: np.ndarray  # (N,) sample index within its exemplar
     length: np.ndarray  # (N,) samples in its exemplar
-    thickness: np.ndarray  # (N,)
-    profile: np.ndarray  # (N, P) lightness across the rib
+    thickness: np.ndarray  # (N,) relative to its exemplar's median
+    seam: np.ndarray  # (N, P + 1) what a jump compares: weighted rib profile, thickness
     tree: cKDTree
-
-    def find(self, exemplar: int, sample: int) -> int:
-        """Flat index of (exemplar, sample), or -1 beyond the exemplar's ends."""
-        first = np.searchsorted(self.exemplar, exemplar)
-        if sample < 0 or first + sample >= len(self.exemplar):
-            return -1
-        flat = first + sample
-        return int(flat) if self.exemplar[flat] == exemplar else -1
 
 
 def build_index(
-    features: list[np.ndarray], thickness: list[np.ndarray], profiles: list[np.ndarray]
+    features: list[np.ndarray],
+    thickness: list[np.ndarray],
+    profiles: list[np.ndarray],
+    weights: MatchingWeights = DEFAULT_WEIGHTS,
 ) -> LibraryIndex:
     """The index of exemplars given per exemplar (in order)."""
     sizes = [len(f) for f in features]
-    exemplar = np.repeat(np.arange(len(sizes)), sizes)
-    sample = np.concatenate([np.arange(n) for n in sizes])
-    F = np.concatenate(features).astype(np.float64)
-    return LibraryIndex(
-        F,
-        exemplar,
-        sample,
-        np.repeat(sizes, sizes),
-        np.concatenate(thickness),
-        np.concatenate(profiles),
-        cKDTree(F),
-    )
-
-
-def _candidates(index: LibraryIndex, query_features: np.ndarray, k: int) -> np.ndarray:
-    """``(n, K)`` flat candidate indices per query sample (-1 = padding)."""
-    k = min(k, len(index.features))
-    _, near = index.tree.query(query_features, k=k)
-    near = near.reshape(len(query_features), -1)
-    step = np.where(index.sample[near] + 1 < index.length[near], near + 1, -1)  # successors
-    back = np.where(index.sample[near] > 0, near - 1, -1)  # predecessors
-    none = np.full((1, near.shape[1]), -1)
-    merged = np.sort(
-        np.concatenate([near, np.vstack([none, step[:-1]]), np.vstack([back[1:], none])], axis=1),
+    medians = [float(np.median(t)) for t in thickness]
+    F = np.concatenate([normalise(f, m, weights) for f, m in zip(features, medians, strict=True)])
+    relative = np.concatenate([t / m for t, m in zip(thickness, medians, strict=True)])
+    profile = np.concatenate(profiles)
+    seam = np.concatenate(
+        [
+            weights.appearance * profile / np.sqrt(profile.shape[1]),
+            weights.thickness * relative[:, None],
+        ],
         axis=1,
     )
-    repeated = np.zeros(merged.shape, bool)
-    repeated[:, 1:] = merged[:, 1:] == merged[:, :-1]
-    gone = len(index.features)  # sorts after every flat index
-    merged = np.sort(np.where(repeated | (merged < 0), gone, merged), axis=1)
-    width = int((merged < gone).sum(axis=1).max())
-    return np.where(merged[:, :width] < gone, merged[:, :width], -1).astype(np.int64)
+    return LibraryIndex(
+        F,
+        np.repeat(np.arange(len(sizes)), sizes),
+        np.concatenate([np.arange(n) for n in sizes]),
+        np.repeat(sizes, sizes),
+        relative,
+        seam,
+        cKDTree(F),
+    )
 
 
 @dataclass(frozen=True)
@@ -125,55 +148,142 @@ class Match:
         return float(np.mean([b - a + 1 for a, b in self.segments]))
 
 
-def _continuation_sources(
-    cand: np.ndarray, valid: np.ndarray, sample: np.ndarray, n_library: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """For each way to continue a run — a step (d = 1), a repeat (0), a skip (2) — which
-    candidate of the previous query sample is the same exemplar's sample d before each
-    candidate: ``(found, column)``, each ``(3, n, K)`` in that order (row 0 never found).
+@dataclass(frozen=True)
+class _Step:
+    """One query sample's candidates and where each state's best path came from.
 
-    A flat index minus d is that sample when it stays in the exemplar; one sorted array of
-    ``(row, flat)`` keys over all rows answers every row at once.
+    A state is (candidate, run length r − 1 in 0…L−1, flag f: the last move repeated or
+    skipped). States (r ≥ 1, f = 0) came by a step from the previous sample's candidate
+    ``source[0]`` (from its flag-1 state where ``step_f``); states (r ≥ 1, f = 1) by a
+    repeat from ``source[1]`` or, where ``skipped``, a skip from ``source[2]``; both from
+    run length r − 1, or r where ``saturated`` (a run longer than L stays at L). States
+    (0, 0) of the first k candidates (the k nearest) began a segment: a jump from
+    ``jump_from``'s ended state ``jump_state`` (flat (r, f)).
     """
-    n, K = cand.shape
-    stride = n_library + 3
-    keys = np.where(valid, np.arange(n)[:, None] * stride + cand, -1).ravel()
-    order = np.argsort(keys, kind="stable")
-    sorted_keys = keys[order]
-    d = np.array([1, 0, 2])[:, None, None]
-    target = (np.arange(n)[:, None] - 1) * stride + cand - d
-    at = np.minimum(np.searchsorted(sorted_keys, target), len(keys) - 1)
-    found = (sorted_keys[at] == target) & valid & (sample - d >= 0)
-    found[:, 0] = False
-    return found, np.where(found, order[at] % K, 0)
+
+    cand: np.ndarray  # (K,) flat library indices
+    source: np.ndarray  # (3, K) index into the previous step's candidates
+    step_f: np.ndarray  # (K, L) bool
+    skipped: np.ndarray  # (K, L) bool
+    saturated: np.ndarray  # (K, 2) bool: for f = 0 and f = 1 at r = L − 1
+    jump_from: np.ndarray  # (k,)
+    jump_state: np.ndarray  # (k,)
 
 
-def _jump_costs(
-    index: LibraryIndex,
-    safe: np.ndarray,
-    query_curvature: np.ndarray,
-    w: MatchingWeights,
-) -> np.ndarray:
-    """``(n − 1, K, K)``: row i − 1 the cost of jumping from candidate p of sample i − 1 to
-    q of sample i (C_t + the §3.6.1 appearance, thickness and curvature terms); inf where
-    that is a continuation (the same exemplar, 0 to 2 samples on)."""
-    profile = index.profile[safe]  # (n, K, P)
-    norms = (profile * profile).sum(axis=2)
-    squared = norms[:-1, :, None] + norms[1:, None, :]
-    squared -= 2.0 * np.einsum("ikp,ilp->ikl", profile[:-1], profile[1:])
-    appearance = np.sqrt(np.maximum(squared, 0.0) / profile.shape[2])
-    thickness = index.thickness[safe]
-    ex, smp = index.exemplar[safe], index.sample[safe]
-    jump = (
-        w.C_t
-        + w.appearance * appearance
-        + w.thickness * np.abs(thickness[:-1, :, None] - thickness[1:, None, :])
-        + w.curvature * np.abs(query_curvature[1:])[:, None, None]
-    )
-    delta = smp[1:, None, :] - smp[:-1, :, None]
-    same = ex[:-1, :, None] == ex[1:, None, :]
-    jump[same & (delta >= 0) & (delta <= 2)] = np.inf
-    return jump
+def _smallest(values: np.ndarray, count: int) -> np.ndarray:
+    """Indices of the ``count`` smallest values (in no particular order)."""
+    if len(values) <= count:
+        return np.arange(len(values))
+    return np.argpartition(values, count - 1)[:count]
+
+
+class _Problem:
+    """The matching of one query: its features against the index."""
+
+    def __init__(self, index: LibraryIndex, query: np.ndarray, curvature, w: MatchingWeights):
+        self.index, self.query, self.w = index, query, w
+        k = min(w.k, len(index.features))
+        _, near = index.tree.query(query, k=k)
+        self.near = near.reshape(len(query), -1)
+        self.jump_base = w.C_t + w.curvature * np.abs(curvature)
+        # Every query sample's distance to every library sample at once, where that is
+        # small enough (one matrix product instead of a gather per step).
+        self.distances = None
+        if len(query) * len(index.features) <= DENSE_DISTANCES:
+            F = index.features
+            squared = (F * F).sum(axis=1)[None, :] + (query * query).sum(axis=1)[:, None]
+            self.distances = np.sqrt(np.maximum(squared - 2.0 * query @ F.T, 0.0))
+        L = w.L_min
+        self.short = np.array([(w.C_l + (L - r)) ** 2 if r < L else 0.0 for r in range(1, L + 1)])
+
+    def e_f(self, i: int, cand: np.ndarray) -> np.ndarray:
+        """Feature distances of query sample ``i`` to the candidates."""
+        if self.distances is not None:
+            return self.distances[i, cand]
+        diff = self.index.features[cand] - self.query[i]
+        return np.sqrt(np.einsum("kf,kf->k", diff, diff))
+
+    def solve(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Picks (flat index) and run lengths per query sample, and the total cost."""
+        index, w, L = self.index, self.w, self.w.L_min
+        n, N = len(self.query), len(index.features)
+        sample, seam = index.sample, index.seam
+        cand = first = self.near[0]
+        # D has one more row than candidates, all inf: where a source is missing.
+        D = np.full((len(cand) + 1, L, 2), np.inf)
+        D[:-1, 0, 0] = self.e_f(0, cand) + w.C_e * sample[cand]
+        steps: list[_Step] = [None]  # type: ignore[list-item]
+        short = np.repeat(self.short, 2)  # per flat (r, f)
+        deltas = np.array([1, 0, 2])[:, None]  # a step, a repeat, a skip
+        move_cost = np.array([w.C_r, w.C_s])[:, None, None]
+        position = np.zeros(N + 2, np.int64)  # a flat index's place among prev, else 0
+        for i in range(1, n):
+            prev, P = cand, len(cand)
+            # The k nearest, and the continuations of the beam's best states (candidates
+            # may repeat: equal states, harmless).
+            keep = prev[_smallest(D[:P].reshape(P, -1).min(axis=1), w.beam)]
+            near = self.near[i]
+            cand = np.concatenate(
+                [near, keep, np.minimum(keep + 1, N - 1), np.minimum(keep + 2, N - 1)]
+            )
+            K = len(cand)
+            want = cand - deltas  # (3, K); below 0 reads the untouched end of position
+            position[prev] = np.arange(P)
+            src = position[want]
+            position[prev] = 0
+            src = np.where((prev[src] == want) & (sample[cand] >= deltas), src, P)
+            stepped = D[src[0]]  # (K, L, 2) by old run length
+            step_f = stepped[..., 1] < stepped[..., 0]
+            once = D[src[1:], :, 0] + move_cost  # (2, K, L): repeat, skip
+            skipped = once[1] < once[0]
+            moved = np.empty((K, L, 2))  # (min over a size-2 axis is slow in numpy)
+            np.minimum(stepped[..., 0], stepped[..., 1], out=moved[..., 0])
+            np.minimum(once[0], once[1], out=moved[..., 1])
+            new = np.empty((K + 1, L, 2))
+            new[K] = np.inf
+            new[:K, 1 : L - 1] = moved[:, : L - 2]
+            saturated = moved[:, L - 1] < moved[:, L - 2]
+            new[:K, L - 1] = np.minimum(moved[:, L - 1], moved[:, L - 2])
+            # Jumps into the k nearest from the cheapest ended runs; the pair cost is the
+            # distance of the two samples' seam vectors (rib profile and thickness).
+            flat_end = D[:P].reshape(P, -1) + short
+            end_at = np.argmin(flat_end, axis=1)
+            top = _smallest(flat_end[np.arange(P), end_at], w.jump_sources)
+            p = prev[top]
+            pair = cdist(seam[p], seam[near])
+            pair += flat_end[top, end_at[top]][:, None]
+            pair[p[:, None] == near[None, :]] = np.inf  # a second repeat is no jump
+            best = np.argmin(pair, axis=0)
+            new[:K, 0] = np.inf
+            new[: len(near), 0, 0] = pair[best, np.arange(len(near))] + self.jump_base[i]
+            new[:K] += self.e_f(i, cand)[:, None, None]
+            D = new
+            jump_from = top[best]
+            steps.append(_Step(cand, src, step_f, skipped, saturated, jump_from, end_at[jump_from]))
+        D = D[:-1]
+        final = D + self.short[None, :, None]
+        final += (w.C_e * (index.length[cand] - 1 - sample[cand]))[:, None, None]
+        q, r, f = (int(v) for v in np.unravel_index(int(np.argmin(final)), final.shape))
+        cost = float(final[q, r, f])
+        if not np.isfinite(cost):
+            raise ValueError("no sequence of library samples matches this query")
+        picks = np.empty(n, np.int64)
+        runs = np.empty(n, np.int64)
+        for i in range(n - 1, 0, -1):
+            step = steps[i]
+            picks[i], runs[i] = step.cand[q], r
+            if r == 0:
+                q, (r, f) = int(step.jump_from[q]), divmod(int(step.jump_state[q]), 2)
+                continue
+            old_r = r if r == L - 1 and step.saturated[q, f] else r - 1
+            if f == 0:
+                q, f = int(step.source[0, q]), int(step.step_f[q, old_r])
+            else:
+                q = int(step.source[2 if step.skipped[q, old_r] else 1, q])
+                f = 0
+            r = old_r
+        picks[0], runs[0] = first[q], r
+        return picks, runs, cost
 
 
 def optimal_sequence(
@@ -182,61 +292,66 @@ def optimal_sequence(
     query_curvature: np.ndarray,
     weights: MatchingWeights = DEFAULT_WEIGHTS,
 ) -> Match:
-    """The §2.5.2 / §3.6.1 optimal sequence by dynamic programming."""
-    w = weights
-    cand = _candidates(index, query_features, w.k)
-    n, K = cand.shape
-    L = w.L_min
-    valid = cand >= 0
-    safe = np.where(valid, cand, 0)
-    e_f = np.linalg.norm(index.features[safe] - query_features[:, None, :], axis=2)
-    e_f = np.where(valid, e_f, np.inf)
-    smp = index.sample[safe]
-    short = np.array([(w.C_l + (L - r)) ** 2 if r < L else 0.0 for r in range(1, L + 1)])
-    found, column = _continuation_sources(cand, valid, smp, len(index.features))
-    found = found[..., None]  # (3, n, K, 1): step, repeat, skip
-    way_cost = np.array([0.0, w.C_r, w.C_s])[:, None, None]
-    jumps = _jump_costs(index, safe, query_curvature, w)
-    D = np.full((K, L), np.inf)
-    D[:, 0] = e_f[0] + w.C_e * smp[0]
-    back_p = np.zeros((n, K, L), dtype=np.int32)
-    back_r = np.zeros((n, K, L), dtype=np.int32)
-    back_r[:, :, 1:] = np.arange(L - 1)  # a continued run was one shorter, but at L − 1
-    columns = np.arange(K)
-    for i in range(1, n):
-        # Continuations (run length r -> min(r + 1, L)) come from at most three candidates
-        # of the previous sample; the lowest one on ties, as a dense argmin would pick.
-        p = column[:, i]
-        option = np.where(found[:, i], D[p] + way_cost, np.inf)  # (3, K, L)
-        best_cont = option.min(axis=0)
-        best_p = np.where(option == best_cont, p[..., None], K).min(axis=0)
-        # Jumps: the run ending at p pays the short penalty; the new run starts at length 1.
-        ended = D + short[None, :]
-        end_r = np.argmin(ended, axis=1)
-        through_jump = ended[columns, end_r][:, None] + jumps[i - 1]
-        jp = np.argmin(through_jump, axis=0)
-        saturated = best_cont[:, L - 1] < best_cont[:, L - 2]  # r = L stays at L
-        new = np.empty((K, L))
-        new[:, 0] = through_jump[jp, columns]
-        new[:, 1:] = best_cont[:, :-1]
-        new[:, L - 1] = np.where(saturated, best_cont[:, L - 1], best_cont[:, L - 2])
-        arg_p, arg_r = back_p[i], back_r[i]  # filled in place
-        arg_p[:, 0], arg_r[:, 0] = jp, end_r[jp]
-        arg_p[:, 1:] = best_p[:, :-1]
-        arg_p[:, L - 1] = np.where(saturated, best_p[:, L - 1], best_p[:, L - 2])
-        arg_r[:, L - 1] = np.where(saturated, L - 1, L - 2)
-        D = new + e_f[i][:, None]
-    final = D + short[None, :] + w.C_e * (index.length[safe[-1]] - 1 - smp[-1])[:, None]
-    q, r = np.unravel_index(int(np.argmin(final)), final.shape)
-    cost = float(final[q, r])
-    if not np.isfinite(cost):
-        raise ValueError("no sequence of library samples matches this query")
-    picks = np.empty(n, dtype=np.int64)
-    runs = np.empty(n, dtype=np.int64)
-    for i in range(n - 1, -1, -1):
-        picks[i], runs[i] = q, r
-        q, r = back_p[i, q, r], back_r[i, q, r]
-    flat = cand[np.arange(n), picks]
+    """The §2.5.2 / §3.6.1 optimal sequence by dynamic programming.
+
+    ``query_features`` are normalised as the index's (:func:`normalise`).
+    """
+    problem = _Problem(index, query_features, query_curvature, weights)
+    flat, runs, cost = problem.solve()
+    n = len(flat)
     starts = [i for i in range(n) if runs[i] == 0]
     segments = tuple((a, b - 1) for a, b in zip(starts, [*starts[1:], n], strict=True))
+    flat = _spread(index, query_features, flat, segments, weights)
     return Match(flat, index.exemplar[flat], index.sample[flat], segments, cost)
+
+
+def _spread(
+    index: LibraryIndex,
+    query: np.ndarray,
+    flat: np.ndarray,
+    segments: tuple[tuple[int, int], ...],
+    w: MatchingWeights,
+) -> np.ndarray:
+    """Move every segment that paints samples an earlier segment painted to the best
+    unused run of as many samples, where there is one.
+
+    A long featureless query (a straight line of constant width) matches one exemplar's
+    interior best everywhere; the dynamic programme cannot see that a jump returns to a
+    run it has used (its state is one sample), so it paints the same stretch again and
+    again. The best unused run is the one with the least summed feature distance along it
+    (plus ``C_e`` for a first or last segment's distance from its exemplar's ends).
+    """
+    N = len(index.features)
+    used = np.zeros(N + 1, np.int64)  # prefix counts of used samples come from this
+    flat = flat.copy()
+    norms = (index.features * index.features).sum(axis=1)
+    for a, b in segments:
+        length = b - a + 1
+        picked = flat[a : b + 1]
+        mark = np.zeros(N, bool)
+        mark[np.flatnonzero(used[:N])] = True
+        if not mark[picked].any() or length > N:
+            used[picked] += 1
+            continue
+        starts = np.arange(N - length + 1)
+        ends = starts + length - 1
+        prefix = np.concatenate([[0], np.cumsum(mark)])
+        free = (prefix[ends + 1] == prefix[starts]) & (
+            index.exemplar[starts] == index.exemplar[ends]
+        )
+        if not free.any():
+            used[picked] += 1
+            continue
+        rows = query[a : b + 1]
+        d2 = norms[None, :] + (rows * rows).sum(axis=1)[:, None] - 2.0 * rows @ index.features.T
+        distance = np.sqrt(np.maximum(d2, 0.0))  # (length, N)
+        along = distance[np.arange(length)[None, :], starts[:, None] + np.arange(length)[None, :]]
+        cost = along.sum(axis=1)
+        if a == 0:
+            cost += w.C_e * index.sample[starts]
+        if b == len(flat) - 1:
+            cost += w.C_e * (index.length[ends] - 1 - index.sample[ends])
+        best = int(np.argmin(np.where(free, cost, np.inf)))
+        flat[a : b + 1] = best + np.arange(length)
+        used[flat[a : b + 1]] = True
+    return flat

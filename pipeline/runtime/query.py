@@ -56,6 +56,12 @@ def check_path(points: np.ndarray, pressure: np.ndarray | None) -> tuple[np.ndar
     return points, pressure
 
 
+def typical_thickness(points: np.ndarray, pressure: np.ndarray, width: float) -> float:
+    """The median of ``width × pressure`` over the path's arc length, px."""
+    s = arc_length(points)
+    return float(width * np.median(np.interp(np.linspace(0, s[-1], 257), s, pressure)))
+
+
 def make_query(
     points: np.ndarray, pressure: np.ndarray, width: float, spacing: float, n_max: int = 2000
 ) -> Query:

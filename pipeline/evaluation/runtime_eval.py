@@ -1,0 +1,242 @@
+"""How much a library's painted strokes look like its exemplars (``eval runtime``, §3.6).
+
+Coverage and mean colour do not see texture: a stroke made of one rib stretched along the
+path passes both. These statistics compare the texture of painted strokes with the
+exemplars' own, each measured the same way on lightness L* where coverage exceeds 0.6:
+
+- ``hf``: standard deviation of the high-pass residual ``L − G_σ=2 px * L``;
+- ``anisotropy``: gradient energy along the stroke over gradient energy across it (a rib
+  stretched along the path has almost none along);
+- ``correlation_length``: the lag (px, along the stroke) at which the autocorrelation of
+  the residual falls below 0.5;
+- ``longest_repeat_run`` / ``max_uses_of_one_sample``: how often the matching reused one
+  exemplar sample in a row and in all (§2.5.2 allows one repeat).
+
+Painted strokes follow long queries (a 1000-px line, sine wave, sparse and dense zigzags, a
+400-px curve; widths 0.8, 1.0, 1.2 × the library's median thickness; with and without a
+pressure taper), and each exemplar is re-painted from the others along its own spine
+(hold-one-out coverage IoU against its alpha).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import gaussian_filter, map_coordinates
+
+from pipeline.library.reader import Library
+from pipeline.progress import progress as show_progress
+from pipeline.runtime.brush import STROKE_KINDS, Brush, Stroke
+from pipeline.runtime.canvas import Canvas
+from pipeline.runtime.preview import WIDTHS, long_queries, taper
+from pipeline.runtime.query import Query, query_pixels
+
+COVERED = 0.6
+"""Pixels with more coverage than this carry the texture being measured."""
+SIGMA = 2.0
+"""Gaussian σ (px) of the low-pass the residual is taken against."""
+MAX_LAG = 40
+"""Longest along-stroke lag (px) of the autocorrelation."""
+PARTS = ("first", "middle", "last")
+MASK_THRESHOLD = 0.4
+"""Coverage that counts as painted for the hold-one-out IoU (the mask stage's threshold)."""
+
+
+@dataclass(frozen=True)
+class Texture:
+    """Texture statistics of one stroke image (see the module docstring)."""
+
+    hf: float
+    hf_thirds: tuple[float, float, float]
+    anisotropy: float
+    correlation_length: float
+
+
+def texture(L: np.ndarray, coverage: np.ndarray, s: np.ndarray, tangent: np.ndarray) -> Texture:
+    """Texture statistics of a stroke image.
+
+    Parameters
+    ----------
+    L
+        ``(h, w)`` lightness L* (0–100).
+    coverage
+        ``(h, w)`` paint coverage in [0, 1].
+    s
+        ``(h, w)`` position along the stroke in [0, 1] (NaN off it).
+    tangent
+        ``(h, w, 2)`` unit (x, y) direction of the stroke at each pixel.
+    """
+    residual = L - gaussian_filter(L, SIGMA)
+    mask = (coverage > COVERED) & np.isfinite(s)
+    if mask.sum() < 50:
+        raise ValueError("fewer than 50 covered pixels: no texture to measure")
+    hf = float(residual[mask].std())
+    thirds = []
+    for lo, hi in ((0.0, 1 / 3), (1 / 3, 2 / 3), (2 / 3, 1.0 + 1e-9)):
+        part = mask & (s >= lo) & (s < hi)
+        thirds.append(float(residual[part].std()) if part.sum() >= 20 else float("nan"))
+    gy, gx = np.gradient(L)
+    tx, ty = tangent[..., 0][mask], tangent[..., 1][mask]
+    along = gx[mask] * tx + gy[mask] * ty
+    across = -gx[mask] * ty + gy[mask] * tx
+    anisotropy = float((along**2).sum() / max((across**2).sum(), 1e-12))
+    return Texture(hf, tuple(thirds), anisotropy, _correlation_length(residual, mask, tangent))
+
+
+def _correlation_length(residual: np.ndarray, mask: np.ndarray, tangent: np.ndarray) -> float:
+    """Lag (px) where the residual's autocorrelation along the stroke falls below 0.5."""
+    rows, cols = np.nonzero(mask)
+    r0 = residual[rows, cols]
+    tx, ty = tangent[rows, cols, 0], tangent[rows, cols, 1]
+    previous = 1.0
+    for lag in range(1, MAX_LAG + 1):
+        y, x = rows + lag * ty, cols + lag * tx
+        inside = map_coordinates(mask.astype(np.float32), [y, x], order=0, cval=0.0) > 0
+        if inside.sum() < 20:
+            return float(lag)
+        r1 = map_coordinates(residual, [y[inside], x[inside]], order=1)
+        a = r0[inside]
+        rho = float((a * r1).sum() / np.sqrt(max((a * a).sum() * (r1 * r1).sum(), 1e-12)))
+        if rho < 0.5:
+            return lag - 1 + (previous - 0.5) / max(previous - rho, 1e-12)
+        previous = rho
+    return float(MAX_LAG)
+
+
+def _tangent_field(x: np.ndarray, s_index: np.ndarray) -> np.ndarray:
+    """``(h, w, 2)`` the path's unit tangent at fractional sample indices ``s_index``."""
+    t = np.gradient(x, axis=0)
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+    k = np.arange(len(x))
+    safe = np.where(np.isfinite(s_index), s_index, 0.0)
+    field = np.stack([np.interp(safe, k, t[:, 0]), np.interp(safe, k, t[:, 1])], axis=-1)
+    return field / np.maximum(np.linalg.norm(field, axis=-1, keepdims=True), 1e-12)
+
+
+def stroke_texture(stroke: Stroke) -> Texture:
+    """Texture statistics of a synthesised stroke (on white paper)."""
+    u = stroke.uv[..., 0].astype(np.float64)
+    tangent = _tangent_field(stroke.query.x, u * (len(stroke.query) - 1))
+    return texture(stroke.Lab[..., 0], stroke.coverage, u, tangent)
+
+
+def exemplar_texture(exemplar) -> Texture:
+    """Texture statistics of a library exemplar, along its own spine."""
+    smp = exemplar.samples
+    spine = Query(smp.x, smp.l, smp.r, smp.thickness, np.zeros((len(smp.x), 1)))
+    shape = exemplar.lightness.shape
+    pixels = query_pixels(spine, shape)
+    s = np.full(shape, np.nan)
+    s[pixels.rows, pixels.cols] = pixels.s / max(len(smp.x) - 1, 1)
+    tangent = _tangent_field(smp.x, s * (len(smp.x) - 1))
+    return texture(100.0 * exemplar.lightness, exemplar.alpha, s, tangent)
+
+
+def repeat_stats(flat: np.ndarray) -> tuple[int, int]:
+    """Longest run of one repeated library sample in a match, and most uses of one sample."""
+    longest, run = 1, 1
+    for a, b in itertools.pairwise(flat):
+        run = run + 1 if a == b else 1
+        longest = max(longest, run)
+    return longest, int(np.bincount(flat).max())
+
+
+def hold_one_out_iou(library: Library) -> list[float]:
+    """Coverage IoU of each exemplar re-painted from the others along its own spine."""
+    ious = []
+    for exemplar in library.exemplars:
+        smp = exemplar.samples
+        width = float(smp.thickness.max())
+        brush = Brush(library, exclude=(exemplar.id,))
+        stroke = brush.stroke(smp.x, np.clip(smp.thickness / width, 0, 1), width, "#000000")
+        h, w = exemplar.alpha.shape
+        canvas = Canvas(w, h)
+        canvas.paint(stroke)
+        painted = canvas.coverage >= MASK_THRESHOLD
+        truth = exemplar.alpha >= MASK_THRESHOLD
+        ious.append(float((painted & truth).sum() / max((painted | truth).sum(), 1)))
+    return ious
+
+
+def _ratio(values: list[float], reference: float) -> float:
+    return float(np.nanmedian(values) / reference)
+
+
+def _query_row(name: str, factor: float, tapered: bool, stroke: Stroke, ref: Texture) -> dict:
+    measured = stroke_texture(stroke)
+    longest, uses = repeat_stats(stroke.match.flat)
+    return {
+        "path": name,
+        "width_factor": factor,
+        "taper": tapered,
+        "samples": len(stroke.query),
+        "segments": len(stroke.match.segments),
+        "longest_repeat_run": longest,
+        "max_uses_of_one_sample": uses,
+        "hf_ratio": [t / ref.hf for t in measured.hf_thirds],
+        "anisotropy_log_ratio": abs(float(np.log(measured.anisotropy / ref.anisotropy))),
+        "correlation_length_ratio": measured.correlation_length / ref.correlation_length,
+    }
+
+
+def evaluate_library(library: Library, progress: bool = False) -> dict:
+    """Per-library statistics of ``eval runtime``: repeats are the worst over the long
+    queries, texture ratios their median, and the hold-one-out IoU over the exemplars."""
+    if library.kind not in STROKE_KINDS:
+        raise ValueError(f"{library.path}: a {library.kind!r} library paints no strokes")
+    textures = [exemplar_texture(e) for e in library.exemplars]
+    ref = Texture(
+        float(np.median([t.hf for t in textures])),
+        (np.nan, np.nan, np.nan),
+        float(np.median([t.anisotropy for t in textures])),
+        float(np.median([t.correlation_length for t in textures])),
+    )
+    brush = Brush(library)
+    margin = 40 + 1.5 * brush.median_thickness
+    cases = [
+        (name, path + margin, factor, tapered)
+        for name, path in long_queries()
+        for factor in WIDTHS
+        for tapered in (False, True)
+    ]
+    if progress:
+        cases = show_progress(cases, f"eval runtime {library.name}", "stroke")
+    rows = []
+    for name, path, factor, tapered in cases:
+        pressure = taper(len(path)) if tapered else None
+        stroke = brush.stroke(path, pressure, factor * brush.median_thickness, "#000000")
+        rows.append(_query_row(name, factor, tapered, stroke, ref))
+    thirds = np.array([r["hf_ratio"] for r in rows])
+    ious = hold_one_out_iou(library)
+    return {
+        "library": library.name,
+        "version": library.version,
+        "longest_repeat_run": max(r["longest_repeat_run"] for r in rows),
+        "max_uses_of_one_sample": max(r["max_uses_of_one_sample"] for r in rows),
+        "hf_ratio": {part: float(np.nanmedian(thirds[:, k])) for k, part in enumerate(PARTS)},
+        "anisotropy_log_ratio": float(np.median([r["anisotropy_log_ratio"] for r in rows])),
+        "correlation_length_ratio": float(np.median([r["correlation_length_ratio"] for r in rows])),
+        "hold_one_out_iou_median": float(np.median(ious)),
+        "hold_one_out_iou_min": float(np.min(ious)),
+        "exemplars": {
+            "hf": ref.hf,
+            "anisotropy": ref.anisotropy,
+            "correlation_length_px": ref.correlation_length,
+        },
+        "queries": rows,
+    }
+
+
+def report_line(result: dict) -> str:
+    """One line of ``eval runtime``'s table."""
+    hf = result["hf_ratio"]
+    return (
+        f"{result['library']:16s} {result['version']:8s} repeat run {result['longest_repeat_run']}"
+        f"  uses {result['max_uses_of_one_sample']}"
+        f"  hf {hf['first']:.2f}/{hf['middle']:.2f}/{hf['last']:.2f}"
+        f"  anisotropy |log| {result['anisotropy_log_ratio']:.2f}"
+        f"  correlation length {result['correlation_length_ratio']:.2f}"
+        f"  hold-one-out IoU {result['hold_one_out_iou_median']:.3f}"
+    )

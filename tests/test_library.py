@@ -247,9 +247,11 @@ def test_editing_one_annotation_rebuilds_only_that_exemplar(sample_builds):
     assert "release@charcoal" in ran and all(s.endswith("@charcoal") for s in ran), ran
     bumped = sha256_tree(released.parent / "0.1.1")
     differing = {name for name in bumped if bumped[name] != released_files.get(name)}
-    # The exemplar's own files, and the two that list every exemplar.
+    # The exemplar's own files, the two that list every exemplar, and the preview strokes
+    # painted from them all.
+    every = {"library.json", "contact_sheet.png", "preview_strokes.png"}
     assert {"library.json", "contact_sheet.png"} <= differing
-    whole = differing - {"library.json", "contact_sheet.png"}
+    whole = differing - every
     assert {n.split("/")[-1].split(".")[0] for n in whole} == {target}
     assert sha256_tree(released) == released_files
 

@@ -15,6 +15,46 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+TEMPORARY = ".tmp"
+"""Temporary files are ``.<stem>.tmp<pid>-<thread><suffix>``, temporary folders
+``.<name>.tmp<pid>``: dot-files, which no stage takes as input."""
+
+
+def is_hidden(path: Path) -> bool:
+    """A dot-file or dot-folder: a temporary output, or not the user's (``.DS_Store``)."""
+    return Path(path).name.startswith(".")
+
+
+def sweep_temporaries(folder: Path) -> list[Path]:
+    """Remove what writers killed part-way left in ``folder`` (not recursively)."""
+    swept = []
+    for path in sorted(Path(folder).glob(f".*{TEMPORARY}*")) if Path(folder).is_dir() else []:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+        swept.append(path)
+    return swept
+
+
+@contextmanager
+def outputs_together(out_dir: Path, stem: str) -> Iterator[Path]:
+    """A temporary folder for one item's outputs; on success each file is renamed into
+    ``out_dir`` (``.json`` files last: readers take an item by its record), on an
+    exception nothing appears. The folder is a dot-folder :func:`sweep_temporaries` removes
+    if the process dies."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    staging = out_dir / f".{stem}{TEMPORARY}{os.getpid()}-{threading.get_ident()}"
+    staging.mkdir()
+    try:
+        yield staging
+        files = sorted(staging.iterdir(), key=lambda p: (p.suffix == ".json", p.name))
+        for file in files:
+            os.replace(file, out_dir / file.name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
 
 @contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
@@ -26,7 +66,9 @@ def atomic_path(path: Path) -> Iterator[Path]:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     # pid and thread: two writers never share a temporary file.
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}-{threading.get_ident()}{path.suffix}")
+    tmp = path.with_name(
+        f".{path.stem}{TEMPORARY}{os.getpid()}-{threading.get_ident()}{path.suffix}"
+    )
     try:
         yield tmp
         with open(tmp, "rb+") as handle:

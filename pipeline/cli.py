@@ -13,6 +13,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from pipeline.atomic import is_hidden
 from pipeline.errors import InputError
 
 BENCH_STAGES = (
@@ -164,14 +165,17 @@ def _cmd_decode(args: argparse.Namespace) -> int:
         if path.is_dir():
             # A session folder may carry the simulator's truth and its own notes (a README,
             # a licence): neither is a capture.
-            inputs += sorted(
+            found = sorted(
                 p
                 for p in path.iterdir()
                 if p.is_file()
-                and not p.name.startswith(".")
+                and not is_hidden(p)
                 and ".truth" not in p.name
                 and p.suffix.lower() not in NOTE_SUFFIXES
             )
+            if not found:
+                raise InputError(path, "holds no captures", "copy the RAW or image files into it")
+            inputs += found
         else:
             inputs.append(path)
     no_sheet = args.no_sheet or args.capture == "scan"
@@ -189,7 +193,14 @@ def _inputs(items: list[str], suffix: str) -> list[Path]:
                 "no file matches this pattern",
                 "check the session and the captures prefix of the library in params.yaml",
             )
-        paths += sorted(path.glob(f"*{suffix}")) if path.is_dir() else [path]
+        if path.is_dir():
+            # Dot-files are temporaries of a writer that was stopped, or not the user's.
+            found = sorted(p for p in path.glob(f"*{suffix}") if not is_hidden(p))
+            if not found:
+                raise InputError(path, f"holds no {suffix} files", "check the folder")
+            paths += found
+        else:
+            paths.append(path)
     return paths
 
 
@@ -228,7 +239,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 def _cmd_charts(args: argparse.Namespace) -> int:
     from pipeline.charts.stage import run_charts
 
-    inputs = [q for p in args.inputs for q in (sorted(p.glob("*.exr")) if p.is_dir() else [p])]
+    inputs = _inputs([str(p) for p in args.inputs], ".exr")
     if args.params:
         from pipeline.params import load_params
 
@@ -279,7 +290,7 @@ def _cmd_interactions(args: argparse.Namespace) -> int:
     from pipeline.interactions.stage import run_interactions
     from pipeline.params import load_params
 
-    inputs = [q for p in args.inputs for q in (sorted(p.glob("*.exr")) if p.is_dir() else [p])]
+    inputs = _inputs([str(p) for p in args.inputs], ".exr")
     inset = float(load_params("mask")["cell_inset_mm"])
     return run_interactions(inputs, args.out, load_params("vectorize"), inset)
 
@@ -290,7 +301,7 @@ def _cmd_smudges(args: argparse.Namespace) -> int:
 
     befores = None
     if len(args.inputs) == 1 and args.inputs[0].is_dir():
-        befores = sorted(args.inputs[0].glob("*-before.dng"))
+        befores = _inputs([str(args.inputs[0])], "-before.dng")
     elif all(p.name.endswith("-before.dng") for p in args.inputs):
         befores = args.inputs
     if befores is not None:

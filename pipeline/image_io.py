@@ -67,10 +67,13 @@ def read_image(path: Path) -> tuple[np.ndarray, dict[str, object]]:
         pixels = inp.read_image(oiio.FLOAT)
         attributes = {a.name: a.value for a in spec.extra_attribs}
         attributes["oiio:format"] = str(spec.format)
+        # A truncated or corrupt file can still give pixels (a JPEG's missing rows grey):
+        # what the reader reports along the way is an error, not a warning.
+        problem = inp.geterror() if inp.has_error else ""
     finally:
         inp.close()
-    if pixels is None:
-        raise OSError(oiio.geterror() or "no pixels")
+    if pixels is None or problem:
+        raise OSError(problem or oiio.geterror() or "no pixels")
     pixels = np.asarray(pixels, dtype=np.float32)
     if pixels.ndim == 2:
         pixels = pixels[..., None]

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 import tifffile
 
+from pipeline.image_io import write_exr
 from pipeline.simulate.capture import simulate_capture
 from pipeline.simulate.dng import write_dng
-from tests.conftest import run_pipeline
+from tests.conftest import REAL_SCAN, run_pipeline
 
 
 def _rewrite(src, dst, mosaic):
@@ -49,6 +50,15 @@ def bad_session(tmp_path_factory):
     _rewrite(good, root / "in" / "cutoff.dng", mosaic[:y1, :x1])
     black = np.full_like(mosaic, truth["raw"]["black_level"])
     _rewrite(good, root / "in" / "black.dng", black)
+    # A JPEG cut off at a third (its decoder fills the missing rows with grey) and an EXR
+    # of NaN pixels.
+    scan = REAL_SCAN.read_bytes()
+    (root / "in" / "cutjpeg.jpg").write_bytes(scan[: len(scan) // 3])
+    write_exr(root / "in" / "nan.exr", np.full((64, 64, 3), np.nan, np.float32), {})
+    # What a decode killed mid-write leaves: a dot-file temporary and a staging folder.
+    (root / "out").mkdir()
+    (root / "out" / f".{good.stem}.tmp999-1.exr").write_bytes(b"half")
+    (root / "out" / f".{good.stem}.tmp999-1").mkdir()
     inputs = sorted(p for p in (root / "in").iterdir() if p.is_file() and ".truth" not in p.name)
     result = run_pipeline("decode", *inputs, "--out", root / "out")
     return root, good, result
@@ -68,6 +78,8 @@ def test_one_line_per_bad_file_naming_it_and_the_fix(bad_session):
         "empty.NEF": "empty file",
         "cutoff.dng": "corner markers in frame",
         "black.dng": "all-black",
+        "cutjpeg.jpg": "Premature end of JPEG file",
+        "nan.exr": "4096 pixels are NaN or infinite",
     }
     assert len(errors) == len(expected), result.stderr
     for name, phrase in expected.items():
@@ -77,7 +89,10 @@ def test_one_line_per_bad_file_naming_it_and_the_fix(bad_session):
 
 
 def test_good_capture_still_decoded_and_nothing_partial(bad_session):
-    root, good, _ = bad_session
+    """Only the good capture's three outputs and the contact sheet: no file of a bad one,
+    and the temporaries a killed run left are swept (and said so)."""
+    root, good, result = bad_session
+    assert f"removed {root / 'out' / f'.{good.stem}.tmp999-1.exr'}" in result.stderr
     names = sorted(p.name for p in (root / "out").iterdir())
     assert names == sorted(
         [f"{good.stem}.exr", f"{good.stem}.json", f"{good.stem}.preview.png", "contact_sheet.png"]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
+
 from pipeline import inputs
 from pipeline.inputs import code_sha256, inputs_sha256
 
@@ -31,3 +33,18 @@ def test_the_code_hash_follows_the_package_source(tmp_path, monkeypatch):
     assert same == code_sha256()  # the copy holds the same source
     (copy / "geometry.py").write_text((copy / "geometry.py").read_text() + "\n# an edit\n")
     assert code_sha256.__wrapped__() != same
+
+
+def test_stage_inputs_skip_temporaries_and_refuse_an_empty_folder(tmp_path):
+    """A folder's inputs never include dot-files (a killed writer's ``.stem.tmpPID-TID.exr``
+    made every later ``mask`` fail), and a folder with none is one clear error."""
+    from pipeline.cli import _inputs
+    from pipeline.errors import InputError
+
+    (tmp_path / "a.exr").write_bytes(b"")
+    (tmp_path / ".a.tmp123-456.exr").write_bytes(b"")
+    assert _inputs([str(tmp_path)], ".exr") == [tmp_path / "a.exr"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(InputError, match=r"holds no \.exr files"):
+        _inputs([str(empty)], ".exr")

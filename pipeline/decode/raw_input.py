@@ -218,6 +218,13 @@ def _read_image(path: Path) -> LinearCapture:
             "re-export it as 16-bit TIFF or PNG, or use the camera's RAW file",
         ) from exc
     rgb = pixels[..., :3] if pixels.shape[2] >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
+    bad = int((~np.isfinite(rgb)).any(axis=2).sum())
+    if bad:
+        raise UnreadableCaptureError(
+            path,
+            f"{bad} pixels are NaN or infinite",
+            "re-export it from the application that made it (a capture has finite values)",
+        )
     colour_space = str(attributes.get("oiio:ColorSpace", "")).lower()
     linear = "lin" in colour_space or path.suffix.lower() == ".exr"
     if not linear:

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from pipeline import __version__
-from pipeline.atomic import write_json_atomic
+from pipeline.atomic import outputs_together, sweep_temporaries, write_json_atomic
 from pipeline.capture.sheet import mm_to_px_matrix, rect_to_px_slices
 from pipeline.colorimetry.colour_science import colour
 from pipeline.colorimetry.correction import ColourCorrection, apply_correction, fit_correction
@@ -265,13 +265,16 @@ def exr_attributes(meta: dict) -> dict[str, str | float]:
 
 
 def write_decoded(decoded: DecodedCapture, out_dir: Path) -> np.ndarray:
-    """Write EXR, JSON and preview; return the preview (8-bit sRGB) with overlays."""
-    write_exr(out_dir / f"{decoded.stem}.exr", decoded.image, exr_attributes(decoded.metadata))
+    """Write EXR, preview and JSON, all three or none; return the preview (8-bit sRGB)
+    with overlays."""
     scale = min(1.0, 1200.0 / max(decoded.image.shape[:2]))
     small = cv2.resize(decoded.image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
     preview = to_srgb8(small)
-    write_png(out_dir / f"{decoded.stem}.preview.png", preview)
-    write_json_atomic(out_dir / f"{decoded.stem}.json", decoded.metadata)
+    with outputs_together(out_dir, decoded.stem) as staging:
+        attributes = exr_attributes(decoded.metadata)
+        write_exr(staging / f"{decoded.stem}.exr", decoded.image, attributes)
+        write_png(staging / f"{decoded.stem}.preview.png", preview)
+        write_json_atomic(staging / f"{decoded.stem}.json", decoded.metadata)
     annotated = np.ascontiguousarray(preview)
     for quad, colour_bgr in decoded.overlays:
         pts = np.round(quad * scale).astype(np.int32).reshape(-1, 1, 2)
@@ -303,6 +306,8 @@ def run_decode(inputs: list[Path], out_dir: Path, params: dict, no_sheet: bool =
     Exit status 0 when all decoded, 2 when any failed.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
+    for swept in sweep_temporaries(out_dir):
+        report(f"removed {swept}, left by a decode that was stopped part-way")
     failed = 0
     seen: dict[str, Path] = {}
     todo = []

@@ -33,7 +33,7 @@ stages:
     foreach: ${sessions}
     do:
       cmd: >-
-        python -m pipeline decode raw/${key} --capture ${item.capture}
+        python -m pipeline decode raw/${key} --session ${key}
         --out processed/decode/${key}
       deps:
         - raw/${key}
@@ -55,6 +55,7 @@ stages:
         - pipeline/progress.py
       params:
         - decode
+        - sessions.${key}
       outs:
         - processed/decode/${key}
   mask:

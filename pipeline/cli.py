@@ -178,8 +178,20 @@ def _cmd_decode(args: argparse.Namespace) -> int:
             inputs += found
         else:
             inputs.append(path)
-    no_sheet = args.no_sheet or args.capture == "scan"
-    return run_decode(inputs, Path(args.out), load_params("decode"), no_sheet=no_sheet)
+    params = dict(load_params("decode"))
+    capture, scan_dpi = args.capture, args.scan_dpi
+    if args.session is not None:
+        sessions = load_params("sessions")
+        if args.session not in sessions:
+            raise InputError("params.yaml", f"no session {args.session!r}", "add it: session add")
+        capture = sessions[args.session].get("capture", capture)
+        scan_dpi = sessions[args.session].get("scan_dpi", scan_dpi)
+    if scan_dpi is not None:
+        if not 50 <= float(scan_dpi) <= 10000:
+            raise InputError("--scan-dpi", f"{scan_dpi} dpi", "give the scanner's dpi (50-10000)")
+        params["scan_dpi"] = float(scan_dpi)
+    no_sheet = args.no_sheet or capture == "scan"
+    return run_decode(inputs, Path(args.out), params, no_sheet=no_sheet)
 
 
 def _inputs(items: list[str], suffix: str) -> list[Path]:
@@ -340,7 +352,9 @@ def _cmd_precompute(args: argparse.Namespace) -> int:
 def _cmd_session(args: argparse.Namespace) -> int:
     from pipeline.session import add_session
 
-    folder = add_session(args.name, [Path(s) for s in args.sources], args.capture)
+    folder = add_session(
+        args.name, [Path(s) for s in args.sources], args.capture, scan_dpi=args.scan_dpi
+    )
     print(f"added session {args.name}: {len(list(folder.iterdir()))} captures in {folder}")
     print("next: pipeline library add NAME --session " + args.name + " --kind shape")
     return 0
@@ -609,6 +623,16 @@ def build_parser() -> argparse.ArgumentParser:
         default="sheet",
         help="how the session was captured (params.yaml: sessions): scan = --no-sheet",
     )
+    p.add_argument(
+        "--scan-dpi",
+        type=float,
+        help="a scan's resolution when its file declares none (a scale bar on the sheet "
+        "overrides both)",
+    )
+    p.add_argument(
+        "--session",
+        help="take --capture and --scan-dpi from params.yaml: sessions.NAME",
+    )
     p.set_defaults(func=_cmd_decode)
 
     p = sub.add_parser("mask", help="alpha mattes and masks, one folder per exemplar")
@@ -697,6 +721,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", help="session name (letters, digits, _)")
     p.add_argument("sources", nargs="+", help="capture files or folders to copy in")
     p.add_argument("--capture", choices=["sheet", "scan"], default="sheet")
+    p.add_argument("--scan-dpi", type=float, help="a scan's dpi, where its files declare none")
     p.set_defaults(func=_cmd_session)
 
     p = sub.add_parser("library", help="add a library built from a session (params.yaml)")

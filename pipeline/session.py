@@ -100,8 +100,15 @@ def capture_files(sources: list[Path]) -> list[Path]:
     return files
 
 
-def add_session(name: str, sources: list[Path], capture: str, root: Path = Path(".")) -> Path:
-    """Copy ``sources`` into ``root/raw/<name>/``, ``dvc add`` it, name it in params.yaml.
+def add_session(
+    name: str,
+    sources: list[Path],
+    capture: str,
+    root: Path = Path("."),
+    scan_dpi: float | None = None,
+) -> Path:
+    """Copy ``sources`` into ``root/raw/<name>/``, ``dvc add`` it, name it in params.yaml
+    (with ``scan_dpi`` for scans whose files declare none).
 
     Returns
     -------
@@ -115,6 +122,10 @@ def add_session(name: str, sources: list[Path], capture: str, root: Path = Path(
     _check_name(name, "session")
     if capture not in CAPTURES:
         raise InputError(capture, "unknown capture kind", f"use one of {', '.join(CAPTURES)}")
+    if scan_dpi is not None and (capture != "scan" or not 50 <= scan_dpi <= 10000):
+        raise InputError(
+            "--scan-dpi", f"{scan_dpi} for a {capture} session", "give a scan's dpi (50-10000)"
+        )
     params_file = root / "params.yaml"
     folder = root / "raw" / name
     if name in (_read(params_file).get("sessions") or {}) or folder.exists():
@@ -154,7 +165,8 @@ def add_session(name: str, sources: list[Path], capture: str, root: Path = Path(
             f"dvc add failed ({said[-1] if said else f'exit {added.returncode}'})",
             "run it from the repository root (a git and DVC repository)",
         )
-    add_entry(params_file, "sessions", name, {"capture": capture})
+    entry = {"capture": capture} if scan_dpi is None else {"capture": capture, "scan_dpi": scan_dpi}
+    add_entry(params_file, "sessions", name, entry)
     return folder
 
 

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import yaml
+from PIL import Image
 
 from pipeline.checkout import clone_checkout
 from pipeline.library import load
@@ -82,3 +85,31 @@ def test_a_scanned_session_becomes_a_released_library(tmp_path):
     # It paints along the path (how it looks is the runtime's matter: tests/test_runtime.py).
     nominal_px = 361 * 50
     assert (canvas.coverage > 0.1).sum() >= 0.5 * nominal_px
+
+    # A second session: the scan re-encoded at 200 dpi, turned 90°, without a dpi tag. Its
+    # resolution comes from the sheet's scale bars; only its own stages run.
+    copy = tmp_path / "turned" / "turned_sheet.png"
+    copy.parent.mkdir()
+    with Image.open(REAL_SCAN) as scan:
+        turned = scan.rotate(90, expand=True)
+        turned.resize((turned.width // 2, turned.height // 2), Image.LANCZOS).save(copy)
+    added = run_pipeline("session", "add", "turned", str(copy), "--capture", "scan", cwd=clone)
+    assert added.returncode == 0, added.stderr
+    run_pipeline("library", "add", "turned_brush", "--session", "turned", cwd=clone)
+    out = dvc("repro", cwd=clone)
+    ran = sorted(line.split("'")[1] for line in out.splitlines() if "Running stage" in line)
+    assert ran == [
+        "decode@turned",
+        "mask@turned_brush",
+        "precompute@turned_brush",
+        "release@turned_brush",
+        "vectorize@turned_brush",
+    ]
+    record = json.loads((clone / "processed/decode/turned/turned_sheet.json").read_text())
+    resolution = record["scan_resolution"]
+    print(f"\nturned 200-dpi copy: {resolution['px_per_mm'] * 25.4:.1f} dpi from the scale bar")
+    assert resolution["source"] == "scale bar" and resolution["stated_px_per_mm"] is None
+    assert abs(resolution["px_per_mm"] * 25.4 / 200 - 1) < 0.02
+    turned_library = load(clone / "processed" / "libraries" / "turned_brush" / "0.1.0")
+    # One dry stroke falls apart into two at half the resolution (the mask stage's matter).
+    assert len(turned_library.exemplars) in (20, 21)

@@ -46,10 +46,16 @@ from pipeline.decode.calibration import (
 from pipeline.decode.colorchecker import find_colorchecker, sample_colorchecker
 from pipeline.decode.fiducials import SheetDetection, detection_image, locate_sheet
 from pipeline.decode.raw_input import LinearCapture, read_linear
+from pipeline.decode.scale_bar import find_scale_bars
 from pipeline.errors import ExposureError, InputError
 from pipeline.image_io import to_srgb8, write_exr, write_png
 from pipeline.parallel import ItemResult, run_items
 from pipeline.progress import report
+
+SCALE_BAR_MM = 50.8
+"""Printed length of the scan sheets' scale bars (2 inches)."""
+RESOLUTION_TOLERANCE = 0.05
+"""A scale bar and a stated resolution further apart than this are reported."""
 
 CC_NEUTRAL_FOR_WB = 19
 """ColorChecker patch 20 ("neutral 8"), bright but never clipped: sets WB without a sheet."""
@@ -161,6 +167,36 @@ def _rect_px(rect_mm: tuple[float, float, float, float], ppm: float) -> np.ndarr
     )
 
 
+def _scan_resolution(capture: LinearCapture, params: dict, meta: dict) -> float | None:
+    """A scan's px/mm: ``--scan-dpi``, else the file's dpi tag, cross-checked by the sheet's
+    scale bars where it has them — more than :data:`RESOLUTION_TOLERANCE` apart, the bars
+    win, with a warning — else the bars alone; recorded in ``meta["scan_resolution"]``."""
+    stated, source = capture.px_per_mm, "file metadata"
+    if params.get("scan_dpi") is not None:
+        stated, source = float(params["scan_dpi"]) / 25.4, "--scan-dpi"
+    record: dict = {"stated_px_per_mm": None if stated is None else round(stated, 6)}
+    bars = find_scale_bars(capture.rgb)
+    if bars is not None:
+        measured = bars.px_per_mm(SCALE_BAR_MM)
+        record["scale_bars"] = {
+            "length_px": round(bars.length_px, 3),
+            "bar_mm": SCALE_BAR_MM,
+            "corners_px": [np.round(c, 2).tolist() for c in bars.corners],
+        }
+        if stated is None:
+            stated, source = measured, "scale bar"
+        elif abs(measured / stated - 1) > RESOLUTION_TOLERANCE:
+            meta["warnings"].append(
+                f"the scale bar measures {measured * 25.4:.0f} dpi, {source} says "
+                f"{stated * 25.4:.0f} dpi: using the bar's"
+            )
+            stated, source = measured, "scale bar"
+    if stated is None:
+        return None
+    meta["scan_resolution"] = {**record, "source": source, "px_per_mm": round(stated, 6)}
+    return stated
+
+
 def _decode_unrectified(
     capture: LinearCapture, params: dict, meta: dict
 ) -> tuple[np.ndarray, list]:
@@ -199,17 +235,19 @@ def _decode_unrectified(
         colour_correction={"source": cc_source, **correction.to_json(), **samples},
     )
     image = apply_to_image(correction, rgb * gains.astype(np.float32))
-    if capture.px_per_mm is None:
+    scan_px_per_mm = _scan_resolution(capture, params, meta)
+    if scan_px_per_mm is None:
         meta["warnings"].append(
-            "the file declares no scan resolution: the mask stage needs --px-per-mm"
+            "no scan resolution (no dpi in the file, no --scan-dpi, no scale bar on the "
+            "sheet): the mask stage needs --px-per-mm"
         )
         return image, overlays
-    # A scan with a declared resolution is resampled to the sheet resolution, so exemplars
+    # A scan with a known resolution is resampled to the sheet resolution, so exemplars
     # from scans and from photographed sheets share one px/mm.
-    scale = float(params["px_per_mm"]) / capture.px_per_mm
+    scale = float(params["px_per_mm"]) / scan_px_per_mm
     size = (round(image.shape[1] * scale), round(image.shape[0] * scale))
     image = cv2.resize(image, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
-    meta.update(px_per_mm=float(params["px_per_mm"]), scan_px_per_mm=round(capture.px_per_mm, 6))
+    meta.update(px_per_mm=float(params["px_per_mm"]), scan_px_per_mm=round(scan_px_per_mm, 6))
     return image, [(quad * scale, colour_bgr) for quad, colour_bgr in overlays]
 
 

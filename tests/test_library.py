@@ -101,7 +101,8 @@ def test_builds_from_scratch_are_byte_identical(sample_builds):
     assert any(p.startswith("decode/") for p in digests_a["processed"])
     for name in ("charcoal", "decorative"):
         files_a, files_b = sha256_tree(_release(a, name)), sha256_tree(_release(b, name))
-        assert len(files_a) == 1 + 5 * 16 + 1  # manifest, 5 files per exemplar, contact sheet
+        # The manifest, 5 files per exemplar, the contact sheet and the preview strokes.
+        assert len(files_a) == 1 + 5 * 16 + 2
         assert files_a == files_b, name
         manifest = json.loads((_release(a, name) / "library.json").read_text())
         print(

@@ -6,6 +6,11 @@ what it writes from them (contact sheets, summaries) is the same for any number 
 
 The number of workers is ``PIPELINE_JOBS`` (an environment variable, because it changes
 how fast a stage runs, never what it writes), by default the cores this process may use.
+A stage's items run through :func:`run_items`, each in a process of its own: a native
+crash (a decoder's segfault) costs that item only, and anything else an item raises is one
+``error:`` line naming it. :func:`ordered_map` is for work that is one computation split
+in parts (KM restarts, chart folds): an exception there is raised in order.
+
 As with any multiprocessing in Python, workers import the main module: a script that
 calls a function using :func:`ordered_map` needs an ``if __name__ == "__main__":`` guard
 (``python -m pipeline`` and pytest have one).
@@ -13,8 +18,10 @@ calls a function using :func:`ordered_map` needs an ``if __name__ == "__main__":
 
 from __future__ import annotations
 
+import errno
 import multiprocessing
 import os
+import signal
 import sys
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
@@ -22,11 +29,13 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import forkserver
+from multiprocessing.connection import wait as connection_wait
 from typing import Literal, TypeVar
 
 import numpy as np
 from tqdm import tqdm
 
+from pipeline.errors import InputError
 from pipeline.progress import progress, report
 
 T = TypeVar("T")
@@ -154,14 +163,129 @@ def _run_here(func: Callable[[T], R], item: T) -> Future:
     return future
 
 
+def _name(item: object) -> str:
+    """How an error line names an item: its path, or a short repr."""
+    text = str(item)
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def _guarded(func: Callable[[T], ItemResult], item: T) -> ItemResult:
+    """``func(item)``, with everything a bad input or the machine can raise turned into one
+    ``error:`` line naming the item and what to do (docs/errors.md)."""
+    try:
+        return func(item)
+    except InputError as exc:
+        return ItemResult("failed", [f"error: {exc}"])
+    except MemoryError:
+        fix = "free memory, or run fewer items at once (PIPELINE_JOBS=1)"
+        return ItemResult("failed", [f"error: {_name(item)}: out of memory; {fix}"])
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename else ""
+        fix = OS_FIXES.get(exc.errno, "check the file and its folder")
+        said = exc.strerror or str(exc) or type(exc).__name__
+        return ItemResult("failed", [f"error: {_name(item)}: {said}{where}; {fix}"])
+    except Exception as exc:  # a bug, or an input nothing checks: that item only
+        said = f"{type(exc).__name__}: {exc}"[:300]
+        fix = "please report it with this file (the other items went on)"
+        return ItemResult("failed", [f"error: {_name(item)}: unexpected {said}; {fix}"])
+
+
+OS_FIXES = {
+    errno.ENOSPC: "free disk space and run the stage again",
+    errno.EDQUOT: "free disk space (quota) and run the stage again",
+    errno.EACCES: "make the output folder writable, or choose another --out",
+    errno.EPERM: "make the output folder writable, or choose another --out",
+    errno.EROFS: "the output folder is read-only: choose another --out",
+    errno.ENOENT: "check that the file exists",
+}
+"""What to do about the operating-system errors an item meets most."""
+
+
+def _child(func: Callable[[T], ItemResult], item: T, connection) -> None:
+    """Run one item in its own process and send its result back."""
+    try:
+        connection.send(_guarded(func, item))
+    finally:
+        connection.close()
+
+
+def _crashed(item: object, exitcode: int | None) -> ItemResult:
+    if exitcode is not None and exitcode < 0:
+        how = f"signal {-exitcode}, {signal.Signals(-exitcode).name}"
+    else:
+        how = f"exit status {exitcode}"
+    fix = "the file may be corrupt: open it in another program, or re-copy it"
+    return ItemResult("failed", [f"error: {_name(item)}: the worker crashed ({how}); {fix}"])
+
+
+def isolated_map(
+    func: Callable[[T], ItemResult], items: Iterable[T], desc: str, unit: str
+) -> Iterator[ItemResult]:
+    """``func`` over ``items``, each in a process of its own (at most :func:`jobs` at once),
+    results in input order.
+
+    A crash of native code (a decoder's segfault) ends that item's process only: it comes
+    back as a failed item naming the signal, and the others go on. Every other error is an
+    ``error:`` line of its item (:func:`_guarded`). Processes are forked from a server that
+    has imported ``func``'s module once; ``func`` and the items must be picklable.
+    """
+    items = list(items)
+    n = min(jobs(), len(items))
+    if n == 0:
+        return
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload([getattr(func, "func", func).__module__])
+    with _worker_environment():
+        forkserver.ensure_running()
+    bar = tqdm(
+        total=len(items),
+        desc=f"{desc} ({n} jobs)" if n > 1 else desc,
+        unit=unit,
+        file=sys.stderr,
+        dynamic_ncols=True,
+        mininterval=0.5,
+    )
+    finished: dict[int, ItemResult] = {}
+    running: dict[int, tuple] = {}  # index -> (process, the end results arrive on)
+    front = 0
+    try:
+        for turn in range(len(items)):
+            while turn not in finished:
+                while front < len(items) and len(running) < n:
+                    reader, writer = context.Pipe(duplex=False)
+                    process = context.Process(target=_child, args=(func, items[front], writer))
+                    process.start()
+                    writer.close()
+                    running[front] = (process, reader)
+                    front += 1
+                ready = connection_wait([reader for _, reader in running.values()])
+                for i in [i for i, (_, reader) in running.items() if reader in ready]:
+                    process, reader = running.pop(i)
+                    try:
+                        finished[i] = reader.recv()
+                    except EOFError:  # the process died before it could answer
+                        process.join()
+                        finished[i] = _crashed(items[i], process.exitcode)
+                    reader.close()
+                    process.join()
+                    bar.update()
+            yield finished.pop(turn)
+    finally:
+        for process, reader in running.values():
+            process.kill()
+            process.join()
+            reader.close()
+        bar.close()
+
+
 def run_items(
     func: Callable[[T], ItemResult], items: Iterable[T], desc: str, unit: str
 ) -> tuple[Counter, list[tuple[np.ndarray, list[str]]]]:
-    """A stage's items through :func:`ordered_map`: report each item's lines in input
+    """A stage's items through :func:`isolated_map`: report each item's lines in input
     order; return how many items had each outcome, and the contact-sheet tiles in order."""
     outcomes: Counter = Counter()
     tiles = []
-    for result in ordered_map(func, items, desc=desc, unit=unit):
+    for result in isolated_map(func, items, desc=desc, unit=unit):
         outcomes[result.outcome] += 1
         for message in result.messages:
             report(message)

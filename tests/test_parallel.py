@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import errno
 import os
+import signal
 import time
 
 import pytest
 
-from pipeline.parallel import jobs, ordered_map
+from pipeline.parallel import ItemResult, jobs, ordered_map, run_items
 
 
 def _slow_square(x: int) -> tuple[int, int]:
@@ -71,3 +73,41 @@ def test_bad_job_counts_are_refused_by_name(monkeypatch, value):
 def test_default_is_the_usable_cores(monkeypatch):
     monkeypatch.delenv("PIPELINE_JOBS", raising=False)
     assert jobs() == len(os.sched_getaffinity(0))
+
+
+def _unlucky(x: int) -> ItemResult:
+    """Item 2 crashes its process as a decoder's segfault would; 3 runs out of memory;
+    4 finds the disk full; 5 meets a bug; the others are fine."""
+    if x == 2:
+        os.kill(os.getpid(), signal.SIGSEGV)
+    if x == 3:
+        raise MemoryError
+    if x == 4:
+        raise OSError(errno.ENOSPC, "No space left on device", f"/out/{x}.exr")
+    if x == 5:
+        raise ZeroDivisionError("division by zero")
+    return ItemResult("done", [f"note: item {x}"])
+
+
+@pytest.mark.parametrize("n_jobs", ["1", "3"])
+def test_a_crash_or_an_error_costs_its_item_only(monkeypatch, capsys, n_jobs):
+    """Each item runs in its own process: a segfault, a MemoryError, a full disk and a bug
+    each give one ``error:`` line naming the item, in input order, and every other item
+    is done — with one job as with three."""
+    monkeypatch.setenv("PIPELINE_JOBS", n_jobs)
+    outcomes, _ = run_items(_unlucky, range(8), desc="test", unit="item")
+    assert outcomes == {"done": 4, "failed": 4}
+    err = capsys.readouterr().err.splitlines()
+    lines = [line for line in err if line.startswith(("error:", "note:"))]
+    assert lines == [
+        "note: item 0",
+        "note: item 1",
+        "error: 2: the worker crashed (signal 11, SIGSEGV); the file may be corrupt: open it"
+        " in another program, or re-copy it",
+        "error: 3: out of memory; free memory, or run fewer items at once (PIPELINE_JOBS=1)",
+        "error: 4: No space left on device (/out/4.exr); free disk space and run the stage again",
+        "error: 5: unexpected ZeroDivisionError: division by zero; please report it with this"
+        " file (the other items went on)",
+        "note: item 6",
+        "note: item 7",
+    ]

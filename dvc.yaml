@@ -80,6 +80,7 @@ stages:
         - pipeline/errors.py
         - pipeline/geometry.py
         - pipeline/morphology.py
+        - pipeline/parallel.py
         - pipeline/params.py
         - pipeline/progress.py
       params:

@@ -53,6 +53,8 @@ class ItemResult:
     outcome: Literal["done", "unchanged", "skipped", "failed"]
     messages: list[str] = field(default_factory=list)
     tile: tuple[np.ndarray, list[str]] | None = None
+    parts: tuple[tuple[np.ndarray, list[str]], ...] = ()
+    """Tiles of what one item made several of (the exemplars cut from one capture)."""
 
 
 WORKER_ENVIRONMENT = {"PIPELINE_JOBS": "1"}

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import sys
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -46,7 +47,8 @@ from pipeline.masking.segment import (
     reading_order,
     stroke_regions,
 )
-from pipeline.progress import progress, report
+from pipeline.parallel import ItemResult, isolated_map
+from pipeline.progress import report
 
 
 @dataclass
@@ -334,37 +336,46 @@ def read_decoded(path: Path) -> tuple[np.ndarray, dict, str]:
     return pixels, json.loads(record.read_text()), path.stem
 
 
+def mask_one(
+    path: Path, out_dir: Path, params: dict, matte: str, px_per_mm: float | None
+) -> ItemResult:
+    """Mask one decoded capture and write its exemplars: its lines to report, the
+    capture's overview as ``tile`` and one tile per exemplar as ``parts``."""
+    image, meta, stem = read_decoded(path)
+    if px_per_mm:
+        meta["px_per_mm"] = px_per_mm
+    masked = mask_capture(image, meta, stem, params, matte)
+    messages = [f"note: {note}" for note in masked.notes]
+    parts = []
+    for exemplar in masked.exemplars:
+        messages += [f"warning: {exemplar.exemplar_id}: {m}" for m in exemplar.record["warnings"]]
+        write_exemplar(out_dir, exemplar)
+        parts.append((exemplar_tile(exemplar), [exemplar.exemplar_id[-24:]]))
+    return ItemResult("done", messages, (masked.overview, [stem]), tuple(parts))
+
+
 def run_mask(
     inputs: list[Path], out_dir: Path, params: dict, matte: str, px_per_mm: float | None = None
 ) -> int:
-    """Mask every decoded capture; one line per failure, the others go on; exit status."""
+    """Mask every decoded capture, each in a process of its own; one line per failure, the
+    others go on; exit status."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    failed, tiles, overviews, count = 0, [], [], 0
-    for path in progress(inputs, desc="mask", unit="capture"):
-        try:
-            image, meta, stem = read_decoded(path)
-            if px_per_mm:
-                meta["px_per_mm"] = px_per_mm
-            masked = mask_capture(image, meta, stem, params, matte)
-        except InputError as exc:
-            report(f"error: {exc}")
+    failed, tiles, overviews = 0, [], []
+    work = partial(mask_one, out_dir=out_dir, params=params, matte=matte, px_per_mm=px_per_mm)
+    for result in isolated_map(work, inputs, desc="mask", unit="capture"):
+        for message in result.messages:
+            report(message)
+        if result.outcome == "failed":
             failed += 1
             continue
-        for note in masked.notes:
-            report(f"note: {note}")
-        overviews.append((masked.overview, [stem]))
-        for exemplar in progress(masked.exemplars, desc=f"mask {stem}", unit="exemplar"):
-            for message in exemplar.record["warnings"]:
-                report(f"warning: {exemplar.exemplar_id}: {message}")
-            write_exemplar(out_dir, exemplar)
-            tiles.append((exemplar_tile(exemplar), [exemplar.exemplar_id[-24:]]))
-            count += 1
+        overviews.append(result.tile)
+        tiles += result.parts
     if tiles:
         write_png(out_dir / "contact_sheet.png", contact_sheet(tiles, columns=6))
         write_png(out_dir / "captures.png", contact_sheet(overviews, columns=2))
     print(
-        f"masked {count} exemplars from {len(inputs) - failed} of {len(inputs)} captures into "
-        f"{out_dir}",
+        f"masked {len(tiles)} exemplars from {len(inputs) - failed} of {len(inputs)} captures "
+        f"into {out_dir}",
         file=sys.stderr,
     )
     return 2 if failed else 0

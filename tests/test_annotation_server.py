@@ -232,8 +232,26 @@ def test_security(served, annotation_data):
 
         streamed = http.put(put, content=chunks())  # chunked: no Content-Length
         assert streamed.status_code == 413
-        broken = http.put(put, content=b"{not json")
+        as_json = {"Content-Type": "application/json"}
+        broken = http.put(put, content=b"{not json", headers=as_json)
         assert broken.status_code == 422 and "not JSON" in broken.json()["error"]
+        deep = http.put(put, content=b"[" * 100_000 + b"]" * 100_000, headers=as_json)
+        assert deep.status_code == 422 and "nested too deeply" in deep.json()["error"]
+        huge = http.put(put, json={**_body(ids[0], 0, "x"), "start": [2**1100, 1], "end": [1, 1]})
+        assert huge.status_code == 422, huge.text
+        # Writes and solves from another site, or not as JSON, are refused.
+        spine = _url("dry_brush", ids[0], "spine")
+        text = json.dumps({"start": [10, 10], "end": [40, 40]})
+        plain = http.post(spine, content=text, headers={"Content-Type": "text/plain"})
+        assert plain.status_code == 415, plain.text
+        evil = {"Origin": "http://evil.example"}
+        assert http.post(spine, content=text, headers={**as_json, **evil}).status_code == 403
+        assert http.put(put, json=_body(ids[0], 0, "x"), headers=evil).status_code == 403
+        cross = {"Sec-Fetch-Site": "cross-site"}
+        assert http.put(put, json=_body(ids[0], 0, "x"), headers=cross).status_code == 403
+        own = {"Origin": server.url, "Sec-Fetch-Site": "same-origin"}
+        mine = http.post(spine, content=text, headers={**as_json, **own})  # judged on its spine
+        assert mine.status_code not in (403, 415) and "another site" not in mine.text
         wrong = http.put(put, json=_body(ids[0], 0, "x", status="maybe"))
         assert wrong.status_code == 422 and "status" in wrong.json()["error"]
         other = http.put(put, json={**_body(ids[0], 0, "x"), "exemplar_id": ids[1]})
@@ -265,7 +283,10 @@ def test_security(served, annotation_data):
             assert http.get("/api/libraries", headers=good).status_code == 200
     finally:
         guarded.stop()
-    print(f"\n{len(attempts)} traversal attempts refused; 413, 422, 401 and host checks hold")
+    print(
+        f"\n{len(attempts)} traversal attempts refused; 413, 415, 422, 401, 403 (another "
+        "site) and host checks hold"
+    )
 
 
 def _padded_library(source: Path, target: Path, size: int = 512) -> list[str]:

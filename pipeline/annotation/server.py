@@ -132,6 +132,12 @@ def create_app(
 
     @app.middleware("http")
     async def guard(request: Request, call_next):
+        if request.method not in SAFE_METHODS and not _same_origin(request):
+            # A page of another site may make a browser send a request here (text/plain
+            # needs no preflight): every request that writes or computes is refused.
+            return _secure(
+                _error(403, "a request from another site", "use the annotation page itself")
+            )
         if token is not None and request.url.path.startswith("/api"):
             given = request.headers.get("authorization", "")
             if not hmac.compare_digest(given.encode(), f"Bearer {token}".encode()):
@@ -168,10 +174,14 @@ def create_app(
 
     async def body_annotation(request: Request, e: ExemplarEntry) -> Annotation:
         raw = await request.body()
+        kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        if kind != "application/json":
+            raise ApiError(415, f"the body is {kind or 'untyped'}", "send application/json")
         try:
             obj = json.loads(raw)
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ApiError(422, f"the body is not JSON ({exc})", "send a JSON object") from exc
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            said = str(exc) if not isinstance(exc, RecursionError) else "nested too deeply"
+            raise ApiError(422, f"the body is not JSON ({said})", "send a JSON object") from exc
         if isinstance(obj, dict):
             obj.setdefault("schema", SCHEMA_VERSION)
             obj.setdefault("exemplar_id", e.exemplar_id)
@@ -285,6 +295,22 @@ def create_app(
     if UI_DIR.is_dir():
         app.mount("/", StaticFiles(directory=UI_DIR, html=True), name="ui")
     return app
+
+
+SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
+
+
+def _same_origin(request: Request) -> bool:
+    """No browser says the request comes from another site: ``Sec-Fetch-Site`` is absent,
+    ``same-origin`` or ``none``, and ``Origin`` is absent or this server's own."""
+    site = request.headers.get("sec-fetch-site")
+    if site is not None and site not in ("same-origin", "none"):
+        return False
+    origin = request.headers.get("origin")
+    if origin is None:
+        return True
+    own = f"{request.url.scheme}://{request.headers.get('host', '')}"
+    return origin.rstrip("/").lower() == own.lower()
 
 
 def _secure(response: Response) -> Response:

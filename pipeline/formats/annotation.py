@@ -30,8 +30,6 @@ import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from pipeline.atomic import write_json_atomic
 from pipeline.errors import InputError
 
@@ -92,13 +90,15 @@ def _point(value, where: str, source: str) -> tuple[float, float]:
         not isinstance(value, list | tuple)
         or len(value) != 2
         or not all(isinstance(c, int | float) and not isinstance(c, bool) for c in value)
-        or not all(np.isfinite(value))
+        or not all(abs(c) < MAX_COORDINATE for c in value)  # NaN fails too; 2**1100 no float
     ):
         raise AnnotationError(source, f"{where} must be a point [x, y] of two numbers", _FIX)
     return (float(value[0]), float(value[1]))
 
 
 _FIX = "fix the file by hand or re-save it from the annotation UI"
+MAX_COORDINATE = 1e7
+"""Points further out than this (px) are no exemplar's."""
 
 
 def parse_annotation(obj: object, source: str = "<annotation>") -> Annotation:
@@ -146,6 +146,8 @@ def parse_annotation(obj: object, source: str = "<annotation>") -> Annotation:
     if mode == "spine" and status == "accepted" and spine is None:
         raise AnnotationError(source, "an accepted spine annotation needs a spine", _FIX)
     edits = []
+    if not isinstance(obj.get("mask_edits") or [], list):
+        raise AnnotationError(source, "mask_edits must be a list of edits", _FIX)
     for k, edit in enumerate(obj.get("mask_edits") or []):
         if not isinstance(edit, dict) or edit.get("op") not in MASK_OPS:
             raise AnnotationError(source, f"mask_edits[{k}].op must be add or erase", _FIX)
@@ -166,7 +168,7 @@ def parse_annotation(obj: object, source: str = "<annotation>") -> Annotation:
     if foreground not in (None, "a", "b"):
         raise AnnotationError(source, "foreground must be null, 'a' or 'b'", _FIX)
     revision = obj.get("revision", 0)
-    if not isinstance(revision, int) or isinstance(revision, bool) or revision < 0:
+    if not isinstance(revision, int) or isinstance(revision, bool) or not 0 <= revision < 2**53:
         raise AnnotationError(source, "revision must be a non-negative integer", _FIX)
     for key in ("comment", "annotator"):
         if not isinstance(obj.get(key, ""), str) or len(obj.get(key, "")) > 2000:

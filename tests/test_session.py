@@ -111,5 +111,4 @@ def test_a_scanned_session_becomes_a_released_library(tmp_path):
     assert resolution["source"] == "scale bar" and resolution["stated_px_per_mm"] is None
     assert abs(resolution["px_per_mm"] * 25.4 / 200 - 1) < 0.02
     turned_library = load(clone / "processed" / "libraries" / "turned_brush" / "0.1.0")
-    # One dry stroke falls apart into two at half the resolution (the mask stage's matter).
-    assert len(turned_library.exemplars) in (20, 21)
+    assert len(turned_library.exemplars) == 20

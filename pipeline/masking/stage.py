@@ -195,12 +195,24 @@ def mask_capture(
             if members:
                 groups.append((k + 1, k + 1, members))
     else:
+        # Without the sheet's cells: one exemplar per stroke, in reading order. Where the
+        # scan's printed grid gives cells, the pieces of one cell are one stroke (a dry
+        # stroke's bristle marks fall apart at a low resolution).
         order, cells = reading_order(centroids, row_lines, col_lines)
-        for n, i in enumerate(order):
+        of_cell: dict[int, int] = {}
+        for i in order:
             cell = (
                 None if cells[i, 0] < 0 else int(cells[i, 0] * (len(col_lines) - 1) + cells[i, 1])
             )
-            groups.append((n + 1, None if cell is None else cell + 1, [int(i)]))
+            if cell is not None and cell in of_cell:
+                groups[of_cell[cell]][2].append(int(i))
+                continue
+            if cell is not None:
+                of_cell[cell] = len(groups)
+            groups.append((len(groups) + 1, None if cell is None else cell + 1, [int(i)]))
+        joined = sum(len(members) - 1 for _, _, members in groups)
+        if joined:
+            notes.append(f"{stem}: pieces joined to the stroke of their cell: {joined}")
 
     margin = _px(params, "margin_mm", ppm)
     if windows and len(groups) < len(windows):

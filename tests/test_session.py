@@ -53,6 +53,17 @@ def test_a_session_outside_a_dvc_repository_leaves_nothing_behind(tmp_path):
     assert (tmp_path / "params.yaml").read_text() == (REPO / "params.yaml").read_text()
 
 
+def _stages_run(out: str) -> list[str]:
+    """The stages a ``dvc repro`` ran, sorted."""
+    return sorted(line.split("'")[1] for line in out.splitlines() if "Running stage" in line)
+
+
+def _own(session: str, library: str) -> list[str]:
+    """The stages of one session and the library built from it, sorted."""
+    stages = [f"decode@{session}"] + [f"{s}@{library}" for s in ("mask", "vectorize")]
+    return sorted([*stages, f"precompute@{library}", f"release@{library}"])
+
+
 @pytest.mark.slow
 @pytest.mark.e2e
 def test_a_scanned_session_becomes_a_released_library(tmp_path):
@@ -62,15 +73,7 @@ def test_a_scanned_session_becomes_a_released_library(tmp_path):
     assert (clone / "raw" / "mine.dvc").is_file()  # versioned by dvc add
     library = run_pipeline("library", "add", "my_brush", "--session", "mine", cwd=clone)
     assert library.returncode == 0, library.stderr
-    out = dvc("repro", "release@my_brush", cwd=clone)
-    ran = sorted(line.split("'")[1] for line in out.splitlines() if "Running stage" in line)
-    assert ran == [
-        "decode@mine",
-        "mask@my_brush",
-        "precompute@my_brush",
-        "release@my_brush",
-        "vectorize@my_brush",
-    ]
+    assert _stages_run(dvc("repro", "release@my_brush", cwd=clone)) == _own("mine", "my_brush")
     assert "up to date" in dvc("status", "release@my_brush", cwd=clone)
     released = load(clone / "processed" / "libraries" / "my_brush" / "0.1.0")
     assert len(released.exemplars) == 20
@@ -96,15 +99,7 @@ def test_a_scanned_session_becomes_a_released_library(tmp_path):
     added = run_pipeline("session", "add", "turned", str(copy), "--capture", "scan", cwd=clone)
     assert added.returncode == 0, added.stderr
     run_pipeline("library", "add", "turned_brush", "--session", "turned", cwd=clone)
-    out = dvc("repro", cwd=clone)
-    ran = sorted(line.split("'")[1] for line in out.splitlines() if "Running stage" in line)
-    assert ran == [
-        "decode@turned",
-        "mask@turned_brush",
-        "precompute@turned_brush",
-        "release@turned_brush",
-        "vectorize@turned_brush",
-    ]
+    assert _stages_run(dvc("repro", cwd=clone)) == _own("turned", "turned_brush")
     record = json.loads((clone / "processed/decode/turned/turned_sheet.json").read_text())
     resolution = record["scan_resolution"]
     print(f"\nturned 200-dpi copy: {resolution['px_per_mm'] * 25.4:.1f} dpi from the scale bar")

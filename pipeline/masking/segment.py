@@ -173,3 +173,32 @@ def reading_order(
     row_of[by_y] = np.concatenate([[0], np.cumsum(gaps > threshold)])
     order = np.lexsort((centroids[:, 0], row_of))
     return order, np.full((n, 2), -1)
+
+
+def bridge_pieces(mask: np.ndarray, width_px: int) -> np.ndarray:
+    """``mask`` made one connected region: each further piece, largest first, is joined
+    to what is joined already by a band ``width_px`` wide along the shortest segment
+    between them (the pieces of one dry stroke, whose bristle marks fell apart).
+
+    >>> m = np.zeros((9, 20), bool); m[2:7, 1:6] = True; m[2:7, 12:18] = True
+    >>> bridged = bridge_pieces(m, 3)
+    >>> ndimage.label(bridged)[1], bool(bridged[4, 9])
+    (1, True)
+    """
+    labels, n = ndimage.label(mask)
+    if n <= 1:
+        return mask
+    sizes = np.bincount(labels.ravel())[1:]
+    order = np.argsort(-sizes, kind="stable") + 1
+    joined = labels == order[0]
+    out = mask.astype(np.uint8)
+    for k in order[1:]:
+        _, (iy, ix) = ndimage.distance_transform_edt(~joined, return_indices=True)
+        ys, xs = np.nonzero(labels == k)
+        distance = np.hypot(iy[ys, xs] - ys, ix[ys, xs] - xs)
+        j = int(np.argmin(distance))
+        target = (int(ix[ys[j], xs[j]]), int(iy[ys[j], xs[j]]))
+        cv2.line(out, (int(xs[j]), int(ys[j])), target, 1, thickness=max(1, width_px))
+        pieces = ndimage.label(out > 0)[0]
+        joined = pieces == pieces[target[1], target[0]]
+    return out > 0

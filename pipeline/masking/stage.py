@@ -41,6 +41,7 @@ from pipeline.masking.matte import (
 )
 from pipeline.masking.paper import luminance, paper_field
 from pipeline.masking.segment import (
+    bridge_pieces,
     inpaint_printed,
     line_positions,
     printed_lines,
@@ -179,6 +180,7 @@ def mask_capture(
     centroids = np.array([r.centroid for r in regions])
     notes = []
     groups: list[tuple[int, int | None, list[int]]] = []
+    joined_cells: set[int] = set()  # exemplar numbers of scan cells whose pieces were joined
     if windows:
         for k, (rows, cols) in enumerate(windows):
             members = [
@@ -206,6 +208,7 @@ def mask_capture(
             )
             if cell is not None and cell in of_cell:
                 groups[of_cell[cell]][2].append(int(i))
+                joined_cells.add(groups[of_cell[cell]][0])
                 continue
             if cell is not None:
                 of_cell[cell] = len(groups)
@@ -232,6 +235,9 @@ def mask_capture(
             x0, y0 = max(x0, cols.start), max(y0, rows.start)
             x1, y1 = min(x1, cols.stop), min(y1, rows.stop)
         crop = (slice(y0, y1), slice(x0, x1))
+        if number in joined_cells:  # one stroke's pieces: one region, for its spine
+            region = region.copy()
+            region[crop] = bridge_pieces(region[crop], 2 * closing + 1)
         reach = cv2.dilate(region[crop].astype(np.uint8), np.ones((2 * margin + 1,) * 2, np.uint8))
         warnings = []
         touches = region[crop]

@@ -99,7 +99,9 @@ def test_a_scanned_session_becomes_a_released_library(tmp_path):
     added = run_pipeline("session", "add", "turned", str(copy), "--capture", "scan", cwd=clone)
     assert added.returncode == 0, added.stderr
     run_pipeline("library", "add", "turned_brush", "--session", "turned", cwd=clone)
-    assert _stages_run(dvc("repro", cwd=clone)) == _own("turned", "turned_brush")
+    out = dvc("repro", "release@turned_brush", cwd=clone)
+    assert _stages_run(out) == _own("turned", "turned_brush")
+    assert "up to date" in dvc("status", "release@turned_brush", cwd=clone)
     record = json.loads((clone / "processed/decode/turned/turned_sheet.json").read_text())
     resolution = record["scan_resolution"]
     print(f"\nturned 200-dpi copy: {resolution['px_per_mm'] * 25.4:.1f} dpi from the scale bar")

@@ -160,10 +160,6 @@ def hold_one_out_iou(library: Library) -> list[float]:
     return ious
 
 
-def _ratio(values: list[float], reference: float) -> float:
-    return float(np.nanmedian(values) / reference)
-
-
 def _query_row(name: str, factor: float, tapered: bool, stroke: Stroke, ref: Texture) -> dict:
     measured = stroke_texture(stroke)
     longest, uses = repeat_stats(stroke.match.flat)

@@ -273,11 +273,8 @@ def _check_structure(manifest: object, manifest_path: Path) -> dict:
             if entry[key] not in files:
                 raise _manifest_error(manifest_path, f"{entry[key]!r} is not listed in files")
     if manifest["kind"] == "pigment":
-        models = (
-            manifest.get("pigment", {}).get("models")
-            if isinstance(manifest.get("pigment"), dict)
-            else None
-        )
+        pigment = manifest.get("pigment")
+        models = pigment.get("models") if isinstance(pigment, dict) else None
         if not isinstance(models, dict) or not all(
             isinstance(v, str) and v in files for v in models.values()
         ):

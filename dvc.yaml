@@ -5,24 +5,40 @@ stages:
     cmd: python -m pipeline sample --out raw/sample
     deps:
       - ${sample.paints}
-      - pipeline/simulate
-      - pipeline/colorimetry
-      - pipeline/capture/sheet.py
-      - pipeline/capture/chart_grid.py
-      - pipeline/pigment/paints.py
-      - pipeline/pigment/km.py
       - pipeline/__init__.py
       - pipeline/__main__.py
       - pipeline/atomic.py
       - pipeline/capture/__init__.py
+      - pipeline/capture/chart_grid.py
+      - pipeline/capture/sheet.py
       - pipeline/cli.py
+      - pipeline/colorimetry/__init__.py
+      - pipeline/colorimetry/cielab.py
+      - pipeline/colorimetry/colour_science.py
+      - pipeline/colorimetry/spectra.py
+      - pipeline/colorimetry/srgb.py
       - pipeline/errors.py
       - pipeline/geometry.py
       - pipeline/morphology.py
       - pipeline/parallel.py
       - pipeline/params.py
       - pipeline/pigment/__init__.py
+      - pipeline/pigment/km.py
+      - pipeline/pigment/paints.py
       - pipeline/progress.py
+      - pipeline/simulate/__init__.py
+      - pipeline/simulate/camera.py
+      - pipeline/simulate/capture.py
+      - pipeline/simulate/chart.py
+      - pipeline/simulate/decorative.py
+      - pipeline/simulate/dng.py
+      - pipeline/simulate/media.py
+      - pipeline/simulate/sample.py
+      - pipeline/simulate/sample_command.py
+      - pipeline/simulate/scene.py
+      - pipeline/simulate/smear.py
+      - pipeline/simulate/smudge.py
+      - pipeline/simulate/strokes.py
     params:
       - sample
       - decode.px_per_mm
@@ -38,18 +54,22 @@ stages:
       deps:
         - raw/${key}
         - pipeline/decode
-        - pipeline/colorimetry
-        - pipeline/capture/sheet.py
-        - pipeline/image_io.py
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
         - pipeline/capture/__init__.py
+        - pipeline/capture/sheet.py
         - pipeline/cli.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/colour_science.py
+        - pipeline/colorimetry/correction.py
+        - pipeline/colorimetry/spectra.py
+        - pipeline/colorimetry/srgb.py
         - pipeline/contact_sheet.py
         - pipeline/errors.py
         - pipeline/geometry.py
         - pipeline/hashing.py
+        - pipeline/image_io.py
         - pipeline/parallel.py
         - pipeline/params.py
         - pipeline/progress.py
@@ -67,18 +87,21 @@ stages:
       deps:
         - processed/decode/${item.session}
         - pipeline/masking
-        - pipeline/image_io.py
-        - pipeline/capture/sheet.py
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
         - pipeline/capture/__init__.py
+        - pipeline/capture/sheet.py
         - pipeline/cli.py
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/cielab.py
+        - pipeline/colorimetry/srgb.py
         - pipeline/contact_sheet.py
         - pipeline/errors.py
         - pipeline/geometry.py
+        - pipeline/hashing.py
+        - pipeline/image_io.py
+        - pipeline/inputs.py
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
@@ -97,24 +120,31 @@ stages:
       deps:
         - processed/mask/${key}
         - raw/annotations/${key}
-        - pipeline/vectorize
-        - pipeline/formats/annotation.py
-        - pipeline/image_io.py
-        - pipeline/vectorize/endpoints.py
+        - pipeline/formats
         - pipeline/__init__.py
         - pipeline/__main__.py
-        - pipeline/formats/__init__.py
         - pipeline/atomic.py
         - pipeline/cli.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/srgb.py
         - pipeline/contact_sheet.py
         - pipeline/errors.py
         - pipeline/geometry.py
         - pipeline/hashing.py
+        - pipeline/image_io.py
         - pipeline/inputs.py
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
         - pipeline/progress.py
+        - pipeline/vectorize/__init__.py
+        - pipeline/vectorize/command.py
+        - pipeline/vectorize/endpoints.py
+        - pipeline/vectorize/etf.py
+        - pipeline/vectorize/ribs.py
+        - pipeline/vectorize/spine.py
+        - pipeline/vectorize/stage.py
+        - pipeline/vectorize/uv.py
       params:
         - vectorize
       outs:
@@ -131,18 +161,18 @@ stages:
       deps:
         - processed/mask/${key}
         - processed/vectorize/${key}
+        - pipeline/library
         - pipeline/precompute
-        - pipeline/image_io.py
-        - pipeline/library/features.py
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
         - pipeline/cli.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/srgb.py
         - pipeline/errors.py
         - pipeline/hashing.py
+        - pipeline/image_io.py
         - pipeline/inputs.py
-        - pipeline/library/__init__.py
-        - pipeline/library/reader.py
         - pipeline/parallel.py
         - pipeline/params.py
         - pipeline/progress.py
@@ -163,12 +193,8 @@ stages:
         - processed/mask/${key}
         - processed/vectorize/${key}
         - processed/precompute/${key}
-        - pipeline/release
-        - pipeline/geometry.py
-        - pipeline/morphology.py
-        - pipeline/image_io.py
         - pipeline/library
-        - pipeline/runtime
+        - pipeline/pigment
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
@@ -176,16 +202,31 @@ stages:
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/cielab.py
         - pipeline/colorimetry/colour_science.py
+        - pipeline/colorimetry/srgb.py
         - pipeline/contact_sheet.py
         - pipeline/errors.py
+        - pipeline/geometry.py
         - pipeline/hashing.py
+        - pipeline/image_io.py
+        - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
-        - pipeline/pigment/__init__.py
-        - pipeline/pigment/km.py
-        - pipeline/pigment/models.py
-        - pipeline/pigment/paints.py
         - pipeline/progress.py
+        - pipeline/release/__init__.py
+        - pipeline/release/assemble.py
+        - pipeline/release/command.py
+        - pipeline/release/folder.py
+        - pipeline/release/interaction.py
+        - pipeline/release/pigment.py
+        - pipeline/runtime/__init__.py
+        - pipeline/runtime/brush.py
+        - pipeline/runtime/canvas.py
+        - pipeline/runtime/colour.py
+        - pipeline/runtime/interaction.py
+        - pipeline/runtime/matching.py
+        - pipeline/runtime/png.py
+        - pipeline/runtime/preview.py
+        - pipeline/runtime/query.py
       params:
         - libraries.${key}
         - decode
@@ -207,21 +248,23 @@ stages:
         - ${charts.paints}
         - processed/decode/${item.session}
         - pipeline/charts
-        - pipeline/image_io.py
-        - pipeline/capture/chart_grid.py
+        - pipeline/colorimetry
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
         - pipeline/capture/__init__.py
+        - pipeline/capture/chart_grid.py
         - pipeline/capture/sheet.py
         - pipeline/cli.py
-        - pipeline/colorimetry
         - pipeline/contact_sheet.py
         - pipeline/decode/__init__.py
         - pipeline/decode/calibration.py
         - pipeline/decode/colorchecker.py
         - pipeline/errors.py
         - pipeline/geometry.py
+        - pipeline/hashing.py
+        - pipeline/image_io.py
+        - pipeline/inputs.py
         - pipeline/params.py
         - pipeline/pigment/__init__.py
         - pipeline/pigment/km.py
@@ -239,13 +282,8 @@ stages:
       cmd: python -m pipeline release --kind pigment --name ${key} --version ${item.version}
       deps:
         - processed/charts/${key}
-        - pipeline/release
-        - pipeline/runtime
-        - pipeline/geometry.py
-        - pipeline/morphology.py
-        - pipeline/image_io.py
-        - pipeline/pigment
         - pipeline/library
+        - pipeline/pigment
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
@@ -253,12 +291,31 @@ stages:
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/cielab.py
         - pipeline/colorimetry/colour_science.py
+        - pipeline/colorimetry/srgb.py
         - pipeline/contact_sheet.py
         - pipeline/errors.py
+        - pipeline/geometry.py
         - pipeline/hashing.py
+        - pipeline/image_io.py
+        - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
         - pipeline/progress.py
+        - pipeline/release/__init__.py
+        - pipeline/release/assemble.py
+        - pipeline/release/command.py
+        - pipeline/release/folder.py
+        - pipeline/release/interaction.py
+        - pipeline/release/pigment.py
+        - pipeline/runtime/__init__.py
+        - pipeline/runtime/brush.py
+        - pipeline/runtime/canvas.py
+        - pipeline/runtime/colour.py
+        - pipeline/runtime/interaction.py
+        - pipeline/runtime/matching.py
+        - pipeline/runtime/png.py
+        - pipeline/runtime/preview.py
+        - pipeline/runtime/query.py
       params:
         - pigments.${key}
         - charts
@@ -275,34 +332,39 @@ stages:
         --out processed/interactions/${key}
       deps:
         - processed/decode/${item.session}
-        - pipeline/interactions
-        - pipeline/vectorize
-        - pipeline/capture/sheet.py
-        - pipeline/image_io.py
+        - pipeline/colorimetry
+        - pipeline/formats
         - pipeline/__init__.py
         - pipeline/__main__.py
-        - pipeline/formats/__init__.py
-        - pipeline/formats/annotation.py
-        - pipeline/vectorize/endpoints.py
         - pipeline/atomic.py
         - pipeline/capture/__init__.py
+        - pipeline/capture/sheet.py
         - pipeline/cli.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/cielab.py
-        - pipeline/colorimetry/colour_science.py
-        - pipeline/colorimetry/correction.py
-        - pipeline/colorimetry/spectra.py
         - pipeline/contact_sheet.py
         - pipeline/decode/__init__.py
         - pipeline/decode/calibration.py
         - pipeline/errors.py
         - pipeline/geometry.py
         - pipeline/hashing.py
+        - pipeline/image_io.py
         - pipeline/inputs.py
+        - pipeline/interactions/__init__.py
+        - pipeline/interactions/command.py
+        - pipeline/interactions/exemplar.py
+        - pipeline/interactions/region.py
+        - pipeline/interactions/separate.py
+        - pipeline/interactions/stage.py
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
         - pipeline/progress.py
+        - pipeline/vectorize/__init__.py
+        - pipeline/vectorize/endpoints.py
+        - pipeline/vectorize/etf.py
+        - pipeline/vectorize/ribs.py
+        - pipeline/vectorize/spine.py
+        - pipeline/vectorize/stage.py
+        - pipeline/vectorize/uv.py
       params:
         - vectorize
         - mask.cell_inset_mm
@@ -319,35 +381,42 @@ stages:
       deps:
         - raw/${item.session}
         - processed/decode/${item.session}
-        - pipeline/interactions
-        - pipeline/vectorize
-        - pipeline/decode/raw_input.py
-        - pipeline/image_io.py
+        - pipeline/colorimetry
+        - pipeline/formats
         - pipeline/__init__.py
         - pipeline/__main__.py
-        - pipeline/formats/__init__.py
-        - pipeline/formats/annotation.py
-        - pipeline/vectorize/endpoints.py
         - pipeline/atomic.py
         - pipeline/capture/__init__.py
         - pipeline/capture/sheet.py
         - pipeline/cli.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/cielab.py
-        - pipeline/colorimetry/colour_science.py
-        - pipeline/colorimetry/correction.py
-        - pipeline/colorimetry/spectra.py
         - pipeline/contact_sheet.py
         - pipeline/decode/__init__.py
         - pipeline/decode/calibration.py
+        - pipeline/decode/raw_input.py
         - pipeline/errors.py
         - pipeline/geometry.py
         - pipeline/hashing.py
+        - pipeline/image_io.py
         - pipeline/inputs.py
+        - pipeline/interactions/__init__.py
+        - pipeline/interactions/exemplar.py
+        - pipeline/interactions/region.py
+        - pipeline/interactions/registration.py
+        - pipeline/interactions/separate.py
+        - pipeline/interactions/smudge.py
+        - pipeline/interactions/smudge_command.py
+        - pipeline/interactions/stage.py
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
         - pipeline/progress.py
+        - pipeline/vectorize/__init__.py
+        - pipeline/vectorize/endpoints.py
+        - pipeline/vectorize/etf.py
+        - pipeline/vectorize/ribs.py
+        - pipeline/vectorize/spine.py
+        - pipeline/vectorize/stage.py
+        - pipeline/vectorize/uv.py
       params:
         - vectorize
         - interactions
@@ -362,12 +431,8 @@ stages:
       cmd: python -m pipeline release --kind smear --name ${key} --version ${item.version}
       deps:
         - processed/interactions/${key}
-        - pipeline/release
-        - pipeline/runtime
-        - pipeline/geometry.py
-        - pipeline/morphology.py
-        - pipeline/image_io.py
         - pipeline/library
+        - pipeline/pigment
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
@@ -375,16 +440,31 @@ stages:
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/cielab.py
         - pipeline/colorimetry/colour_science.py
+        - pipeline/colorimetry/srgb.py
         - pipeline/contact_sheet.py
         - pipeline/errors.py
+        - pipeline/geometry.py
         - pipeline/hashing.py
+        - pipeline/image_io.py
+        - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
-        - pipeline/pigment/__init__.py
-        - pipeline/pigment/km.py
-        - pipeline/pigment/models.py
-        - pipeline/pigment/paints.py
         - pipeline/progress.py
+        - pipeline/release/__init__.py
+        - pipeline/release/assemble.py
+        - pipeline/release/command.py
+        - pipeline/release/folder.py
+        - pipeline/release/interaction.py
+        - pipeline/release/pigment.py
+        - pipeline/runtime/__init__.py
+        - pipeline/runtime/brush.py
+        - pipeline/runtime/canvas.py
+        - pipeline/runtime/colour.py
+        - pipeline/runtime/interaction.py
+        - pipeline/runtime/matching.py
+        - pipeline/runtime/png.py
+        - pipeline/runtime/preview.py
+        - pipeline/runtime/query.py
       params:
         - smears.${key}
         - decode
@@ -402,12 +482,8 @@ stages:
       cmd: python -m pipeline release --kind smudge --name ${key} --version ${item.version}
       deps:
         - processed/smudges/${key}
-        - pipeline/release
-        - pipeline/runtime
-        - pipeline/geometry.py
-        - pipeline/morphology.py
-        - pipeline/image_io.py
         - pipeline/library
+        - pipeline/pigment
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
@@ -415,16 +491,31 @@ stages:
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/cielab.py
         - pipeline/colorimetry/colour_science.py
+        - pipeline/colorimetry/srgb.py
         - pipeline/contact_sheet.py
         - pipeline/errors.py
+        - pipeline/geometry.py
         - pipeline/hashing.py
+        - pipeline/image_io.py
+        - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
-        - pipeline/pigment/__init__.py
-        - pipeline/pigment/km.py
-        - pipeline/pigment/models.py
-        - pipeline/pigment/paints.py
         - pipeline/progress.py
+        - pipeline/release/__init__.py
+        - pipeline/release/assemble.py
+        - pipeline/release/command.py
+        - pipeline/release/folder.py
+        - pipeline/release/interaction.py
+        - pipeline/release/pigment.py
+        - pipeline/runtime/__init__.py
+        - pipeline/runtime/brush.py
+        - pipeline/runtime/canvas.py
+        - pipeline/runtime/colour.py
+        - pipeline/runtime/interaction.py
+        - pipeline/runtime/matching.py
+        - pipeline/runtime/png.py
+        - pipeline/runtime/preview.py
+        - pipeline/runtime/query.py
       params:
         - smudges.${key}
         - decode

@@ -26,3 +26,15 @@ class FiducialError(InputError):
 
 class ExposureError(InputError):
     """The capture holds no usable signal (all black, or clipped everywhere)."""
+
+
+class ContentError(InputError):
+    """What is wrong inside a capture, found by code that is handed pixels, not a file (a
+    smear pair without overlap, photos that do not register). The stage catches it and
+    raises its own error naming the file and the fix; ``str()`` is the problem alone."""
+
+    def __init__(self, problem: str) -> None:
+        super().__init__("", problem, "")
+
+    def __str__(self) -> str:
+        return self.problem

@@ -12,6 +12,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from pipeline.atomic import atomic_path
+from pipeline.colorimetry.srgb import srgb_encode
 
 FIXED_DATETIME = "1980:01:01 00:00:00"
 """The ``DateTime`` of written EXRs and textures: OpenImageIO stamps the current time into
@@ -90,18 +91,6 @@ def read_rgb8(path: Path) -> np.ndarray:
     pixels = read_image(path)[0]
     rgb = pixels[..., :3] if pixels.shape[2] >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
     return np.round(rgb * 255.0).astype(np.uint8)
-
-
-def srgb_encode(linear: np.ndarray) -> np.ndarray:
-    """The sRGB transfer curve (IEC 61966-2-1) of linear values in [0, 1]."""
-    x = np.clip(linear, 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
-
-def srgb_decode(encoded: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`srgb_encode`."""
-    x = np.clip(encoded, 0.0, 1.0)
-    return np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4))
 
 
 def to_srgb8(linear_rgb: np.ndarray) -> np.ndarray:

@@ -238,7 +238,7 @@ def test_pigment_library_release_is_reproducible(charts, tmp_path):
     import jsonschema
 
     from pipeline.library.reader import load
-    from pipeline.pigment.models import predict
+    from pipeline.pigment.prediction import predict
 
     chart_json = next((charts["root"] / "charts").glob("*A-s12/chart.json"))
     for out in ("a", "b"):

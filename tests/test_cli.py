@@ -1,12 +1,33 @@
-"""The command line's lists that must follow the code they front."""
+"""The command registry: every command and benchmark it names exists and is complete."""
 
 from __future__ import annotations
 
+import importlib
 
-def test_bench_stages_are_the_benchmarks():
-    """``bench``'s choices (kept in the CLI so it starts without importing the benchmarks)
-    name exactly the benchmarks there are."""
-    from pipeline.bench import BENCHMARKS
-    from pipeline.cli import BENCH_STAGES
+import pytest
 
-    assert sorted(BENCH_STAGES) == sorted(BENCHMARKS)
+from pipeline.bench import BENCHMARKS
+from pipeline.cli import COMMANDS, build_parser, main
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_every_command_module_has_its_interface(name):
+    module = importlib.import_module(COMMANDS[name])
+    assert isinstance(module.HELP, str) and module.HELP
+    assert callable(module.add_arguments) and callable(module.main)
+
+
+@pytest.mark.parametrize("name", BENCHMARKS)
+def test_every_benchmark_is_a_module_with_run(name):
+    assert callable(importlib.import_module(f"pipeline.bench.{name}").run)
+
+
+def test_a_command_parses_with_its_module_alone(capsys):
+    """``python -m pipeline NAME`` builds the parser of NAME only; ``--help`` lists all."""
+    args = build_parser(["mask"]).parse_args(["mask", "a.exr", "--out", "o"])
+    assert args.command == "mask" and args.func.__module__ == COMMANDS["mask"]
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    listed = capsys.readouterr().out
+    assert all(name in listed for name in COMMANDS if name != "demo-summary")
+    assert "demo-summary" not in listed

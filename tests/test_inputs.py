@@ -38,13 +38,13 @@ def test_the_code_hash_follows_the_package_source(tmp_path, monkeypatch):
 def test_stage_inputs_skip_temporaries_and_refuse_an_empty_folder(tmp_path):
     """A folder's inputs never include dot-files (a killed writer's ``.stem.tmpPID-TID.exr``
     made every later ``mask`` fail), and a folder with none is one clear error."""
-    from pipeline.cli import _inputs
     from pipeline.errors import InputError
+    from pipeline.inputs import expand_inputs
 
     (tmp_path / "a.exr").write_bytes(b"")
     (tmp_path / ".a.tmp123-456.exr").write_bytes(b"")
-    assert _inputs([str(tmp_path)], ".exr") == [tmp_path / "a.exr"]
+    assert expand_inputs([str(tmp_path)], ".exr") == [tmp_path / "a.exr"]
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(InputError, match=r"holds no \.exr files"):
-        _inputs([str(empty)], ".exr")
+        expand_inputs([str(empty)], ".exr")

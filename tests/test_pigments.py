@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from pipeline.evaluation.chart_eval import evaluate_charts, table_5_1
+from pipeline.pigment.fitting import fit
 from pipeline.pigment.km import layer_reflectance
-from pipeline.pigment.models import Chart, fit, predict
+from pipeline.pigment.objectives import Chart
 from pipeline.pigment.paints import DEFAULT_PAINTS_CSV
+from pipeline.pigment.prediction import predict
 
 PAINTS = DEFAULT_PAINTS_CSV
 
@@ -102,17 +104,17 @@ def test_km_with_four_primaries_finds_its_own_proportions(paints):
 def test_km_bulk_table_follows_the_per_query_solve(paints, monkeypatch):
     """Above BULK_QUERIES pairs, KM proportions come from a Lab table and the spectra are
     composited in float32: measured against the per-query solve on the same pairs."""
-    from pipeline.pigment import models
+    from pipeline.pigment import prediction
     from pipeline.pigment.paints import THICKNESS, synthetic_chart
 
     measured, weights = paints
     thin = synthetic_chart(measured, 8, THICKNESS["thin"], 1, weights)
     model = fit(Chart(thin.B, thin.C, thin.S), "km", weights=weights)
     colours = np.concatenate([thin.B, thin.C.reshape(-1, 3)])
-    pick = np.random.default_rng(0).integers(0, len(colours), (models.BULK_QUERIES + 1, 2))
+    pick = np.random.default_rng(0).integers(0, len(colours), (prediction.BULK_QUERIES + 1, 2))
     fg, bg = colours[pick[:, 0]], colours[pick[:, 1]]
     bulk = predict(model, fg, bg, refine=False)
-    monkeypatch.setattr(models, "BULK_QUERIES", len(fg))
+    monkeypatch.setattr(prediction, "BULK_QUERIES", len(fg))
     exact = predict(model, fg, bg, refine=False)
     error = np.linalg.norm(bulk - exact, axis=1)
     print(

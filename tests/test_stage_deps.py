@@ -51,24 +51,47 @@ def _closure(modules: set[str]) -> set[str]:
     return {_module_file(m).relative_to(REPO).as_posix() for m in seen}
 
 
+def needed_code(command: str) -> set[str]:
+    """Repo-relative files ``python -m pipeline COMMAND`` runs: the entry point, the
+    registry and the closure of the command's own module."""
+    from pipeline.cli import COMMANDS
+
+    runs = {COMMANDS[command], "pipeline", "pipeline.cli", "pipeline.__main__"}
+    return _closure(runs)
+
+
+def stage_command(stage: dict) -> str:
+    body = stage.get("do", stage)
+    words = body["cmd"].split()
+    return words[words.index("pipeline") + 1]
+
+
 def test_every_stage_depends_on_the_code_it_runs():
-    cli = ast.parse((REPO / "pipeline" / "cli.py").read_text())
-    module_level = [n for n in cli.body if not isinstance(n, ast.FunctionDef)]
-    top_level = _imports(ast.Module(module_level, []))
-    handlers = {n.name: n for n in cli.body if isinstance(n, ast.FunctionDef)}
     stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
     missing = {}
     for name, stage in stages.items():
-        body = stage.get("do", stage)
-        words = body["cmd"].split()
-        command = words[words.index("pipeline") + 1].replace("-", "_")
-        runs = _imports(handlers[f"_cmd_{command}"]) | top_level | {"pipeline"}
-        needed = _closure(runs) | {"pipeline/cli.py", "pipeline/__main__.py"}
-        deps = [str(d).rstrip("/") for d in body["deps"]]
+        deps = [str(d).rstrip("/") for d in stage.get("do", stage)["deps"]]
+        needed = needed_code(stage_command(stage))
         gaps = sorted(f for f in needed if not any(f == d or f.startswith(d + "/") for d in deps))
         if gaps:
             missing[name] = gaps
     assert len(stages) >= 12 and not missing, f"add to dvc.yaml's deps: {missing}"
+
+
+def test_a_stage_depends_on_no_other_command():
+    """Editing one command's options reruns its stages only: no stage lists a command
+    module it does not run (the shared registry ``pipeline/cli.py`` aside)."""
+    from pipeline.cli import COMMANDS
+
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    command_files = {_module_file(m).relative_to(REPO).as_posix() for m in COMMANDS.values()}
+    for name, stage in stages.items():
+        own = _module_file(COMMANDS[stage_command(stage)]).relative_to(REPO).as_posix()
+        deps = [str(d).rstrip("/") for d in stage.get("do", stage)["deps"]]
+        others = {
+            f for f in command_files - {own} if any(f == d or f.startswith(d + "/") for d in deps)
+        }
+        assert not others, f"{name} depends on other commands: {sorted(others)}"
 
 
 def test_the_stages_that_read_the_measured_paints_depend_on_them():

@@ -17,6 +17,8 @@ from functools import cache
 import cv2
 import numpy as np
 
+from pipeline.colorimetry.srgb import srgb_encode
+
 PAPERS_MM: dict[str, tuple[float, float]] = {"a4": (210.0, 297.0), "letter": (215.9, 279.4)}
 LAYOUTS: tuple[str, ...] = ("shapes", "pairs", "chart")
 CELL_GRID: dict[str, tuple[int, int]] = {"shapes": (4, 4), "pairs": (4, 3), "chart": (1, 1)}
@@ -336,9 +338,4 @@ def render_print(sheet: SheetLayout, px_per_mm: float) -> np.ndarray:
         window, cover = rect_coverage(rect, px_per_mm, reflectance.shape)
         reflectance[window] += cover * (value - reflectance[window])
     reflectance *= 1 - render_ink(sheet, px_per_mm)
-    encoded = np.where(
-        reflectance <= 0.0031308,
-        12.92 * reflectance,
-        1.055 * np.power(reflectance, 1 / 2.4) - 0.055,
-    )
-    return np.round(np.clip(encoded, 0, 1) * 255).astype(np.uint8)
+    return np.round(srgb_encode(reflectance) * 255).astype(np.uint8)

@@ -22,9 +22,10 @@ import rawpy
 import tifffile
 
 from pipeline.colorimetry.spectra import D65_WHITE_XYZ
+from pipeline.colorimetry.srgb import srgb_decode
 from pipeline.errors import UnreadableCaptureError
 from pipeline.hashing import sha256_file
-from pipeline.image_io import read_image, srgb_decode
+from pipeline.image_io import read_image
 
 RAW_SUFFIXES = {
     ".dng",

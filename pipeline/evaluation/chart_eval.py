@@ -14,7 +14,9 @@ from scipy.optimize import linprog
 
 from pipeline.colorimetry.colour_science import colour
 from pipeline.parallel import ordered_map
-from pipeline.pigment.models import Chart, fit, predict
+from pipeline.pigment.fitting import fit
+from pipeline.pigment.objectives import Chart
+from pipeline.pigment.prediction import predict
 
 TABLE_5_1 = {
     "thin": {"alpha": (3.02, 2.40, 2.71), "rbf": (1.30, 0.87, 1.09), "km": (0.41, 0.34, 0.38)},

@@ -21,6 +21,8 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from pipeline.errors import ContentError
+
 BAND_BIN_PX = 2.0
 """Cross-sections of B along its axis, for :func:`band_model`."""
 HULL_SLACK_PX = 3
@@ -33,11 +35,11 @@ MIN_HIDDEN_SHARE = 0.05
 POLYLINE_NAMES = ("p1-p5", "p5-p2", "p2-p4", "p4-p6", "p6-p3", "p3-p1", "p3-p7", "p4-p7")
 
 
-class RegionError(ValueError):
+class RegionError(ContentError):
     """A pair whose interaction region cannot be made out."""
 
 
-class EmptyCell(ValueError):
+class EmptyCell(Exception):
     """A cell of the pairs sheet without paint: left empty, skipped (not an error)."""
 
 

@@ -16,6 +16,7 @@ import numpy as np
 import pycolmap
 
 from pipeline.capture.sheet import mm_to_px_matrix, rect_to_px_slices, render_ink, sheet_layout
+from pipeline.errors import ContentError
 from pipeline.geometry import apply_homography
 
 MIN_INLIERS = 60
@@ -26,7 +27,7 @@ MAX_ERROR_PX = 1.5
 MASK_PX_PER_MM = 2.0
 
 
-class RegistrationError(ValueError):
+class RegistrationError(ContentError):
     """Two photos that cannot be registered (different sheets, too little texture)."""
 
 

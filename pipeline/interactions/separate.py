@@ -20,6 +20,7 @@ from scipy import ndimage
 
 from pipeline.colorimetry.colour_science import colour
 from pipeline.decode.calibration import REC709_TO_XYZ
+from pipeline.errors import ContentError
 from pipeline.interactions.region import EmptyCell, largest_piece, pieces_at_least
 from pipeline.morphology import fill_holes
 
@@ -32,7 +33,7 @@ FOREGROUND_SHARE = 0.25
 """A pixel whose paint is at least this much foreground paint belongs to F."""
 
 
-class SeparationError(ValueError):
+class SeparationError(ContentError):
     """A cell without two distinct paints (or without enough paint at all)."""
 
 

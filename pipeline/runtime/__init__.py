@@ -2,7 +2,7 @@
 
 What a painting app embeds. It imports the library reader, numpy and scipy — no OpenCV,
 rawpy, OpenImageIO, pycolmap, scikit-image or DVC (a test checks it); pigment models are
-evaluated by :func:`pipeline.pigment.models.predict`, which is numpy and scipy too.
+evaluated by :class:`pipeline.pigment.prediction.PigmentModel`, which is numpy and scipy too.
 
 >>> from pipeline.library import load
 >>> from pipeline.runtime import Brush, Canvas

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.library.reader import Library, LibraryError
-from pipeline.pigment.models import predict
+from pipeline.pigment.prediction import PigmentModel
 from pipeline.runtime.brush import Stroke
 from pipeline.runtime.colour import Lab_to_srgb, parse_colour
 from pipeline.runtime.interaction import Interaction
@@ -32,7 +32,7 @@ class Pigment:
     """A pigment library's model, ready to composite (``method``: alpha, rbf or km)."""
 
     def __init__(self, library: Library, method: str = "km"):
-        self.model = library.pigment_model(method)
+        self.model = PigmentModel(library.pigment_model(method))
         self.method = method
 
     def composite(self, fg: np.ndarray, bg: np.ndarray) -> np.ndarray:
@@ -40,7 +40,7 @@ class Pigment:
         # Per-query refinement (Eq. 5.20-5.21) re-fits the model per distinct colour: far
         # too slow for every canvas pixel, so the canvas composites with the fitted model.
         options = {"refine": False} if self.method == "km" else {}
-        return predict(self.model, fg, bg, **options)
+        return self.model.predict(fg, bg, **options)
 
 
 class Canvas:

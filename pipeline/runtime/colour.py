@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.colorimetry.cielab import Lab_to_XYZ, XYZ_to_Lab
+from pipeline.colorimetry.srgb import srgb_decode, srgb_encode
 
 SRGB_TO_XYZ = np.array(
     [
@@ -19,15 +20,13 @@ D65_WHITE = SRGB_TO_XYZ.sum(axis=1)
 
 def srgb_to_Lab(rgb: np.ndarray) -> np.ndarray:
     """CIELAB of sRGB colours in [0, 1] (``(..., 3)``)."""
-    rgb = np.asarray(rgb, np.float64)
-    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    linear = srgb_decode(np.asarray(rgb, np.float64))
     return XYZ_to_Lab(linear @ SRGB_TO_XYZ.T, D65_WHITE)
 
 
 def Lab_to_srgb(Lab: np.ndarray) -> np.ndarray:
     """sRGB in [0, 1] of CIELAB colours (out-of-gamut values clipped)."""
-    linear = np.clip(Lab_to_XYZ(np.asarray(Lab, np.float64), D65_WHITE) @ XYZ_TO_SRGB.T, 0, 1)
-    return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
+    return srgb_encode(Lab_to_XYZ(np.asarray(Lab, np.float64), D65_WHITE) @ XYZ_TO_SRGB.T)
 
 
 def parse_colour(colour) -> np.ndarray:

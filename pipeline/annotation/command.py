@@ -1,0 +1,27 @@
+"""``python -m pipeline serve``: the annotation web UI (docs/annotation.md)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+HELP = "the annotation web UI (FastAPI, loopback by default)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--annotations", type=Path, default=Path("raw/annotations"))
+    parser.add_argument("--masks", type=Path, default=Path("processed/mask"))
+    parser.add_argument("--host", default="127.0.0.1")
+    parser.add_argument("--port", type=int, default=8765)
+    parser.add_argument("--token", help="required off loopback (or PIPELINE_UI_TOKEN)")
+
+
+def main(args: argparse.Namespace) -> int:
+    from pipeline.annotation.server import serve
+    from pipeline.params import load_params
+
+    token = args.token or os.environ.get("PIPELINE_UI_TOKEN")
+    return serve(
+        args.masks, args.annotations, load_params("vectorize"), args.host, args.port, token
+    )

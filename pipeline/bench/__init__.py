@@ -1,0 +1,17 @@
+"""Benchmarks (docs/benchmarks.md): medians and a ratio to a baseline run alongside.
+
+One module per benchmark, each with ``run(repeats) -> int``; ``python -m pipeline bench
+NAME`` runs :data:`BENCHMARKS`' module ``NAME``.
+"""
+
+BENCHMARKS = (
+    "annotation",
+    "charts",
+    "decode",
+    "interactions",
+    "library",
+    "mask",
+    "runtime",
+    "vectorize",
+)
+"""The benchmarks there are: each a module ``pipeline.bench.<name>``."""

@@ -1,0 +1,145 @@
+"""Library benchmark: load, size, precompute speed and the whole sample build from RAW."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from pipeline.bench.timing import bench_exemplar, median_seconds
+from pipeline.params import load_params
+
+
+def _folder_bytes(folder: Path) -> int:
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+
+
+def run(repeats: int = 5) -> int:
+    """Library load, size, precompute speed and the whole sample build from RAW."""
+    import numpy as np
+
+    from pipeline.library import load
+    from pipeline.precompute.fields import oriented_neighbourhoods
+    from pipeline.precompute.stage import precompute_exemplar
+    from pipeline.vectorize.stage import vectorize_exemplar
+
+    releases = sorted(Path("processed/libraries").glob("*/*/library.json"))
+    if not releases:
+        print("no released libraries in processed/libraries: run ./run demo first")
+        return 2
+    largest = max((p.parent for p in releases), key=_folder_bytes)
+    n = len(load(largest).exemplars)
+
+    def eager() -> None:
+        # Baseline: read every array of every exemplar up front.
+        for f in sorted((largest / "exemplars").glob("*.npz")):
+            with np.load(f) as npz:
+                [npz[k] for k in npz.files]
+
+    def lazy() -> None:
+        assert load(largest).exemplars[0].features.shape[1] == 32
+
+    eager(), lazy()
+    t_lazy, t_eager = median_seconds(lazy, repeats), median_seconds(eager, repeats)
+    print(f"library bench: largest sample library {largest} ({n} exemplars), median of {repeats}")
+    print(f"  load (verify every checksum, arrays lazily): {t_lazy:.3f} s (goal <= 0.5)")
+    print(f"  baseline, read every array eagerly:           {t_eager:.3f} s")
+    print(f"  size on disk: {_folder_bytes(largest) / n / 1e6:.2f} MB per exemplar")
+
+    params = load_params("vectorize")
+    lightness_L, alpha, mask, _ = bench_exemplar()
+    v = vectorize_exemplar(lightness_L, alpha, mask, None, params)
+    vector = {
+        "spine": v.samples.tolist(),
+        "u": np.linspace(0, 1, len(v.samples)).tolist(),
+        "samples": [
+            {"l": a.tolist(), "r": b.tolist()} for a, b in zip(v.left, v.right, strict=True)
+        ],
+    }
+    uv = np.dstack([np.nan_to_num(v.uv), np.isfinite(v.uv[..., :1])]).astype(np.float32)
+    l16 = np.round(lightness_L / 100 * 65535).astype(np.uint16)
+    a16 = np.round(alpha * 65535).astype(np.uint16)
+    t_pre = median_seconds(lambda: precompute_exemplar(l16, a16, mask, uv, vector, True), repeats)
+    image = lightness_L.astype(np.float32) / 100
+    orientation = np.dstack([np.ones_like(image), np.zeros_like(image)])
+    ys, xs = np.nonzero(mask)
+    pixels = np.stack([xs, ys], axis=1)[:2000]
+
+    def per_pixel() -> None:
+        from scipy import ndimage
+
+        for x, y in pixels:
+            up, side = orientation[y, x], np.array([-orientation[y, x, 1], orientation[y, x, 0]])
+            for a in range(-2, 3):
+                for b in range(-2, 3):
+                    p = np.array([x, y]) + a * up + b * side
+                    ndimage.map_coordinates(image, [[p[1]], [p[0]]], order=1)
+
+    t_loop = median_seconds(per_pixel, 1) / len(pixels)
+    t_vec = median_seconds(lambda: oriented_neighbourhoods(image, orientation, pixels), repeats)
+    t_vec /= len(pixels)
+    print(f"  precompute of a 512 x 512 exemplar (SDF on): {t_pre:.3f} s")
+    print(
+        f"  oriented 5x5 neighbourhoods: {t_vec * 1e6:.2f} us/px vectorised, "
+        f"{t_loop * 1e6:.0f} us/px per-pixel loop ({t_loop / t_vec:.0f}x)"
+    )
+
+    from pipeline.checkout import clone_checkout
+    from pipeline.hashing import sha256_tree
+    from pipeline.parallel import jobs
+
+    with tempfile.TemporaryDirectory() as tmp:
+        builds = {}
+        for label, n_jobs in (("all cores", jobs()), ("one job", 1)):
+            clone = clone_checkout(Path.cwd(), Path(tmp) / f"build-{len(builds)}")
+            builds[label] = (clone, n_jobs, *_timed_repro(clone, {"PIPELINE_JOBS": str(n_jobs)}))
+            if builds[label][2] is None:
+                return 2
+        (clone, n_jobs, total, stages), (serial_clone, _, serial_total, serial_stages) = (
+            builds.values()
+        )
+        count = len(list((clone / "processed" / "libraries").glob("*/*/exemplars/*.npz")))
+        identical = all(
+            sha256_tree(clone / d) == sha256_tree(serial_clone / d)
+            for d in ("raw/sample", "processed")
+        )
+    print(
+        f"  whole sample build, RAW simulation to released libraries: {total:.0f} s for "
+        f"{count} exemplars with {n_jobs} jobs (goal <= 60 s for ~25); one job "
+        f"{serial_total:.0f} s ({serial_total / total:.2f}x); outputs byte-identical: "
+        f"{'yes' if identical else 'NO'}"
+    )
+    print("  slowest stages (all cores / one job):")
+    for stage in sorted(stages, key=stages.get, reverse=True)[:8]:
+        print(f"    {stage:32s} {stages[stage]:6.1f} s  {serial_stages.get(stage, 0):6.1f} s")
+    return 0 if identical else 1
+
+
+def _timed_repro(clone: Path, env: dict[str, str]) -> tuple[float | None, dict[str, float]]:
+    """``dvc repro`` in ``clone``: total seconds (None if it failed) and seconds per stage."""
+    import subprocess
+    import sys
+
+    from pipeline.checkout import dvc_environment
+
+    start = time.perf_counter()
+    run = subprocess.Popen(
+        [sys.executable, "-m", "dvc", "repro"],
+        cwd=clone,
+        env=dvc_environment(**env),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    starts, tail = [], []
+    for line in run.stdout:
+        tail = [*tail[-40:], line]
+        if line.startswith("Running stage '"):
+            starts.append((line.split("'")[1], time.perf_counter()))
+    run.wait()
+    end = time.perf_counter()
+    if run.returncode != 0:
+        print("".join(tail))
+        return None, {}
+    ends = [t for _, t in starts[1:]] + [end]
+    return end - start, {name: e - t for (name, t), e in zip(starts, ends, strict=True)}

@@ -1,0 +1,128 @@
+"""``python -m pipeline eval``: a stage against simulator truth, or the runtime against the
+exemplars (docs/stages/decode.md, docs/stages/charts.md, docs/runtime.md)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from pipeline.errors import InputError
+
+HELP = "evaluate a stage against simulator truth, or the runtime against exemplars"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    p = parser
+    p.add_argument("stage", choices=list(EVALUATIONS))
+    p.add_argument("--truth", type=Path, help="decode: simulator truth folder")
+    p.add_argument("--decoded", type=Path, help="decode: decoded folder")
+    p.add_argument(
+        "--paints",
+        help="charts: measured K/S of the paints the synthetic charts are made of "
+        "(default: the Golden acrylic table shipped in pipeline/pigment/data/)",
+    )
+    p.add_argument("--n", type=int, default=8, help="charts: base pigments per chart")
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="charts: chart seeds")
+    p.add_argument(
+        "--k",
+        type=int,
+        choices=range(1, 7),
+        metavar="K",
+        help="charts: primaries of the KM model, 1-6 (default params.yaml: charts.k)",
+    )
+    p.add_argument(
+        "--library",
+        type=Path,
+        nargs="+",
+        help="runtime: released stroke libraries (default: the latest release of every one "
+        "under processed/libraries)",
+    )
+    p.add_argument("--json", action="store_true")
+
+
+def _decode(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.decode_eval import evaluate_decode
+
+    if args.truth is None or args.decoded is None:
+        print("error: eval decode needs --truth DIR and --decoded DIR", file=sys.stderr)
+        return 2
+    try:
+        result = evaluate_decode(args.truth, args.decoded)
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(result, indent=2, sort_keys=True))
+    else:
+        for key, value in result.items():
+            if key != "captures":
+                print(f"{key:32s} {value}")
+    return 0
+
+
+def _charts(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.chart_eval import evaluate_charts, table_5_1
+    from pipeline.params import load_params
+    from pipeline.pigment.paints import read_paints
+
+    read_paints(args.paints)  # a clear error when missing
+    k = int(load_params("charts")["k"]) if args.k is None else args.k
+    result = evaluate_charts(args.paints, n=args.n, seeds=tuple(args.seeds), k=k)
+    if args.json:
+        print(json.dumps(result, indent=2, sort_keys=True))
+    else:
+        print(f"hold-one-out ΔE76, N = {args.n}, K = {k}, chart seeds {args.seeds} (mean):")
+        print(table_5_1(result))
+    return 0
+
+
+def _stroke_libraries(paths: list[Path] | None) -> list:
+    """The libraries ``eval runtime`` measures: those named, else the latest release of
+    every stroke library under ``processed/libraries``."""
+    from pipeline.library import latest_release, load
+    from pipeline.runtime.brush import STROKE_KINDS
+
+    if paths:
+        libraries = [load(path) for path in paths]
+    else:
+        names = sorted(p.name for p in Path("processed/libraries").glob("*") if p.is_dir())
+        libraries = [load(latest_release(name)) for name in names]
+        libraries = [lib for lib in libraries if lib.kind in STROKE_KINDS]
+        if not libraries:
+            raise InputError("processed/libraries", "no stroke library released", "run ./run demo")
+    for library in libraries:
+        if library.kind not in STROKE_KINDS:
+            raise InputError(
+                library.path,
+                f"a {library.kind!r} library paints no strokes",
+                f"give --library a library of kind {' or '.join(STROKE_KINDS)}",
+            )
+    return libraries
+
+
+def _runtime(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.runtime_eval import evaluate_library, report_line
+
+    results = []
+    for library in _stroke_libraries(args.library):
+        results.append(evaluate_library(library, progress=not args.json))
+        if not args.json:
+            print(report_line(results[-1]), flush=True)
+    if args.json:
+        print(json.dumps(results, indent=2, sort_keys=True))
+    return 0
+
+
+EVALUATIONS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "decode": _decode,
+    "charts": _charts,
+    "runtime": _runtime,
+}
+"""What ``eval`` measures → how."""
+
+
+def main(args: argparse.Namespace) -> int:
+    return EVALUATIONS[args.stage](args)

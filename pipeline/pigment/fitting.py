@@ -1,0 +1,158 @@
+"""Fitting the pigment models on a compositing chart (dissertation §5.5): the build side.
+
+``fit(chart, method)`` returns the model's JSON record (plain lists, never pickles), which a
+pigment library releases and :class:`pipeline.pigment.prediction.PigmentModel` predicts from.
+
+- ``alpha`` (§5.5.1, Eq. 5.2–5.3): one optimised alpha and an intrinsic colour per base
+  pigment;
+- ``rbf`` (§5.5.2, Eq. 5.6–5.9): augmented radial basis interpolation on the 6-D
+  (background, foreground) input, linear kernel plus a linear polynomial;
+- ``km`` (§5.5.3, Eq. 5.10–5.17): K primaries (default 3) with spectral scattering and
+  absorption at L = 8 wavelength bands, mixing proportions per base pigment and a substrate
+  spectrum, fitted with the regularisers of Eq. 5.15–5.17 by bounded least squares from
+  several random starts. Scale-aware smoothness: the absorption and scattering spectra
+  are fitted as logarithms and the smoothness prior penalises differences of logs, so it
+  is blind to the overall scale of the coefficients (a thick chart's large, sharp
+  absorption is not flattened the way w_p = 60 on raw values flattens it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from pipeline.parallel import ordered_map
+from pipeline.pigment.km import SpectralWeights
+from pipeline.pigment.objectives import (
+    KM_WEIGHTS,
+    Chart,
+    KMLayout,
+    alpha_bounds,
+    alpha_residuals,
+    km_bounds,
+    km_residuals,
+    solve_batched,
+)
+
+
+def fit_alpha(chart: Chart, seed: int = 0) -> dict:
+    """Eq. 5.2–5.3: α and intrinsic colours β minimising the base and composite errors."""
+    n = len(chart.B)
+    rng = np.random.default_rng(seed)
+    lo, hi = alpha_bounds(n)
+    x0 = np.concatenate(
+        [
+            [0.5],
+            np.stack(
+                [rng.uniform(20, 80, n), rng.uniform(-20, 20, n), rng.uniform(-20, 20, n)], axis=1
+            ).ravel(),
+        ]
+    )
+    result = least_squares(alpha_residuals, x0, bounds=(lo, hi), args=(chart,))
+    return {
+        "method": "alpha",
+        "alpha": float(result.x[0]),
+        "beta": result.x[1:].reshape(n, 3).tolist(),
+        "chart": {"B": chart.B.tolist(), "C": chart.C.tolist(), "S": chart.S.tolist()},
+    }
+
+
+def fit_rbf(chart: Chart) -> dict:
+    """Eq. 5.6–5.9: augmented RBF, φ(r) = r, polynomial {1, x} on x = (B_i, B_j) ∈ R⁶."""
+    n = len(chart.B)
+    X = np.concatenate(
+        [np.repeat(chart.B, n, axis=0), np.tile(chart.B, (n, 1))], axis=1
+    )  # row t = (i, j): (background B_i, foreground B_j)
+    values = chart.C.reshape(n * n, 3)
+    phi = np.linalg.norm(X[:, None, :] - X[None, :, :], axis=2)
+    P = np.concatenate([np.ones((len(X), 1)), X], axis=1)
+    system = np.block([[phi, P], [P.T, np.zeros((P.shape[1], P.shape[1]))]])
+    rhs = np.concatenate([values, np.zeros((P.shape[1], 3))])
+    solution = np.linalg.lstsq(system, rhs, rcond=None)[0]
+    return {
+        "method": "rbf",
+        "centres": X.tolist(),
+        "lambda": solution[: len(X)].tolist(),
+        "gamma": solution[len(X) :].tolist(),
+    }
+
+
+N_BANDS = 8
+
+
+def band_weights(weights: SpectralWeights, n_bands: int = N_BANDS) -> SpectralWeights:
+    """L uniformly spaced wavelength bands: the XYZ weights summed over each band."""
+    groups = np.array_split(np.arange(len(weights.wavelengths_nm)), n_bands)
+    return SpectralWeights(
+        np.array([weights.wavelengths_nm[g].mean() for g in groups]),
+        np.array([weights.matrix[g].sum(axis=0) for g in groups]),
+    )
+
+
+def _km_restart(
+    x0: np.ndarray, chart: Chart, layout: KMLayout, bands: SpectralWeights, max_nfev: int
+):
+    """One start of :func:`fit_km`'s least squares (module level, for worker processes)."""
+    lo, hi = km_bounds(layout)
+    return solve_batched(
+        lambda t: km_residuals(t, chart, layout, bands, KM_WEIGHTS), x0, lo, hi, max_nfev
+    )
+
+
+def fit_km(
+    chart: Chart,
+    weights: SpectralWeights,
+    k: int = 3,
+    restarts: int = 4,
+    seed: int = 0,
+    max_nfev: int = 300,
+) -> dict:
+    """Eq. 5.13–5.17 by bounded least squares from ``restarts`` random starts.
+
+    The starts are drawn in order from ``seed`` and solved on every core
+    (:func:`pipeline.parallel.ordered_map`); the lowest cost wins, the first on a tie.
+    """
+    bands = band_weights(weights)
+    layout = KMLayout(len(chart.B), k, bands.matrix.shape[0])
+    rng = np.random.default_rng(seed)
+    starts = [
+        np.concatenate(
+            [
+                rng.uniform(-3, 1, 2 * k * layout.L),
+                rng.dirichlet(np.ones(k), layout.n).ravel(),
+                rng.uniform(0.8, 1.0, layout.L),
+            ]
+        )
+        for _ in range(restarts)
+    ]
+    solve = partial(_km_restart, chart=chart, layout=layout, bands=bands, max_nfev=max_nfev)
+    best = None
+    for result in ordered_map(solve, starts, desc="KM restarts", unit="start"):
+        if best is None or result.cost < best.cost:
+            best = result
+    log_s, log_a, m, xi = layout.split(best.x)
+    return {
+        "method": "km",
+        "k": k,
+        "bands": bands.to_json(),
+        "log_s": log_s.tolist(),
+        "log_a": log_a.tolist(),
+        "m": m.tolist(),
+        "xi": xi.tolist(),
+        "cost": float(best.cost),
+        "chart": {"B": chart.B.tolist(), "C": chart.C.tolist(), "S": chart.S.tolist()},
+    }
+
+
+FITS: dict[str, Callable[..., dict]] = {"alpha": fit_alpha, "rbf": fit_rbf, "km": fit_km}
+"""Model name → its fitting function."""
+
+
+def fit(chart: Chart, method: str = "km", **kwargs) -> dict:
+    """Train ``method`` on a chart (``km`` needs ``weights=``, the spectral weights)."""
+    if method not in FITS:
+        raise ValueError(f"unknown pigment model {method!r}; choose {', '.join(FITS)}")
+    return FITS[method](chart, **kwargs)

@@ -1,0 +1,54 @@
+"""``python -m pipeline render``: paint strokes from a released library (docs/runtime.md)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+HELP = "paint strokes from a released library (the runtime)"
+
+DEMO_BRUSHES = ("dry_brush", "watercolour")
+"""The stroke libraries of the demo picture (the real scan's joins them when released)."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--library", type=Path, help="a release folder (holding library.json)")
+    parser.add_argument("--path", type=Path, help="JSON path file (points, pressure, width, color)")
+    parser.add_argument("--out", type=Path, help="PNG to write")
+    parser.add_argument("--demo", type=Path, metavar="OUT", help="paint the demo picture into OUT")
+
+
+def _demo_canvas():
+    """The demo picture, painted with the latest release of each library it uses."""
+    from pipeline.library import latest_release, load
+    from pipeline.runtime.render import demo_picture
+
+    names = list(DEMO_BRUSHES)
+    if Path("processed/libraries/real_dry_brush").is_dir():
+        names.append("real_dry_brush")
+    brushes = {name: load(latest_release(name)) for name in names}
+    pigment = load(latest_release("acrylic_thin"))
+    smear, smudge = (load(latest_release(name)) for name in ("smear", "smudge"))
+    return demo_picture(brushes, pigment, smear, smudge)
+
+
+def main(args: argparse.Namespace) -> int:
+    from pipeline.library import LibraryError, load
+    from pipeline.runtime.render import read_path_file, render_paths
+
+    if not args.demo and not (args.library and args.path and args.out):
+        print("error: render needs --library, --path and --out (or --demo OUT)", file=sys.stderr)
+        return 2
+    try:
+        if args.demo:
+            canvas, out = _demo_canvas(), args.demo
+        else:
+            canvas = render_paths(load(args.library), read_path_file(args.path))
+            out = args.out
+    except (ValueError, LibraryError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    canvas.save(out)
+    print(f"rendered {out}")
+    return 0

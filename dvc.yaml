@@ -25,6 +25,7 @@ stages:
       - pipeline/pigment/__init__.py
       - pipeline/pigment/km.py
       - pipeline/pigment/paints.py
+      - pipeline/png.py
       - pipeline/progress.py
       - pipeline/simulate/__init__.py
       - pipeline/simulate/camera.py
@@ -72,6 +73,7 @@ stages:
         - pipeline/image_io.py
         - pipeline/parallel.py
         - pipeline/params.py
+        - pipeline/png.py
         - pipeline/progress.py
       params:
         - decode
@@ -105,6 +107,7 @@ stages:
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
+        - pipeline/png.py
         - pipeline/progress.py
       params:
         - mask
@@ -136,6 +139,7 @@ stages:
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
+        - pipeline/png.py
         - pipeline/progress.py
         - pipeline/vectorize/__init__.py
         - pipeline/vectorize/command.py
@@ -211,6 +215,7 @@ stages:
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
+        - pipeline/png.py
         - pipeline/progress.py
         - pipeline/release/__init__.py
         - pipeline/release/assemble.py
@@ -224,7 +229,6 @@ stages:
         - pipeline/runtime/colour.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
-        - pipeline/runtime/png.py
         - pipeline/runtime/preview.py
         - pipeline/runtime/query.py
       params:
@@ -269,6 +273,7 @@ stages:
         - pipeline/pigment/__init__.py
         - pipeline/pigment/km.py
         - pipeline/pigment/paints.py
+        - pipeline/png.py
         - pipeline/progress.py
       params:
         - charts.n
@@ -300,6 +305,7 @@ stages:
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
+        - pipeline/png.py
         - pipeline/progress.py
         - pipeline/release/__init__.py
         - pipeline/release/assemble.py
@@ -313,7 +319,6 @@ stages:
         - pipeline/runtime/colour.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
-        - pipeline/runtime/png.py
         - pipeline/runtime/preview.py
         - pipeline/runtime/query.py
       params:
@@ -357,6 +362,7 @@ stages:
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
+        - pipeline/png.py
         - pipeline/progress.py
         - pipeline/vectorize/__init__.py
         - pipeline/vectorize/endpoints.py
@@ -409,6 +415,7 @@ stages:
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
+        - pipeline/png.py
         - pipeline/progress.py
         - pipeline/vectorize/__init__.py
         - pipeline/vectorize/endpoints.py
@@ -449,6 +456,7 @@ stages:
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
+        - pipeline/png.py
         - pipeline/progress.py
         - pipeline/release/__init__.py
         - pipeline/release/assemble.py
@@ -462,7 +470,6 @@ stages:
         - pipeline/runtime/colour.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
-        - pipeline/runtime/png.py
         - pipeline/runtime/preview.py
         - pipeline/runtime/query.py
       params:
@@ -500,6 +507,7 @@ stages:
         - pipeline/morphology.py
         - pipeline/parallel.py
         - pipeline/params.py
+        - pipeline/png.py
         - pipeline/progress.py
         - pipeline/release/__init__.py
         - pipeline/release/assemble.py
@@ -513,7 +521,6 @@ stages:
         - pipeline/runtime/colour.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
-        - pipeline/runtime/png.py
         - pipeline/runtime/preview.py
         - pipeline/runtime/query.py
       params:

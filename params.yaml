@@ -31,23 +31,23 @@ sessions:
 # these. kind and version go into the release; sdf switches the signed distance field on
 # (§4.4.1).
 libraries:
-  dry_brush: {session: sample, captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.2.0, sdf: false}
-  watercolour: {session: sample, captures: shape-watercolour, matte: glaze, kind: shape, version: 0.2.0, sdf: false}
-  charcoal: {session: sample, captures: shape-charcoal, matte: opaque, kind: shape, version: 0.2.0, sdf: false}
-  decorative: {session: sample, captures: decorative-ink, matte: opaque, kind: decorative, version: 0.2.0, sdf: true}
-  real_dry_brush: {session: real_scan, captures: brushstroke, matte: opaque, kind: shape, version: 0.2.0, sdf: false}
+  dry_brush: {session: sample, captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
+  watercolour: {session: sample, captures: shape-watercolour, matte: glaze, kind: shape, version: 0.2.1, sdf: false}
+  charcoal: {session: sample, captures: shape-charcoal, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
+  decorative: {session: sample, captures: decorative-ink, matte: opaque, kind: decorative, version: 0.2.1, sdf: true}
+  real_dry_brush: {session: real_scan, captures: brushstroke, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
 
 # Pigment libraries (kind pigment): the chart capture (session, file-name prefix) they are
 # fitted on.
 pigments:
-  acrylic_thin: {session: sample, captures: chart-thin, version: 0.1.0}
+  acrylic_thin: {session: sample, captures: chart-thin, version: 0.1.1}
 
 # Interaction libraries (§3.5.2): smear (kind smear) and smudge (kind smudge) pairs, by
 # the session and file-name prefix of their captures.
 smears:
-  smear: {session: sample, captures: smear-red-blue, version: 0.1.0}
+  smear: {session: sample, captures: smear-red-blue, version: 0.1.1}
 smudges:
-  smudge: {session: sample, captures: smudge-blue, version: 0.1.0}
+  smudge: {session: sample, captures: smudge-blue, version: 0.1.1}
 
 charts:
   # Base paints per chart: an (N + 1) × (N + 1) grid of cells.

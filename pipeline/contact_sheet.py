@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.image_io import write_png
+from pipeline.png import write_png
 
 
 def thumbnail(image: np.ndarray, size: int) -> np.ndarray:

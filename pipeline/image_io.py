@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import OpenImageIO as oiio
 
@@ -17,10 +16,6 @@ from pipeline.colorimetry.srgb import srgb_encode
 FIXED_DATETIME = "1980:01:01 00:00:00"
 """The ``DateTime`` of written EXRs and textures: OpenImageIO stamps the current time into
 EXR and TIFF headers that have none, so the same pixels would give different bytes."""
-
-PNG_COMPRESSION_LEVEL = 3
-"""zlib level of written PNGs: 2.5x faster than OpenImageIO's default 6 on a 6 MP preview
-(0.83 s against 2.07 s) for files 9 % larger."""
 
 
 def _write(path: Path, image: np.ndarray, spec: oiio.ImageSpec) -> None:
@@ -96,25 +91,3 @@ def read_rgb8(path: Path) -> np.ndarray:
 def to_srgb8(linear_rgb: np.ndarray) -> np.ndarray:
     """8-bit sRGB of a linear Rec.709 image."""
     return np.round(srgb_encode(linear_rgb) * 255.0).astype(np.uint8)
-
-
-def write_png(path: Path, image: np.ndarray) -> None:
-    """Write an 8/16-bit grey or RGB(A) array (RGB order) as PNG, atomically."""
-    image = np.ascontiguousarray(image[..., None] if image.ndim == 2 else image)
-    c = image.shape[2]
-    fmt = {np.dtype(np.uint8): oiio.UINT8, np.dtype(np.uint16): oiio.UINT16}[image.dtype]
-    spec = oiio.ImageSpec(image.shape[1], image.shape[0], c, fmt)
-    spec.attribute("png:compressionLevel", PNG_COMPRESSION_LEVEL)
-    _write(path, image, spec)
-
-
-def png_bytes(image: np.ndarray) -> bytes:
-    """An 8-bit grey, RGB or RGBA array (RGB order) encoded as PNG in memory (fast setting)."""
-    image = np.ascontiguousarray(image)
-    if image.ndim == 3:
-        code = cv2.COLOR_RGBA2BGRA if image.shape[2] == 4 else cv2.COLOR_RGB2BGR
-        image = cv2.cvtColor(image, code)
-    ok, data = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
-    if not ok:
-        raise ValueError(f"cannot encode a {image.shape} {image.dtype} array as PNG")
-    return data.tobytes()

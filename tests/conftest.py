@@ -61,11 +61,13 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_itemcollected(item: pytest.Item) -> None:
-    """Mark a test by the heavy fixtures it needs (:data:`SLOW_FIXTURES`), before ``-m``
-    selects."""
+    """Mark a test by the heavy fixtures it needs (:data:`SLOW_FIXTURES`), and every test
+    under ``tests/e2e/`` as ``e2e``, before ``-m`` selects."""
     for fixture in getattr(item, "fixturenames", ()):
         for marker in SLOW_FIXTURES.get(fixture, ()):
             item.add_marker(marker)
+    if "e2e" in item.path.relative_to(REPO / "tests").parts[:1]:
+        item.add_marker("e2e")
 
 
 @pytest.hookimpl(trylast=True)
@@ -82,7 +84,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
     for item in items:
         names = sorted({str(m.args[0]) for m in item.iter_markers("xdist_group") if m.args})
-        names = names or [item.module.__name__.rsplit(".", 1)[-1]]
+        names = names or [item.module.__name__.replace(".", "_")]
         if "@" not in item.nodeid.rsplit("]", 1)[-1]:
             item._id = coerce_node_id(f"{item.nodeid}@{'_'.join(names)}")
 

@@ -8,7 +8,9 @@ from pathlib import Path
 
 PIPELINE = Path(__file__).resolve().parent.parent / "pipeline"
 
-RUNTIME_MAY_IMPORT = {"runtime", "library", "geometry", "morphology", "colorimetry", "pigment"}
+RUNTIME_MAY_IMPORT = {
+    "runtime", "library", "geometry", "morphology", "colorimetry", "pigment", "png", "atomic",
+}  # fmt: skip
 """What ``pipeline/runtime/`` may use: the library reader and numpy-only helpers."""
 
 

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import json
+import subprocess
 
+import numpy as np
 import pytest
 import yaml
 from PIL import Image
 
 from pipeline.checkout import clone_checkout
 from pipeline.library import load
-from pipeline.runtime.render import render_paths
 from pipeline.session import add_entry
 from tests.conftest import REAL_SCAN, REPO, dvc, run_pipeline
 
@@ -64,30 +65,53 @@ def _own(session: str, library: str) -> list[str]:
     return sorted([*stages, f"precompute@{library}", f"release@{library}"])
 
 
+NOT_RUN_FROM_README = ("./run demo", "./run test", "./run pipeline serve")
+"""README commands this test does not run: the demo and the suite (each a test of its own)
+and the server, which runs until stopped (tests/annotation/test_server.py)."""
+
+
+def readme_commands() -> list[str]:
+    """The shell commands of the README's ``sh`` blocks, in order (comments dropped)."""
+    commands, inside = [], False
+    for line in (REPO / "README.md").read_text().splitlines():
+        if line.strip().startswith("```"):
+            inside = line.strip() == "```sh"
+            continue
+        command = line.split("  #")[0].strip()
+        if inside and command and not command.startswith("#"):
+            commands.append(command)
+    return commands
+
+
 @pytest.mark.slow
 @pytest.mark.e2e
-def test_a_scanned_session_becomes_a_released_library(tmp_path):
+def test_the_readme_walk_through_releases_and_paints_a_library(tmp_path):
+    """Every command of the README, as written, in a fresh clone (the project's .venv
+    linked in, so ``./run`` sets nothing up): a scanned session becomes a released library
+    that paints; then a second session builds only its own stages."""
     clone = clone_checkout(REPO, tmp_path / "clone")
-    added = run_pipeline("session", "add", "mine", str(REAL_SCAN), "--capture", "scan", cwd=clone)
-    assert added.returncode == 0, added.stderr
-    assert (clone / "raw" / "mine.dvc").is_file()  # versioned by dvc add
-    library = run_pipeline("library", "add", "my_brush", "--session", "mine", cwd=clone)
-    assert library.returncode == 0, library.stderr
-    assert _stages_run(dvc("repro", "release@my_brush", cwd=clone)) == _own("mine", "my_brush")
+    (clone / ".venv").symlink_to(REPO / ".venv")
+    commands = [c for c in readme_commands() if not c.startswith(NOT_RUN_FROM_README)]
+    assert any("session add" in c for c in commands) and any("render" in c for c in commands)
+    outputs = {}
+    for command in commands:
+        result = subprocess.run(
+            ["bash", "-c", command], cwd=clone, capture_output=True, text=True, timeout=900
+        )
+        assert result.returncode == 0, f"{command}\n{result.stdout}\n{result.stderr}"
+        outputs[command] = result.stdout
+    assert (clone / "raw" / "my_session.dvc").is_file()  # versioned by dvc add
+    repro = next(out for c, out in outputs.items() if "dvc repro release@my_brush" in c)
+    assert _stages_run(repro) == _own("my_session", "my_brush")
     assert "up to date" in dvc("status", "release@my_brush", cwd=clone)
     released = load(clone / "processed" / "libraries" / "my_brush" / "0.1.0")
     assert len(released.exemplars) == 20
-    canvas = render_paths(
-        released,
-        {
-            "strokes": [{"points": [[40, 60], [400, 90]], "width": 50}],
-            "canvas": None,
-            "paper": "#ffffff",
-        },
-    )
-    # It paints along the path (how it looks is the runtime's matter: tests/test_runtime.py).
-    nominal_px = 361 * 50
-    assert (canvas.coverage > 0.1).sum() >= 0.5 * nominal_px
+    # It paints along the path (how it looks is the runtime's matter: tests/runtime/test_brush.py).
+    with Image.open(clone / "my.png") as painted:
+        ink = np.asarray(painted.convert("L")) < 200
+    assert ink.sum() >= 0.5 * 500 * 40, ink.sum()
+    report = next(out for c, out in outputs.items() if "eval runtime" in c)
+    assert "my_brush" in report
 
     # A second session: the scan re-encoded at 200 dpi, turned 90°, without a dpi tag. Its
     # resolution comes from the sheet's scale bars; only its own stages run.

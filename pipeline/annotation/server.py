@@ -43,7 +43,7 @@ from pipeline.formats.annotation import (
     AnnotationError,
     parse_annotation,
 )
-from pipeline.image_io import png_bytes
+from pipeline.png import png_bytes
 
 MAX_BODY_BYTES = 1 << 20
 """Request bodies above 1 MB are refused (HTTP 413)."""

@@ -9,7 +9,7 @@ from PIL import Image
 
 from pipeline.atomic import write_bytes_atomic
 from pipeline.capture.sheet import render_print, sheet_layout
-from pipeline.image_io import write_png
+from pipeline.png import write_png
 
 PRINT_DPI = 300.0
 

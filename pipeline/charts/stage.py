@@ -66,8 +66,9 @@ from pipeline.contact_sheet import finish_stage, thumbnail
 from pipeline.decode.calibration import REC709_TO_XYZ
 from pipeline.errors import InputError
 from pipeline.geometry import apply_homography
-from pipeline.image_io import read_image, to_srgb8, write_png
+from pipeline.image_io import read_image, to_srgb8
 from pipeline.pigment.paints import Paints
+from pipeline.png import write_png
 from pipeline.progress import progress, report
 
 SCHEMA_VERSION = 1

@@ -48,8 +48,9 @@ from pipeline.decode.fiducials import SheetDetection, detection_image, locate_sh
 from pipeline.decode.raw_input import LinearCapture, read_linear
 from pipeline.decode.scale_bar import find_scale_bars
 from pipeline.errors import ExposureError, InputError
-from pipeline.image_io import to_srgb8, write_exr, write_png
+from pipeline.image_io import to_srgb8, write_exr
 from pipeline.parallel import ItemResult, run_items
+from pipeline.png import write_png
 from pipeline.progress import report
 
 SCALE_BAR_MM = 50.8

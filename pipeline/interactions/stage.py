@@ -31,7 +31,7 @@ from pipeline.colorimetry.cielab import XYZ_to_Lab
 from pipeline.contact_sheet import finish_stage, thumbnail
 from pipeline.decode.calibration import REC709_TO_XYZ
 from pipeline.errors import InputError
-from pipeline.image_io import read_image, to_srgb8, write_png
+from pipeline.image_io import read_image, to_srgb8
 from pipeline.interactions.exemplar import (
     background_vectors,
     interaction_region,
@@ -47,6 +47,7 @@ from pipeline.interactions.separate import (
     separate,
 )
 from pipeline.parallel import ItemResult, run_items
+from pipeline.png import write_png
 from pipeline.progress import progress, report
 from pipeline.vectorize.stage import VectorizeError
 

@@ -29,7 +29,7 @@ from pipeline.capture.sheet import mm_to_px, rect_to_px_slices, render_ink, shee
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
 from pipeline.geometry import apply_homography
-from pipeline.image_io import read_image, to_srgb8, write_exr, write_png
+from pipeline.image_io import read_image, to_srgb8, write_exr
 from pipeline.masking.matte import (
     MATTE_KINDS,
     alpha_matte,
@@ -49,6 +49,7 @@ from pipeline.masking.segment import (
     stroke_regions,
 )
 from pipeline.parallel import ItemResult, isolated_map
+from pipeline.png import write_png
 from pipeline.progress import report
 
 
@@ -310,12 +311,7 @@ def write_exemplar(out_dir: Path, exemplar: MaskedExemplar) -> Path:
     """Write one exemplar's folder atomically (all files appear together or not at all)."""
     target = Path(out_dir) / exemplar.exemplar_id
     with atomic_dir(target) as tmp:
-        if not cv2.imwrite(
-            str(tmp / "mask.png"),
-            exemplar.mask.astype(np.uint8) * 255,
-            [cv2.IMWRITE_PNG_BILEVEL, 1],
-        ):
-            raise OSError(f"{target}: cannot write mask.png")
+        write_png(tmp / "mask.png", exemplar.mask.astype(np.uint8) * 255)
         write_png(tmp / "alpha.png", np.round(exemplar.alpha * 65535).astype(np.uint16))
         write_png(
             tmp / "lightness.png",

@@ -29,8 +29,9 @@ import OpenImageIO as oiio
 from pipeline.atomic import dumps_json
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
-from pipeline.image_io import FIXED_DATETIME, png_bytes, read_grey, read_rgb8
+from pipeline.image_io import FIXED_DATETIME, read_grey, read_rgb8
 from pipeline.library.reader import KINDS, load
+from pipeline.png import png_bytes
 from pipeline.release.folder import ReleaseFolder, immutable_release
 from pipeline.runtime.brush import STROKE_KINDS, Brush
 from pipeline.runtime.preview import preview_picture

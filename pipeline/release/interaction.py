@@ -26,7 +26,8 @@ import numpy as np
 from pipeline.atomic import dumps_json
 from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
-from pipeline.image_io import png_bytes, read_rgb8
+from pipeline.image_io import read_rgb8
+from pipeline.png import png_bytes
 from pipeline.release.assemble import check_release_target
 from pipeline.release.folder import ReleaseFolder, immutable_release
 

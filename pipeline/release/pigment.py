@@ -25,11 +25,11 @@ from pipeline.atomic import dumps_json
 from pipeline.colorimetry.colour_science import colour
 from pipeline.contact_sheet import contact_sheet
 from pipeline.errors import InputError
-from pipeline.image_io import png_bytes
 from pipeline.pigment.fitting import fit
 from pipeline.pigment.objectives import Chart
 from pipeline.pigment.paints import d65_weights
 from pipeline.pigment.prediction import predict
+from pipeline.png import png_bytes
 from pipeline.release.assemble import check_release_target
 from pipeline.release.folder import ReleaseFolder, immutable_release
 

@@ -16,10 +16,10 @@ import numpy as np
 
 from pipeline.library.reader import Library, LibraryError
 from pipeline.pigment.prediction import PigmentModel
+from pipeline.png import write_png
 from pipeline.runtime.brush import Stroke
 from pipeline.runtime.colour import Lab_to_srgb, parse_colour
 from pipeline.runtime.interaction import Interaction
-from pipeline.runtime.png import write_png
 from pipeline.runtime.query import check_path, make_query, pixels_uv, query_pixels
 
 MIN_COVERAGE = 0.01

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from pipeline import __version__
-from pipeline.atomic import atomic_path, write_json_atomic
+from pipeline.atomic import write_json_atomic
 from pipeline.capture.sheet import Rect, SheetLayout, mm_to_px, sheet_layout
 from pipeline.colorimetry.spectra import (
     camera_names,
@@ -37,6 +37,7 @@ from pipeline.colorimetry.spectra import (
 )
 from pipeline.geometry import apply_homography
 from pipeline.pigment.paints import THICKNESS, Paints
+from pipeline.png import write_png
 from pipeline.simulate.camera import (
     CFA_PATTERN,
     SENSORS,
@@ -157,10 +158,8 @@ def capture_stem(kind: str, medium: str, camera: str, illuminant: str, seed: int
 
 
 def _mask_png(path: Path, values: np.ndarray) -> None:
-    """Write an 8-bit grey PNG atomically."""
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), np.round(np.clip(values, 0, 1) * 255).astype(np.uint8)):
-            raise OSError(f"{path}: could not write PNG")
+    """Write values in [0, 1] as an 8-bit grey PNG atomically."""
+    write_png(path, np.round(np.clip(values, 0, 1) * 255).astype(np.uint8))
 
 
 def simulate_capture(

@@ -17,7 +17,7 @@ import rawpy
 from pipeline.capture.printing import write_sheet
 from pipeline.capture.sheet import LAYOUTS, PAPERS_MM, render_print, sheet_layout
 from pipeline.contact_sheet import thumbnail
-from pipeline.image_io import write_png
+from pipeline.png import write_png
 from pipeline.simulate.capture import simulate_capture
 from pipeline.simulate.media import MEDIA
 

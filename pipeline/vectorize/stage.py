@@ -32,10 +32,11 @@ from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
 from pipeline.formats.annotation import Annotation, AnnotationError, load_annotation
 from pipeline.geometry import arc_length
-from pipeline.image_io import read_grey, read_rgb8, write_exr, write_png
+from pipeline.image_io import read_grey, read_rgb8, write_exr
 from pipeline.inputs import inputs_sha256
 from pipeline.morphology import fill_holes
 from pipeline.parallel import ItemResult, run_items
+from pipeline.png import write_png
 from pipeline.progress import report
 from pipeline.vectorize.endpoints import propose_endpoints
 from pipeline.vectorize.etf import edge_tangent_flow

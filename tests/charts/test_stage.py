@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import LIBRARY_SCHEMA, TEST_DATA, run_pipeline
 
 from pipeline.colorimetry.colour_science import colour
 from pipeline.colorimetry.spectra import COLORIMETER, colorchecker_reference_Lab
 from pipeline.evaluation.chart_extraction_eval import evaluate_chart_capture
 from pipeline.pigment.paints import DEFAULT_PAINTS_CSV
+from tests.conftest import LIBRARY_SCHEMA, TEST_DATA, run_pipeline
 
 PAINTS = DEFAULT_PAINTS_CSV
 REAL_DNG = TEST_DATA / "colorchart_canon550d.dng"

@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, ServerProcess
 
 from pipeline.evaluation.spine_eval import spine_distance
 from pipeline.formats.annotation import load_annotation
+from tests.conftest import REPO, ServerProcess
 
 # Runs in one test worker with the other users of its session fixture (./run test).
 pytestmark = pytest.mark.xdist_group("matrix")

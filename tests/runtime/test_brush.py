@@ -7,16 +7,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import imported, run_pipeline
 
 from pipeline.colorimetry.colour_science import colour
 from pipeline.evaluation.mask_eval import true_exemplar
 from pipeline.evaluation.runtime_eval import evaluate_library, report_line
 from pipeline.image_io import read_grey
 from pipeline.library import LibraryError, load
+from pipeline.png import png_bytes
 from pipeline.runtime import Brush, Canvas, Interaction, Pigment
 from pipeline.runtime.interaction import MIN_EDGE_PX, across_omega, omega_edges, trailing_end
-from pipeline.runtime.png import png_bytes
+from tests.conftest import imported, run_pipeline
 
 # Runs in one test worker with the other users of its session fixture (./run test).
 pytestmark = pytest.mark.xdist_group("builds")

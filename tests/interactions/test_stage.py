@@ -8,7 +8,6 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
-from conftest import LIBRARY_SCHEMA, run_pipeline
 
 from pipeline.colorimetry.spectra import reflectances_colorchecker, xyz_weights_d65
 from pipeline.decode.calibration import REC709_TO_XYZ
@@ -19,6 +18,7 @@ from pipeline.interactions.stage import InteractionError, extract_smear
 from pipeline.library import load
 from pipeline.params import load_params
 from pipeline.simulate.smear import PAINTS
+from tests.conftest import LIBRARY_SCHEMA, run_pipeline
 
 SEED = 31
 OTHER_PAINTS_PAIRS = 6

@@ -8,11 +8,11 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
-from conftest import LIBRARY_SCHEMA, run_pipeline
 
 from pipeline.evaluation.smudge_eval import operator_error, registration_error
 from pipeline.interactions.exemplar import ATTENUATED_SIDES
 from pipeline.library import load
+from tests.conftest import LIBRARY_SCHEMA, run_pipeline
 
 STEM = "smudge-blue-nikon5100-D65-s8"
 

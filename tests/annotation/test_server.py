@@ -16,10 +16,11 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from conftest import ServerProcess, run_pipeline
 
 from pipeline.formats.annotation import load_annotation
-from pipeline.image_io import read_grey, write_png
+from pipeline.image_io import read_grey
+from pipeline.png import write_png
+from tests.conftest import ServerProcess, run_pipeline
 
 # Runs in one test worker with the other users of its session fixture (./run test).
 pytestmark = pytest.mark.xdist_group("matrix")
@@ -196,7 +197,7 @@ def _raw_get(server: ServerProcess, path: str, headers: dict | None = None) -> t
 
 def test_security(served, annotation_data):
     server, _, ids = served
-    secret = (Path(__file__).resolve().parents[1] / "pipeline" / "cli.py").read_text()[:60]
+    secret = (Path(__file__).resolve().parents[2] / "pipeline" / "cli.py").read_text()[:60]
     attempts = [
         "/api/libraries/dry_brush/exemplars/..%2F..%2F..%2Fpipeline%2Fcli.py",
         "/api/libraries/dry_brush/exemplars/%2Fetc%2Fpasswd",

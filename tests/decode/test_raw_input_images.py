@@ -7,7 +7,8 @@ import json
 
 import numpy as np
 
-from pipeline.image_io import read_image, write_png
+from pipeline.image_io import read_image
+from pipeline.png import write_png
 from tests.conftest import run_pipeline
 
 

@@ -170,6 +170,7 @@ async function openPosition(k) {
   url.searchParams.set("library", state.library);
   url.searchParams.set("exemplar", entry.id);
   window.history.replaceState(null, "", url);
+  if (exemplar.problem) message(`broken annotation file, not saved over: ${exemplar.problem}`, true);
   await refreshSpine();
 }
 
@@ -266,6 +267,10 @@ async function refreshSpine() {
     if (state.overlays.uv) await refreshUv();
   } catch (error) {
     if (ticket !== spineRequest) return;
+    if (error.status === 429) {
+      setTimeout(() => ticket === spineRequest && refreshSpine(), 150); // the server is busy with our older edits
+      return;
+    }
     state.geometry = null;
     showSpineError(error.message);
   }

@@ -103,8 +103,8 @@ def atomic_dir(path: Path) -> Iterator[Path]:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    old = path.with_name(f".{path.name}.old{os.getpid()}")
+    tmp = path.with_name(f".{path.name}{TEMPORARY}{os.getpid()}")
+    old = path.with_name(f".{path.name}{TEMPORARY}{os.getpid()}-old")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     try:

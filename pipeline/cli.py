@@ -34,6 +34,7 @@ COMMANDS: dict[str, str] = {
     "render": "pipeline.runtime.command",
     "eval": "pipeline.evaluation.command",
     "bench": "pipeline.bench.command",
+    "fuzz": "pipeline.fuzz.command",
     "demo-summary": "pipeline.release.summary_command",
 }
 """Command name → the module that implements it, in the order ``--help`` lists them."""

@@ -21,8 +21,10 @@ from __future__ import annotations
 import errno
 import multiprocessing
 import os
+import select
 import signal
 import sys
+import threading
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -95,6 +97,27 @@ def jobs() -> int:
     return len(os.sched_getaffinity(0))
 
 
+def exit_with(stage_pid: int) -> None:
+    """End this worker as soon as the stage's process ``stage_pid`` ends, however it ends.
+
+    Workers are forked from the fork server, which stays alive while any worker does, so
+    neither would notice a stage killed by SIGKILL: a daemon thread waits on a pidfd of
+    the stage (Linux ≥ 5.3; elsewhere nothing is watched) and exits the worker.
+    """
+    try:
+        watched = os.pidfd_open(stage_pid)
+    except ProcessLookupError:
+        os._exit(1)  # the stage has ended already
+    except (AttributeError, OSError):
+        return
+
+    def watch() -> None:
+        select.select([watched], [], [])
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-stage", daemon=True).start()
+
+
 def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str) -> Iterator[R]:
     """``map(func, items)`` over :func:`jobs` processes, with a progress bar.
 
@@ -117,7 +140,9 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
     context.set_forkserver_preload([getattr(func, "func", func).__module__])
     with _worker_environment():
         forkserver.ensure_running()
-    pool = ProcessPoolExecutor(max_workers=n - 1, mp_context=context)
+    pool = ProcessPoolExecutor(
+        max_workers=n - 1, mp_context=context, initializer=exit_with, initargs=(os.getpid(),)
+    )
     bar = tqdm(
         total=len(items),
         desc=f"{desc} ({n} jobs)",
@@ -203,8 +228,9 @@ OS_FIXES = {
 """What to do about the operating-system errors an item meets most."""
 
 
-def _child(func: Callable[[T], ItemResult], item: T, connection) -> None:
+def _child(func: Callable[[T], ItemResult], item: T, connection, stage_pid: int) -> None:
     """Run one item in its own process and send its result back."""
+    exit_with(stage_pid)
     try:
         connection.send(_guarded(func, item))
     finally:
@@ -255,7 +281,9 @@ def isolated_map(
             while turn not in finished:
                 while front < len(items) and len(running) < n:
                     reader, writer = context.Pipe(duplex=False)
-                    process = context.Process(target=_child, args=(func, items[front], writer))
+                    process = context.Process(
+                        target=_child, args=(func, items[front], writer, os.getpid())
+                    )
                     process.start()
                     writer.close()
                     running[front] = (process, reader)

@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Iterable, Iterator
+from pathlib import Path
 from typing import TypeVar
 
 from tqdm import tqdm
+
+from pipeline.atomic import sweep_temporaries
 
 T = TypeVar("T")
 
@@ -31,3 +34,11 @@ def progress(items: Iterable[T], desc: str, unit: str) -> Iterator[T]:
 def report(message: str) -> None:
     """Print one line to stderr without breaking an active progress bar."""
     tqdm.write(message, file=sys.stderr)
+
+
+def sweep_stopped_run(out_dir: Path, stage: str) -> None:
+    """Create ``out_dir`` and remove the temporaries a stopped run of ``stage`` left there
+    (a SIGKILL mid-write leaves dot-files no stage reads), saying so."""
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    for swept in sweep_temporaries(out_dir):
+        report(f"removed {swept}, left by a {stage} that was stopped part-way")

@@ -111,3 +111,52 @@ def test_a_crash_or_an_error_costs_its_item_only(monkeypatch, capsys, n_jobs):
         "note: item 6",
         "note: item 7",
     ]
+
+
+def _note_pids_and_wait(path: str) -> ItemResult:
+    """Write this worker's pid and its parent's (the fork server), then work for a minute."""
+    with open(f"{path}.tmp", "w") as handle:
+        handle.write(f"{os.getpid()} {os.getppid()}")
+    os.replace(f"{path}.tmp", path)
+    time.sleep(60)
+    return ItemResult("done")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"  # a zombie has died
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_killing_the_stage_leaves_no_worker_behind(tmp_path):
+    """SIGKILL of a stage's process mid-item: its workers and the fork server exit too."""
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO
+
+    notes = [str(tmp_path / name) for name in ("a", "b")]
+    code = (
+        "from pipeline.parallel import isolated_map\n"
+        "from tests.test_parallel import _note_pids_and_wait\n"
+        "if __name__ == '__main__':\n"
+        f"    list(isolated_map(_note_pids_and_wait, {notes!r}, 'wait', 'item'))\n"
+    )
+    stage = subprocess.Popen(
+        [sys.executable, "-c", code], cwd=REPO, env={**os.environ, "PIPELINE_JOBS": "2"},
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not all(os.path.exists(n) for n in notes) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    pids = {int(p) for n in notes for p in open(n).read().split()}
+    assert len(pids) == 3 and all(_alive(p) for p in pids)  # two workers, one fork server
+    stage.send_signal(signal.SIGKILL)
+    stage.wait()
+    deadline = time.monotonic() + 10
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [p for p in pids if _alive(p)], "processes outlived the killed stage"

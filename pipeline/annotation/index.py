@@ -13,8 +13,9 @@ from pathlib import Path
 
 from pipeline.formats.annotation import ID_PATTERN, Annotation
 
-STATES = ("todo", "done", "rejected", "flagged")
-"""An exemplar's state in the queue: annotation status ``accepted`` shows as ``done``."""
+STATES = ("todo", "done", "rejected", "flagged", "broken")
+"""An exemplar's state in the queue: annotation status ``accepted`` shows as ``done``;
+``broken``: its annotation file on disk does not follow the schema (edited by hand)."""
 
 
 @dataclass(frozen=True)

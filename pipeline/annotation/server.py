@@ -26,11 +26,16 @@ from __future__ import annotations
 import hmac
 import ipaddress
 import json
+import threading
+from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
+from starlette.concurrency import run_in_threadpool
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from pipeline.annotation.index import STATES, ExemplarEntry, ExemplarIndex, state_of
@@ -71,6 +76,39 @@ class ApiError(Exception):
     def __init__(self, status: int, error: str, fix: str = "", **extra):
         self.status, self.error, self.fix, self.extra = status, error, fix, extra
         super().__init__(error)
+
+
+SOLVES_PER_CLIENT = 2
+"""Spine solves and uv pictures one client address may have running at once: one client
+cannot take every core from the others (a large exemplar's solve is seconds of CPU)."""
+
+T = TypeVar("T")
+
+
+class SolveLimit:
+    """Counts the solves running per client; refuses one beyond :data:`SOLVES_PER_CLIENT`."""
+
+    def __init__(self, per_client: int = SOLVES_PER_CLIENT) -> None:
+        self.per_client = per_client
+        self._running: Counter[str] = Counter()
+        self._lock = threading.Lock()
+
+    async def run(self, request: Request, work: Callable[..., T], *args) -> T:
+        """``work(*args)`` in a worker thread (the event loop keeps serving saves), or 429."""
+        client = request.client.host if request.client else "?"
+        with self._lock:
+            if self._running[client] >= self.per_client:
+                raise ApiError(
+                    429,
+                    f"{self.per_client} solves of this client are running",
+                    "wait for them (the UI retries by itself)",
+                )
+            self._running[client] += 1
+        try:
+            return await run_in_threadpool(work, *args)
+        finally:
+            with self._lock:
+                self._running[client] -= 1
 
 
 def _error(status: int, error: str, fix: str = "", **extra) -> JSONResponse:
@@ -125,6 +163,7 @@ def create_app(
 ) -> FastAPI:
     """The annotation web app (API under ``/api``, the front end at ``/``)."""
     app = FastAPI(title="exemplar annotation", docs_url=None, redoc_url=None, openapi_url=None)
+    solves = SolveLimit()
 
     @app.exception_handler(ApiError)
     async def api_error(_request: Request, exc: ApiError):
@@ -166,11 +205,15 @@ def create_app(
                 "pick one from the queue",
             ) from None
 
-    def saved(e: ExemplarEntry) -> Annotation | None:
+    def saved(e: ExemplarEntry) -> tuple[Annotation | None, str | None]:
+        """The saved annotation and what is wrong with its file (one of them is None)."""
         try:
-            return store.read(e.library, e.exemplar_id)
+            return store.read(e.library, e.exemplar_id), None
         except AnnotationError as exc:
-            raise ApiError(500, str(exc), "fix or delete the file on disk") from exc
+            return None, str(exc)
+
+    def queue_state(a: Annotation | None, problem: str | None) -> str:
+        return "broken" if problem else state_of(a)
 
     async def body_annotation(request: Request, e: ExemplarEntry) -> Annotation:
         raw = await request.body()
@@ -201,7 +244,7 @@ def create_app(
         for library in index.libraries():
             counts = dict.fromkeys(STATES, 0)
             for e in index.exemplars(library):
-                counts[state_of(saved(e))] += 1
+                counts[queue_state(*saved(e))] += 1
             out.append({"name": library, "total": sum(counts.values()), "counts": counts})
         return out
 
@@ -213,14 +256,15 @@ def create_app(
             raise ApiError(404, f"no library {library!r}", "pick one from the list") from None
         rows = []
         for e in entries:
-            a = saved(e)
+            a, problem = saved(e)
             rows.append(
                 {
                     "id": e.exemplar_id,
-                    "state": state_of(a),
+                    "state": queue_state(a, problem),
                     "size_px": list(e.size_px),
                     "revision": 0 if a is None else a.revision,
                     "annotator": "" if a is None else a.annotator,
+                    **({"problem": problem} if problem else {}),
                 }
             )
         return rows
@@ -228,13 +272,15 @@ def create_app(
     @app.get("/api/libraries/{library}/exemplars/{exemplar_id}")
     def exemplar(library: str, exemplar_id: str) -> dict:
         e = entry(library, exemplar_id)
-        a = saved(e) or Annotation(exemplar_id=e.exemplar_id, library=e.library)
+        found, problem = saved(e)
+        a = found or Annotation(exemplar_id=e.exemplar_id, library=e.library)
         return {
             "id": e.exemplar_id,
             "library": e.library,
             "size_px": list(e.size_px),
-            "state": state_of(a if a.revision else None),
+            "state": queue_state(a if a.revision else None, problem),
             "annotation": a.to_json(),
+            **({"problem": problem} if problem else {}),
         }
 
     @app.get("/api/libraries/{library}/exemplars/{exemplar_id}/images/{layer}.png")
@@ -255,24 +301,26 @@ def create_app(
             raise ApiError(422, exc.problem, exc.fix) from exc
 
     @app.get("/api/libraries/{library}/exemplars/{exemplar_id}/proposal")
-    def proposal(library: str, exemplar_id: str) -> dict:
-        return propose(entry(library, exemplar_id), None)
+    async def proposal(library: str, exemplar_id: str, request: Request) -> dict:
+        return await solves.run(request, propose, entry(library, exemplar_id), None)
 
     @app.post("/api/libraries/{library}/exemplars/{exemplar_id}/spine")
     async def spine(library: str, exemplar_id: str, request: Request) -> dict:
         e = entry(library, exemplar_id)
         annotation = await body_annotation(request, e)
-        return propose(e, annotation)
+        return await solves.run(request, propose, e, annotation)
 
     @app.post("/api/libraries/{library}/exemplars/{exemplar_id}/uv")
     async def uv(library: str, exemplar_id: str, request: Request) -> Response:
         e = entry(library, exemplar_id)
         annotation = await body_annotation(request, e)
+        return Response(await solves.run(request, uv_png, e, annotation), media_type="image/png")
+
+    def uv_png(e: ExemplarEntry, annotation: Annotation) -> bytes:
         try:
-            picture = service.uv_picture(e.folder, annotation)
+            return png_bytes(service.uv_picture(e.folder, annotation))
         except InputError as exc:
             raise ApiError(422, exc.problem, exc.fix) from exc
-        return Response(png_bytes(picture), media_type="image/png")
 
     @app.put("/api/libraries/{library}/exemplars/{exemplar_id}/annotation")
     async def save(library: str, exemplar_id: str, request: Request) -> dict:
@@ -289,7 +337,8 @@ def create_app(
                 current=current,
             ) from exc
         except AnnotationError as exc:
-            raise ApiError(500, str(exc), "fix or delete the file on disk") from exc
+            # Locked, not a conflict: no save goes over a file nobody can read back.
+            raise ApiError(423, str(exc), "fix or delete the file on disk, then save") from exc
         return {"annotation": written.to_json(), "state": state_of(written)}
 
     if UI_DIR.is_dir():

@@ -69,7 +69,7 @@ from pipeline.geometry import apply_homography
 from pipeline.image_io import read_image, to_srgb8
 from pipeline.pigment.paints import Paints
 from pipeline.png import write_png
-from pipeline.progress import progress, report
+from pipeline.progress import progress, report, sweep_stopped_run
 
 SCHEMA_VERSION = 1
 GRIDS = ("auto", "sheet", "detect", "colorchecker")
@@ -316,7 +316,7 @@ def run_charts(
     paints: Paints | None = None,
 ) -> int:
     """Extract every decoded chart; one line per failure; exit status 2 when any failed."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    sweep_stopped_run(out_dir, "charts")
     failed, tiles = 0, []
     for path in progress(inputs, desc="charts", unit="chart"):
         try:

@@ -11,6 +11,7 @@ linearised through the sRGB curve unless they declare a linear colour space
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -26,6 +27,9 @@ from pipeline.colorimetry.srgb import srgb_decode
 from pipeline.errors import UnreadableCaptureError
 from pipeline.hashing import sha256_file
 from pipeline.image_io import read_image
+
+# tifffile logs every malformed tag of a corrupt file; read_linear reports the file once.
+logging.getLogger("tifffile").setLevel(logging.ERROR)
 
 RAW_SUFFIXES = {
     ".dng",
@@ -108,9 +112,11 @@ def dng_colour_matrix(path: Path) -> np.ndarray | None:
             for page in tif.pages:
                 tag = page.tags.get(50721)
                 if tag is not None:
-                    values = np.asarray(tag.value, dtype=np.float64).reshape(-1, 2)
-                    return (values[:, 0] / values[:, 1]).reshape(3, 3)
-    except (tifffile.TiffFileError, ValueError, KeyError, OSError):
+                    values = np.asarray(tag.value, dtype=np.float64).reshape(3, 3, 2)
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        matrix = values[..., 0] / values[..., 1]
+                    return matrix if np.all(np.isfinite(matrix)) else None
+    except (tifffile.TiffFileError, TypeError, ValueError, KeyError, IndexError, OSError):
         return None
     return None
 
@@ -137,18 +143,27 @@ def _normalised_mosaic(mosaic: np.ndarray, black: np.ndarray, white: float) -> n
     return out
 
 
+RAW_ERRORS = (rawpy.LibRawError, OSError, NotImplementedError, ValueError, IndexError, cv2.error)
+"""What LibRaw, rawpy and the demosaic raise on a corrupt or unsupported RAW file (rawpy
+has no pattern for a CFA it does not know: ``NotImplementedError: filters: 148``)."""
+
+
 def _read_raw(path: Path) -> LinearCapture:
     try:
-        with _quiet_stderr():
-            raw = rawpy.imread(str(path))
-            mosaic = raw.raw_image_visible.copy()
-    except (rawpy.LibRawError, OSError) as exc:
+        return _decode_raw(path)
+    except RAW_ERRORS as exc:
         detail = exc.args[0].decode() if exc.args and isinstance(exc.args[0], bytes) else exc
         raise UnreadableCaptureError(
             path,
             f"not a readable RAW file (LibRaw: {detail})",
             "re-copy it from the camera card (it may be truncated), or export it as DNG/TIFF",
         ) from exc
+
+
+def _decode_raw(path: Path) -> LinearCapture:
+    with _quiet_stderr():
+        raw = rawpy.imread(str(path))
+        mosaic = raw.raw_image_visible.copy()
     with raw:
         colours = raw.color_desc.decode()
         sites = raw.raw_pattern

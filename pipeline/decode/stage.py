@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from pipeline import __version__
-from pipeline.atomic import outputs_together, sweep_temporaries, write_json_atomic
+from pipeline.atomic import outputs_together, write_json_atomic
 from pipeline.capture.sheet import mm_to_px_matrix, rect_to_px_slices
 from pipeline.colorimetry.colour_science import colour
 from pipeline.colorimetry.correction import ColourCorrection, apply_correction, fit_correction
@@ -51,7 +51,7 @@ from pipeline.errors import ExposureError, InputError
 from pipeline.image_io import to_srgb8, write_exr
 from pipeline.parallel import ItemResult, run_items
 from pipeline.png import write_png
-from pipeline.progress import report
+from pipeline.progress import report, sweep_stopped_run
 
 SCALE_BAR_MM = 50.8
 """Printed length of the scan sheets' scale bars (2 inches)."""
@@ -344,9 +344,7 @@ def run_decode(inputs: list[Path], out_dir: Path, params: dict, no_sheet: bool =
     Failures do not stop the others; nothing partial is written for a failed input.
     Exit status 0 when all decoded, 2 when any failed.
     """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for swept in sweep_temporaries(out_dir):
-        report(f"removed {swept}, left by a decode that was stopped part-way")
+    sweep_stopped_run(out_dir, "decode")
     failed = 0
     seen: dict[str, Path] = {}
     todo = []

@@ -201,9 +201,11 @@ def load_annotation(path: Path) -> Annotation:
     """Read and validate one annotation file."""
     path = Path(path)
     try:
-        obj = json.loads(path.read_text())
+        obj = json.loads(path.read_bytes())
     except json.JSONDecodeError as exc:
         raise AnnotationError(path, f"not valid JSON ({exc.msg}, line {exc.lineno})", _FIX) from exc
+    except (UnicodeDecodeError, RecursionError) as exc:
+        raise AnnotationError(path, "not UTF-8 JSON of a sane depth", _FIX) from exc
     annotation = parse_annotation(obj, str(path))
     if annotation.exemplar_id != path.stem:
         raise AnnotationError(

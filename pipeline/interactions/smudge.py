@@ -52,7 +52,7 @@ from pipeline.interactions.registration import (
 from pipeline.interactions.separate import log_ratio
 from pipeline.interactions.stage import write_pair
 from pipeline.parallel import ItemResult, run_items
-from pipeline.progress import progress, report
+from pipeline.progress import progress, report, sweep_stopped_run
 from pipeline.vectorize.stage import VectorizeError
 
 EMPTY_ABSORBANCE = 0.2
@@ -254,7 +254,7 @@ def run_smudges(pairs: list[tuple[Path, Path]], decoded: Path, out_dir: Path, pa
     ``attenuation_mm``.
     """
     ppm, inset_mm = float(params["px_per_mm"]), float(params["cell_inset_mm"])
-    out_dir.mkdir(parents=True, exist_ok=True)
+    sweep_stopped_run(out_dir, "smudges")
     failed, tiles = 0, []
     for before, after in progress(pairs, desc="smudges", unit="pair"):
         stem = Path(before).stem.removesuffix("-before")

@@ -48,7 +48,7 @@ from pipeline.interactions.separate import (
 )
 from pipeline.parallel import ItemResult, run_items
 from pipeline.png import write_png
-from pipeline.progress import progress, report
+from pipeline.progress import progress, report, sweep_stopped_run
 from pipeline.vectorize.stage import VectorizeError
 
 CUT_REACH_PX = 3.0
@@ -187,7 +187,7 @@ def smear_one(cell: tuple, path: Path, meta: dict, params: dict, out_dir: Path) 
 
 def run_interactions(inputs: list[Path], out_dir: Path, params: dict, inset_mm: float) -> int:
     """Every smear cell of every capture, on every core; one line per failure; exit status."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    sweep_stopped_run(out_dir, "interactions")
     failed, tiles, total = 0, [], 0
     for path in progress(inputs, desc="interactions", unit="capture"):
         try:

@@ -50,7 +50,7 @@ from pipeline.masking.segment import (
 )
 from pipeline.parallel import ItemResult, isolated_map
 from pipeline.png import write_png
-from pipeline.progress import report
+from pipeline.progress import report, sweep_stopped_run
 
 
 @dataclass
@@ -373,7 +373,7 @@ def run_mask(
 ) -> int:
     """Mask every decoded capture, each in a process of its own; one line per failure, the
     others go on; exit status."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    sweep_stopped_run(out_dir, "mask")
     failed, tiles, overviews = 0, [], []
     work = partial(mask_one, out_dir=out_dir, params=params, matte=matte, px_per_mm=px_per_mm)
     for result in isolated_map(work, inputs, desc="mask", unit="capture"):

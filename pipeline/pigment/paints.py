@@ -52,7 +52,6 @@ def read_paints(path: Path | None = None) -> Paints:
     InputError
         The file is missing or not such a table.
     """
-    rows: dict[str, dict[float, tuple[float, float]]] = {}
     path = DEFAULT_PAINTS_CSV if path is None else Path(path)
     if not path.is_file():
         raise InputError(
@@ -60,14 +59,26 @@ def read_paints(path: Path | None = None) -> Paints:
             "measured paint K/S table not found",
             f"pass --paints, or check the table shipped at {DEFAULT_PAINTS_CSV}",
         )
-    with open(path, newline="") as handle:
-        for row in csv.DictReader(handle):
-            rows.setdefault(row["pigment"], {})[float(row["wavelength_nm"])] = (
-                float(row["K"]),
-                float(row["S"]),
-            )
+    fix = "give a UTF-8 CSV with columns pigment, wavelength_nm, K, S (see the shipped table)"
+    rows: dict[str, dict[float, tuple[float, float]]] = {}
+    line = 1
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            for line, row in enumerate(csv.DictReader(handle), start=2):
+                values = [float(row[c]) for c in ("wavelength_nm", "K", "S")]
+                if not (np.all(np.isfinite(values)) and min(values) >= 0 and row["pigment"]):
+                    raise InputError(path, f"line {line}: a negative or non-finite value", fix)
+                rows.setdefault(row["pigment"], {})[values[0]] = (values[1], values[2])
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(path, f"not a readable CSV ({exc})", fix) from exc
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(path, f"line {line}: a missing column or a non-number", fix) from exc
     names = tuple(sorted(rows))
+    if not names or any(sorted(rows[n]) != sorted(rows[names[0]]) for n in names):
+        raise InputError(path, "no paints, or paints measured at different wavelengths", fix)
     wavelengths = np.array(sorted(rows[names[0]]))
+    if len(wavelengths) < 3:
+        raise InputError(path, f"{len(wavelengths)} wavelengths (a spectrum needs many)", fix)
     K = np.array([[rows[n][w][0] for w in wavelengths] for n in names])
     S = np.array([[rows[n][w][1] for w in wavelengths] for n in names])
     return Paints(names, wavelengths, K, S)

@@ -38,7 +38,7 @@ from pipeline.precompute.fields import (
     oriented_neighbourhoods,
     signed_distance,
 )
-from pipeline.progress import report
+from pipeline.progress import report, sweep_stopped_run
 
 MASK_INPUTS = ("lightness.png", "alpha.png", "mask.png", "exemplar.json")
 VECTOR_INPUTS = ("vector.json", "uv.exr")
@@ -163,7 +163,7 @@ def run_precompute(
 ) -> int:
     """Precompute every vectorised exemplar, on every core; unchanged ones are skipped."""
     folders = sorted(p.parent for p in Path(vector_dir).glob("*/vector.json"))
-    out_dir.mkdir(parents=True, exist_ok=True)
+    sweep_stopped_run(out_dir, "precompute")
     for stale in remove_stale_dirs(out_dir, {f.name for f in folders}):
         report(f"note: {stale}: no longer vectorised, removed")
     work = partial(

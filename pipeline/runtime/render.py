@@ -16,52 +16,102 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.library.reader import Library
-from pipeline.runtime.brush import Brush
+from pipeline.runtime.brush import SHADINGS, Brush
 from pipeline.runtime.canvas import Canvas, Pigment
+from pipeline.runtime.colour import parse_colour
 from pipeline.runtime.interaction import Interaction
+from pipeline.runtime.query import check_path
 
 MARGIN = 40
 
 
+MAX_CANVAS_PX = 16384
+"""Largest canvas side a path file may ask for (or its points imply)."""
+MAX_WIDTH_PX = 2000.0
+"""Widest stroke a path file may ask for."""
+
+
 def read_path_file(path: Path) -> dict:
-    """The strokes and canvas of a path file, or a ValueError naming what is wrong."""
+    """The strokes and canvas of a path file, checked, or a ValueError naming what is wrong.
+
+    Returns ``{"strokes": [...], "canvas": (width, height) or None, "paper": colour}``, each
+    stroke ``{"points": (m, 2), "pressure": (m,) or None, "width": px or None, "color",
+    "shading"}`` with every value of the right type and range.
+    """
     try:
-        spec = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+        spec = json.loads(Path(path).read_bytes())
+    except (OSError, ValueError, RecursionError) as exc:
         raise ValueError(f"{path}: not a readable JSON path file ({exc})") from exc
     if isinstance(spec, dict) and "strokes" in spec:
         strokes, canvas, paper = spec["strokes"], spec.get("canvas"), spec.get("paper", "#ffffff")
     else:
         strokes, canvas, paper = spec if isinstance(spec, list) else [spec], None, "#ffffff"
-    if not strokes or not all(isinstance(s, dict) and "points" in s for s in strokes):
-        raise ValueError(f"{path}: every stroke needs 'points' ([[x, y], ...])")
-    return {"strokes": strokes, "canvas": canvas, "paper": paper}
+    if not isinstance(strokes, list) or not strokes:
+        raise ValueError(f"{path}: 'strokes' must be a list of strokes")
+    parse_colour(paper)
+    return {
+        "strokes": [_stroke(s, f"{path}: stroke {k}") for k, s in enumerate(strokes)],
+        "canvas": None if canvas is None else _canvas(canvas, path),
+        "paper": paper,
+    }
+
+
+def _canvas(canvas: object, path: Path) -> tuple[int, int]:
+    if (
+        not isinstance(canvas, list)
+        or len(canvas) != 2
+        or not all(isinstance(v, int) and 1 <= v <= MAX_CANVAS_PX for v in canvas)
+    ):
+        raise ValueError(f"{path}: canvas must be [width, height] in px, 1-{MAX_CANVAS_PX}")
+    return canvas[0], canvas[1]
+
+
+def _stroke(stroke: object, where: str) -> dict:
+    """One stroke of a path file, its values checked (:meth:`Brush.stroke`'s arguments)."""
+    if not isinstance(stroke, dict) or "points" not in stroke:
+        raise ValueError(f"{where}: every stroke needs 'points' ([[x, y], ...])")
+    try:
+        points = np.asarray(stroke["points"], np.float64)
+        pressure = stroke.get("pressure")
+        pressure = None if pressure is None else np.asarray(pressure, np.float64)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{where}: points and pressure must be numbers") from exc
+    points, pressure = check_path(points, pressure)
+    if np.abs(points).max() > MAX_CANVAS_PX:
+        raise ValueError(f"{where}: a point lies beyond {MAX_CANVAS_PX} px")
+    width = stroke.get("width")
+    if width is not None and (
+        isinstance(width, bool)
+        or not isinstance(width, int | float)
+        or not 0 < width <= MAX_WIDTH_PX
+    ):
+        raise ValueError(f"{where}: width must be a number of px in (0, {MAX_WIDTH_PX:g}]")
+    color = stroke.get("color", "#1e1e1e")
+    parse_colour(color)
+    shading = stroke.get("shading", "exemplar")
+    if shading not in SHADINGS:
+        raise ValueError(f"{where}: shading must be one of {', '.join(SHADINGS)}")
+    return {
+        "points": points,
+        "pressure": None if stroke.get("pressure") is None else pressure,
+        "width": None if width is None else float(width),
+        "color": color,
+        "shading": shading,
+    }
 
 
 def render_paths(library: Library, spec: dict) -> Canvas:
-    """Paint every stroke of a path spec with one library's brush."""
+    """Paint every stroke of a path spec (:func:`read_path_file`) with one library's brush."""
     brush = Brush(library)
     if spec["canvas"] is None:
-        points = np.concatenate(
-            [np.asarray(s["points"], float).reshape(-1, 2) for s in spec["strokes"]]
-        )
-        if not np.all(np.isfinite(points)):
-            raise ValueError("the path has NaN or infinite coordinates")
+        points = np.concatenate([s["points"] for s in spec["strokes"]])
         reach = MARGIN + brush.median_thickness
-        width, height = np.ceil(points.max(axis=0) + reach).astype(int)
+        width, height = np.clip(np.ceil(points.max(axis=0) + reach), 1, None).astype(int)
     else:
         width, height = spec["canvas"]
     canvas = Canvas(width, height, spec["paper"])
     for s in spec["strokes"]:
-        canvas.paint(
-            brush.stroke(
-                s["points"],
-                s.get("pressure"),
-                s.get("width"),
-                s.get("color", "#1e1e1e"),
-                s.get("shading", "exemplar"),
-            )
-        )
+        canvas.paint(brush.stroke(s["points"], s["pressure"], s["width"], s["color"], s["shading"]))
     return canvas
 
 

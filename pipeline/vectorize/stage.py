@@ -37,7 +37,7 @@ from pipeline.inputs import inputs_sha256
 from pipeline.morphology import fill_holes
 from pipeline.parallel import ItemResult, run_items
 from pipeline.png import write_png
-from pipeline.progress import report
+from pipeline.progress import report, sweep_stopped_run
 from pipeline.vectorize.endpoints import propose_endpoints
 from pipeline.vectorize.etf import edge_tangent_flow
 from pipeline.vectorize.ribs import greedy_ribs, outline_polygon
@@ -416,7 +416,7 @@ def run_vectorize(
 ) -> int:
     """Vectorise every exemplar of a mask folder, on every core; one line per failure."""
     folders = sorted(p.parent for p in Path(mask_dir).glob("*/exemplar.json"))
-    out_dir.mkdir(parents=True, exist_ok=True)
+    sweep_stopped_run(out_dir, "vectorize")
     for stale in remove_stale_dirs(out_dir, {f.name for f in folders}):
         report(f"note: {stale}: no longer in {mask_dir}, removed")
     work = partial(vectorize_one, out_dir=out_dir, params=params, annotations_dir=annotations_dir)

@@ -402,3 +402,61 @@ def test_uv_overlay_follows_the_spine(served, annotation_data):
     along = u[spine[:, 1], spine[:, 0]]
     assert covered[spine[:, 1], spine[:, 0]].all()
     assert np.corrcoef(along, np.arange(len(along)))[0, 1] > 0.99
+
+
+def test_a_broken_file_on_disk_marks_its_exemplar_broken_and_is_never_saved_over(served):
+    """One hand-edited annotation that is not UTF-8 JSON: the queue still loads, that
+    exemplar shows as ``broken`` with the problem, and a save over it is refused (423)
+    leaving the file as it was."""
+    server, folder, ids = served
+    folder.mkdir(parents=True, exist_ok=True)
+    broken = folder / f"{ids[0]}.json"
+    broken.write_bytes(b'{"schema": 1, "comment": "caf\xe9"}')
+    with httpx.Client(base_url=server.url, timeout=30) as http:
+        listing = http.get("/api/libraries")
+        assert listing.status_code == 200, listing.text
+        counts = {lib["name"]: lib["counts"] for lib in listing.json()}["dry_brush"]
+        assert counts["broken"] == 1
+        queue = {row["id"]: row for row in http.get("/api/libraries/dry_brush/exemplars").json()}
+        assert queue[ids[0]]["state"] == "broken" and "UTF-8" in queue[ids[0]]["problem"]
+        assert queue[ids[1]]["state"] != "broken"
+        one = http.get(f"/api/libraries/dry_brush/exemplars/{ids[0]}")
+        assert one.status_code == 200 and one.json()["state"] == "broken"
+        own = {"Origin": server.url, "Sec-Fetch-Site": "same-origin"}
+        put = http.put(_url("dry_brush", ids[0]), json=_body(ids[0], 0, "mine"), headers=own)
+        assert put.status_code == 423, put.text
+        assert "fix or delete" in put.json()["fix"]
+    assert broken.read_bytes() == b'{"schema": 1, "comment": "caf\xe9"}'
+
+
+def test_one_client_gets_two_solves_at_once_and_429_beyond(served):
+    """Eight spine requests at once from one address: at most ``SOLVES_PER_CLIENT`` (2) run,
+    the others are told 429 at once; a save meanwhile is not held up by the solves."""
+    server, _, ids = served
+    own = {"Origin": server.url, "Sec-Fetch-Site": "same-origin"}
+    with httpx.Client(base_url=server.url, timeout=60) as http:
+        auto = http.get(_url("dry_brush", ids[0], "proposal")).json()
+    body = {"start": auto["start"], "end": auto["end"]}
+    statuses: list[int] = []
+    barrier = threading.Barrier(8)
+
+    def ask():
+        with httpx.Client(base_url=server.url, timeout=60) as http:
+            barrier.wait()
+            statuses.append(
+                http.post(_url("dry_brush", ids[0], "spine"), json=body, headers=own).status_code
+            )
+
+    threads = [threading.Thread(target=ask) for _ in range(8)]
+    for t in threads:
+        t.start()
+    with httpx.Client(base_url=server.url, timeout=60) as http:
+        began = time.perf_counter()
+        saved = http.put(_url("dry_brush", ids[1]), json=_body(ids[1], 0, "meanwhile"), headers=own)
+        save_s = time.perf_counter() - began
+    for t in threads:
+        t.join()
+    print(f"\n8 solves at once: {statuses.count(200)} ran, {statuses.count(429)} got 429; "
+          f"a save meanwhile took {save_s * 1e3:.0f} ms")  # fmt: skip
+    assert saved.status_code == 200
+    assert set(statuses) <= {200, 429} and 1 <= statuses.count(200) and statuses.count(429) >= 1

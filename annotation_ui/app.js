@@ -45,6 +45,18 @@ function message(text, isError = false) {
   $("message").classList.toggle("error", isError);
 }
 
+// The server runs two solves per client at once and answers 429 beyond: ask again shortly.
+async function whenFree(request) {
+  for (;;) {
+    try {
+      return await request();
+    } catch (error) {
+      if (!(error instanceof ApiError) || error.status !== 429) throw error;
+      await new Promise((resolve) => setTimeout(resolve, 150));
+    }
+  }
+}
+
 async function tracked(promise) {
   state.pending += 1;
   try {
@@ -257,7 +269,7 @@ async function refreshSpine() {
   const { library, id } = state.exemplar;
   try {
     const geometry = await tracked(
-      ready ? api.spine(library, id, annotationBody()) : api.proposal(library, id),
+      whenFree(() => (ready ? api.spine(library, id, annotationBody()) : api.proposal(library, id))),
     );
     if (ticket !== spineRequest) return; // a newer edit has asked again
     state.geometry = geometry;
@@ -267,10 +279,6 @@ async function refreshSpine() {
     if (state.overlays.uv) await refreshUv();
   } catch (error) {
     if (ticket !== spineRequest) return;
-    if (error.status === 429) {
-      setTimeout(() => ticket === spineRequest && refreshSpine(), 150); // the server is busy with our older edits
-      return;
-    }
     state.geometry = null;
     showSpineError(error.message);
   }
@@ -289,7 +297,9 @@ async function refreshUv() {
   const ready = a.mode === "spine" ? a.spine && a.spine.length >= 2 : a.start && a.end;
   const body = ready ? annotationBody() : { ...annotationBody(), start: state.geometry?.start, end: state.geometry?.end };
   try {
-    images.uv = await tracked(api.uv(state.exemplar.library, state.exemplar.id, body).then(blobImage));
+    images.uv = await tracked(
+      whenFree(() => api.uv(state.exemplar.library, state.exemplar.id, body)).then(blobImage),
+    );
   } catch (error) {
     images.uv = null;
     message(error.message, true);

@@ -164,8 +164,9 @@ def fresh_clone(target: Path) -> Path:
         params["sample"]["decorative_sheets"] = 1
         params["sample"]["pairs_per_sheet"] = PAIRS_IN_CLONES
         params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "decorative")}
-        for library in params["libraries"].values():  # tests name the first release 0.1.0
-            library["version"] = "0.1.0"
+        for section in ("libraries", "smears", "smudges", "pigments"):
+            for library in params[section].values():  # tests name the first release 0.1.0
+                library["version"] = "0.1.0"
         params["sessions"] = {"sample": params["sessions"]["sample"]}
 
     return clone_checkout(REPO, target, smaller_sample)

@@ -29,7 +29,7 @@ from pipeline.hashing import sha256_file
 from pipeline.image_io import read_image
 
 # tifffile logs every malformed tag of a corrupt file; read_linear reports the file once.
-logging.getLogger("tifffile").setLevel(logging.ERROR)
+logging.getLogger("tifffile").setLevel(logging.CRITICAL)
 
 RAW_SUFFIXES = {
     ".dng",
@@ -105,6 +105,18 @@ def _quiet_stderr() -> Iterator[None]:
         os.close(saved)
 
 
+TIFF_METADATA_ERRORS = (
+    tifffile.TiffFileError,
+    TypeError,
+    ValueError,
+    KeyError,
+    IndexError,
+    OSError,
+)
+"""What tifffile raises on a corrupt header (``min()`` of a tuple and an int, for one): the
+make, model or colour matrix it was asked for is then unknown, never a traceback."""
+
+
 def dng_colour_matrix(path: Path) -> np.ndarray | None:
     """ColorMatrix1 (XYZ → camera) of a DNG, read from its TIFF tags."""
     try:
@@ -116,7 +128,7 @@ def dng_colour_matrix(path: Path) -> np.ndarray | None:
                     with np.errstate(divide="ignore", invalid="ignore"):
                         matrix = values[..., 0] / values[..., 1]
                     return matrix if np.all(np.isfinite(matrix)) else None
-    except (tifffile.TiffFileError, TypeError, ValueError, KeyError, IndexError, OSError):
+    except TIFF_METADATA_ERRORS:
         return None
     return None
 
@@ -220,7 +232,7 @@ def _raw_make_model(path: Path) -> tuple[str, str]:
             make = str(tags[271].value).strip() if 271 in tags else ""
             model = str(tags[272].value).strip() if 272 in tags else ""
             return make, model
-    except (tifffile.TiffFileError, ValueError, KeyError, OSError, IndexError):
+    except TIFF_METADATA_ERRORS:
         return "", ""
 
 

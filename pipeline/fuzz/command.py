@@ -22,10 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _instrument_pipeline(atheris) -> int:
+def _instrument_pipeline(atheris) -> None:
     """Coverage feedback from every function of the pipeline's loaded modules (all of
     numpy, colour-science and OpenCV's Python would take minutes to instrument)."""
-    count = 0
     for name, module in list(sys.modules.items()):
         if not name.startswith("pipeline.") or name.startswith("pipeline.fuzz"):
             continue
@@ -35,8 +34,6 @@ def _instrument_pipeline(atheris) -> int:
             for member in members:
                 if isinstance(member, types.FunctionType) and member.__module__ == name:
                     atheris.instrument_func(member)
-                    count += 1
-    return count
 
 
 def main(args: argparse.Namespace) -> int:

@@ -8,7 +8,6 @@ exception, a hang or a native crash is a finding.
 
 from __future__ import annotations
 
-import io
 import json
 import tempfile
 from collections.abc import Callable
@@ -75,15 +74,14 @@ def _annotation(data: bytes) -> None:
 @cache
 def _seed_library() -> Path:
     """A one-exemplar smudge release, written by the release writer."""
-    from pipeline.atomic import dumps_json
+    from pipeline.atomic import dumps_json, npz_bytes
     from pipeline.release.folder import ReleaseFolder
 
     root = _scratch() / "library"
     root.mkdir()
-    arrays = io.BytesIO()
-    np.savez(arrays, operator=np.zeros((4, 4), np.float32), before=np.ones((4, 4), np.float16))
+    arrays = {"operator": np.zeros((4, 4), np.float32), "before": np.ones((4, 4), np.float16)}
     folder = ReleaseFolder(root)
-    folder.put("exemplars/a.npz", arrays.getvalue())
+    folder.put("exemplars/a.npz", npz_bytes(arrays))
     folder.put("exemplars/a.json", dumps_json({"exemplar": {}}).encode())
     entry = {"id": "a", "arrays": "exemplars/a.npz", "record": "exemplars/a.json"}
     folder.write_manifest("t", "0.1.0", "smudge", {}, [], [entry])
@@ -146,13 +144,12 @@ def _path_seeds() -> list[bytes]:
 
 def _path(data: bytes) -> None:
     """The path file read and each stroke's query built (what a brush matches against)."""
-    from pipeline.runtime.query import check_path, make_query
+    from pipeline.runtime.query import make_query
     from pipeline.runtime.render import read_path_file
 
     spec = read_path_file(_as_file("path.json", data))
-    for stroke in spec["strokes"]:
-        points, pressure = check_path(stroke["points"], stroke["pressure"])
-        make_query(points, pressure, stroke["width"] or 20.0, 4.0)
+    for s in spec["strokes"]:
+        make_query(s["points"], s["pressure"], s["width"] or 20.0, 4.0)
 
 
 # ---------------------------------------------------------------- paint tables

@@ -56,7 +56,7 @@ def fit_alpha(chart: Chart, seed: int = 0) -> dict:
         "method": "alpha",
         "alpha": float(result.x[0]),
         "beta": result.x[1:].reshape(n, 3).tolist(),
-        "chart": {"B": chart.B.tolist(), "C": chart.C.tolist(), "S": chart.S.tolist()},
+        "chart": chart.to_json(),
     }
 
 
@@ -143,7 +143,7 @@ def fit_km(
         "m": m.tolist(),
         "xi": xi.tolist(),
         "cost": float(best.cost),
-        "chart": {"B": chart.B.tolist(), "C": chart.C.tolist(), "S": chart.S.tolist()},
+        "chart": chart.to_json(),
     }
 
 

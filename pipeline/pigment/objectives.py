@@ -29,6 +29,15 @@ class Chart:
         keep = [k for k in range(len(self.B)) if k != i]
         return Chart(self.B[keep], self.C[np.ix_(keep, keep)], self.S)
 
+    def to_json(self) -> dict:
+        """The chart as a model record holds it (plain lists)."""
+        return {"B": self.B.tolist(), "C": self.C.tolist(), "S": self.S.tolist()}
+
+    @classmethod
+    def from_json(cls, record: dict) -> Chart:
+        """Inverse of :meth:`to_json`."""
+        return cls(*(np.array(record[key]) for key in ("B", "C", "S")))
+
 
 # ---------------------------------------------------------------- alpha (§5.5.1)
 

@@ -39,13 +39,13 @@ from pipeline.pigment.objectives import (
 
 def predict_alpha(model: PigmentModel, fg: np.ndarray, bg: np.ndarray) -> np.ndarray:
     """Eq. 5.4, with the Eq. 5.5 refinement for predictions outside L* ∈ [0, 100]."""
-    model = model.record
-    alpha, S = model["alpha"], np.array(model["chart"]["S"])
+    record = model.record
+    alpha, S = record["alpha"], np.array(record["chart"]["S"])
     out = bg * (1 - alpha) + fg - (1 - alpha) * S
     bad = np.nonzero((out[..., 0] < 0) | (out[..., 0] > 100))
     if len(bad[0]) == 0:
         return out
-    chart = Chart(*(np.array(model["chart"][k]) for k in ("B", "C", "S")))
+    chart = Chart.from_json(record["chart"])
     n = len(chart.B)
     lo, hi = alpha_bounds(n)
     for index in zip(*bad, strict=True):
@@ -57,7 +57,7 @@ def predict_alpha(model: PigmentModel, fg: np.ndarray, bg: np.ndarray) -> np.nda
             return np.concatenate([alpha_residuals(theta[:-3], chart), query])
 
         x0 = np.concatenate(
-            [[alpha], np.ravel(model["beta"]), (q_f - (1 - alpha) * S) / max(alpha, 1e-3)]
+            [[alpha], np.ravel(record["beta"]), (q_f - (1 - alpha) * S) / max(alpha, 1e-3)]
         )
         x0[-3] = np.clip(x0[-3], 0, 100)
         x0[-2:] = np.clip(x0[-2:], -200, 200)
@@ -78,9 +78,9 @@ def predict_rbf(
     model: PigmentModel, fg: np.ndarray, bg: np.ndarray, chunk: int = 65536
 ) -> np.ndarray:
     """Eq. 5.7 at query points (Q_b, Q_f)."""
-    model = model.record
-    centres, lam = np.array(model["centres"]), np.array(model["lambda"])
-    gamma = np.array(model["gamma"])
+    record = model.record
+    centres, lam = np.array(record["centres"]), np.array(record["lambda"])
+    gamma = np.array(record["gamma"])
     query = np.concatenate([bg, fg], axis=-1).reshape(-1, 6)
     out = np.empty((len(query), 3))
     for start in range(0, len(query), chunk):
@@ -128,10 +128,10 @@ def _proportions(
     return m
 
 
-def _refine(model: dict, query: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _refine(record: dict, query: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eq. 5.20–5.21: re-fit σ and m with the query in the objective; ξ fixed."""
-    log_s, log_a, m, xi, bands = km_arrays(model)
-    chart = Chart(*(np.array(model["chart"][key]) for key in ("B", "C", "S")))
+    log_s, log_a, m, xi, bands = km_arrays(record)
+    chart = Chart.from_json(record["chart"])
     layout = KMLayout(len(chart.B), log_s.shape[0], len(xi))
     lo, hi = km_bounds(layout, extra=layout.k)
     nearest = int(np.argmin(np.linalg.norm(chart.B - query, axis=1)))

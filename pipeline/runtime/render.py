@@ -23,8 +23,7 @@ from pipeline.runtime.interaction import Interaction
 from pipeline.runtime.query import check_path
 
 MARGIN = 40
-
-
+"""px of paper left around the strokes when a path file names no canvas."""
 MAX_CANVAS_PX = 16384
 """Largest canvas side a path file may ask for (or its points imply)."""
 MAX_WIDTH_PX = 2000.0
@@ -35,8 +34,8 @@ def read_path_file(path: Path) -> dict:
     """The strokes and canvas of a path file, checked, or a ValueError naming what is wrong.
 
     Returns ``{"strokes": [...], "canvas": (width, height) or None, "paper": colour}``, each
-    stroke ``{"points": (m, 2), "pressure": (m,) or None, "width": px or None, "color",
-    "shading"}`` with every value of the right type and range.
+    stroke ``{"points": (m, 2), "pressure": (m,), "width": px or None, "color", "shading"}``
+    with every value of the right type and range (:func:`check_path`'s points and pressure).
     """
     try:
         spec = json.loads(Path(path).read_bytes())
@@ -93,7 +92,7 @@ def _stroke(stroke: object, where: str) -> dict:
         raise ValueError(f"{where}: shading must be one of {', '.join(SHADINGS)}")
     return {
         "points": points,
-        "pressure": None if stroke.get("pressure") is None else pressure,
+        "pressure": pressure,
         "width": None if width is None else float(width),
         "color": color,
         "shading": shading,

@@ -12,6 +12,7 @@ stages:
       - pipeline/capture/chart_grid.py
       - pipeline/capture/sheet.py
       - pipeline/cli.py
+      - pipeline/cluster.py
       - pipeline/colorimetry/__init__.py
       - pipeline/colorimetry/cielab.py
       - pipeline/colorimetry/colour_science.py
@@ -61,6 +62,7 @@ stages:
         - pipeline/capture/__init__.py
         - pipeline/capture/sheet.py
         - pipeline/cli.py
+        - pipeline/cluster.py
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/colour_science.py
         - pipeline/colorimetry/correction.py
@@ -95,6 +97,7 @@ stages:
         - pipeline/capture/__init__.py
         - pipeline/capture/sheet.py
         - pipeline/cli.py
+        - pipeline/cluster.py
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/cielab.py
         - pipeline/colorimetry/srgb.py
@@ -128,6 +131,7 @@ stages:
         - pipeline/__main__.py
         - pipeline/atomic.py
         - pipeline/cli.py
+        - pipeline/cluster.py
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/srgb.py
         - pipeline/contact_sheet.py
@@ -171,6 +175,7 @@ stages:
         - pipeline/__main__.py
         - pipeline/atomic.py
         - pipeline/cli.py
+        - pipeline/cluster.py
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/srgb.py
         - pipeline/errors.py
@@ -203,6 +208,7 @@ stages:
         - pipeline/__main__.py
         - pipeline/atomic.py
         - pipeline/cli.py
+        - pipeline/cluster.py
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/cielab.py
         - pipeline/colorimetry/colour_science.py
@@ -293,6 +299,7 @@ stages:
         - pipeline/__main__.py
         - pipeline/atomic.py
         - pipeline/cli.py
+        - pipeline/cluster.py
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/cielab.py
         - pipeline/colorimetry/colour_science.py
@@ -345,6 +352,7 @@ stages:
         - pipeline/capture/__init__.py
         - pipeline/capture/sheet.py
         - pipeline/cli.py
+        - pipeline/cluster.py
         - pipeline/contact_sheet.py
         - pipeline/decode/__init__.py
         - pipeline/decode/calibration.py
@@ -395,6 +403,7 @@ stages:
         - pipeline/capture/__init__.py
         - pipeline/capture/sheet.py
         - pipeline/cli.py
+        - pipeline/cluster.py
         - pipeline/contact_sheet.py
         - pipeline/decode/__init__.py
         - pipeline/decode/calibration.py
@@ -444,6 +453,7 @@ stages:
         - pipeline/__main__.py
         - pipeline/atomic.py
         - pipeline/cli.py
+        - pipeline/cluster.py
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/cielab.py
         - pipeline/colorimetry/colour_science.py
@@ -495,6 +505,7 @@ stages:
         - pipeline/__main__.py
         - pipeline/atomic.py
         - pipeline/cli.py
+        - pipeline/cluster.py
         - pipeline/colorimetry/__init__.py
         - pipeline/colorimetry/cielab.py
         - pipeline/colorimetry/colour_science.py

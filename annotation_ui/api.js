@@ -1,36 +1,9 @@
-// The annotation server's API (pipeline/annotation/server.py). Every call carries the
-// token when the page was opened with #token=... (the server prints that URL).
+// The annotation server's API (pipeline/annotation/server.py); every call carries the
+// token when the page was opened with #token=... (ui_common/http.js).
 
-const token = (() => {
-  const match = location.hash.match(/token=([^&]+)/);
-  if (match) sessionStorage.setItem("token", decodeURIComponent(match[1]));
-  return sessionStorage.getItem("token");
-})();
+import { ApiError, call } from "/common/http.js";
 
-export class ApiError extends Error {
-  constructor(status, body) {
-    super(body && body.error ? `${body.error}${body.fix ? "; " + body.fix : ""}` : `HTTP ${status}`);
-    this.status = status;
-    this.body = body;
-  }
-}
-
-async function call(method, path, body) {
-  const headers = {};
-  if (token) headers.Authorization = `Bearer ${token}`;
-  if (body !== undefined) headers["Content-Type"] = "application/json";
-  const response = await fetch(path, {
-    method,
-    headers,
-    body: body === undefined ? undefined : JSON.stringify(body),
-  });
-  const type = response.headers.get("Content-Type") || "";
-  if (!response.ok) {
-    const payload = type.includes("json") ? await response.json() : null;
-    throw new ApiError(response.status, payload);
-  }
-  return type.includes("json") ? response.json() : response.blob();
-}
+export { ApiError };
 
 const ex = (library, id) =>
   `/api/libraries/${encodeURIComponent(library)}/exemplars/${encodeURIComponent(id)}`;

@@ -157,3 +157,17 @@ def npz_bytes(arrays: dict[str, Any]) -> bytes:
 def write_npz_atomic(path: Path, arrays: dict[str, Any]) -> None:
     """Write :func:`npz_bytes` of ``arrays`` to ``path`` atomically."""
     write_bytes_atomic(path, npz_bytes(arrays))
+
+
+@contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """An exclusive ``flock`` on a folder (blocks until it is free): writers in other
+    processes that take it too are serialised, and nothing is written into the folder."""
+    import fcntl
+
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)

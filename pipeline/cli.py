@@ -32,6 +32,7 @@ COMMANDS: dict[str, str] = {
     "precompute": "pipeline.precompute.command",
     "release": "pipeline.release.command",
     "render": "pipeline.runtime.command",
+    "studio": "pipeline.studio.command",
     "eval": "pipeline.evaluation.command",
     "bench": "pipeline.bench.command",
     "fuzz": "pipeline.fuzz.command",

@@ -6,6 +6,8 @@ what it writes from them (contact sheets, summaries) is the same for any number 
 
 The number of workers is ``PIPELINE_JOBS`` (an environment variable, because it changes
 how fast a stage runs, never what it writes), by default the cores this process may use.
+With ``PIPELINE_SCHEDULER`` set the same items run on a Dask cluster instead
+(:mod:`pipeline.cluster`, docs/cluster.md), with the same results in the same order.
 A stage's items run through :func:`run_items`, each in a process of its own: a native
 crash (a decoder's segfault) costs that item only, and anything else an item raises is one
 ``error:`` line naming it. :func:`ordered_map` is for work that is one computation split
@@ -19,6 +21,7 @@ calls a function using :func:`ordered_map` needs an ``if __name__ == "__main__":
 from __future__ import annotations
 
 import errno
+import functools
 import multiprocessing
 import os
 import select
@@ -32,11 +35,14 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import forkserver
 from multiprocessing.connection import wait as connection_wait
+from pathlib import Path
 from typing import Literal, TypeVar
 
 import numpy as np
 from tqdm import tqdm
 
+from pipeline import cluster
+from pipeline.atomic import sweep_temporaries
 from pipeline.errors import InputError
 from pipeline.progress import progress, report
 
@@ -132,12 +138,19 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
     comes; no item after it is started.
     """
     items = list(items)
+    address = cluster.scheduler()
+    if address is not None and items:
+        for outcome in cluster.cluster_map(address, func, items, desc, unit, _module(func)):
+            if isinstance(outcome, BaseException):
+                raise outcome
+            yield outcome
+        return
     n = min(jobs(), len(items))
     if n <= 1:
         yield from map(func, progress(items, desc=desc, unit=unit))
         return
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload([getattr(func, "func", func).__module__])
+    context.set_forkserver_preload([_module(func)])
     with _worker_environment():
         forkserver.ensure_running()
     pool = ProcessPoolExecutor(
@@ -212,9 +225,14 @@ def _guarded(func: Callable[[T], ItemResult], item: T) -> ItemResult:
         said = exc.strerror or str(exc) or type(exc).__name__
         return ItemResult("failed", [f"error: {_name(item)}: {said}{where}; {fix}"])
     except Exception as exc:  # a bug, or an input nothing checks: that item only
-        said = f"{type(exc).__name__}: {exc}"[:300]
-        fix = "please report it with this file (the other items went on)"
-        return ItemResult("failed", [f"error: {_name(item)}: unexpected {said}; {fix}"])
+        return _unexpected(item, exc)
+
+
+def _unexpected(item: object, exc: BaseException) -> ItemResult:
+    """The ``error:`` line of an item that raised what nothing expects (a bug)."""
+    said = f"{type(exc).__name__}: {exc}"[:300]
+    fix = "please report it with this file (the other items went on)"
+    return ItemResult("failed", [f"error: {_name(item)}: unexpected {said}; {fix}"])
 
 
 OS_FIXES = {
@@ -246,23 +264,55 @@ def _crashed(item: object, exitcode: int | None) -> ItemResult:
     return ItemResult("failed", [f"error: {_name(item)}: the worker crashed ({how}); {fix}"])
 
 
+def _remote_failure(item: object, exc: BaseException) -> ItemResult:
+    """An item that came back from the cluster without a result: its workers kept dying
+    (:class:`pipeline.cluster.WorkerLost`), or its result could not be sent back."""
+    if isinstance(exc, cluster.WorkerLost):
+        fix = "the file may be corrupt, or the workers short of memory: see the workers' logs"
+        return ItemResult("failed", [f"error: {_name(item)}: every worker running it died; {fix}"])
+    return _unexpected(item, exc)
+
+
+def _module(func: Callable) -> str:
+    """The module a stage's item function (or a partial of it) comes from."""
+    return getattr(func, "func", func).__module__
+
+
 def isolated_map(
-    func: Callable[[T], ItemResult], items: Iterable[T], desc: str, unit: str
+    func: Callable[[T], ItemResult], items: Iterable[T], desc: str, unit: str, out_dir: Path
 ) -> Iterator[ItemResult]:
-    """``func`` over ``items``, each in a process of its own (at most :func:`jobs` at once),
-    results in input order.
+    """``func`` over ``items``, each in a process of its own (at most :func:`jobs` at once,
+    or on the Dask cluster of ``PIPELINE_SCHEDULER``: :mod:`pipeline.cluster`), results in
+    input order.
 
     A crash of native code (a decoder's segfault) ends that item's process only: it comes
     back as a failed item naming the signal, and the others go on. Every other error is an
     ``error:`` line of its item (:func:`_guarded`). Processes are forked from a server that
-    has imported ``func``'s module once; ``func`` and the items must be picklable.
+    has imported ``func``'s module once; ``func`` and the items must be picklable. Once
+    every item has finished, the temporaries a dead item process left in ``out_dir`` (the
+    folder the items write into) are removed: a retried item wrote its outputs whole.
     """
-    items = list(items)
+    yield from _isolated(func, list(items), desc, unit)
+    for swept in sweep_temporaries(out_dir):
+        report(f"removed {swept}, left by a worker that died part-way")
+
+
+def _isolated(
+    func: Callable[[T], ItemResult], items: list[T], desc: str, unit: str
+) -> Iterator[ItemResult]:
+    """:func:`isolated_map` without the sweep."""
+    address = cluster.scheduler()
+    if address is not None and items:
+        guarded = functools.partial(_guarded, func)
+        outcomes = cluster.cluster_map(address, guarded, items, desc, unit, _module(func))
+        for item, outcome in zip(items, outcomes, strict=True):
+            yield outcome if isinstance(outcome, ItemResult) else _remote_failure(item, outcome)
+        return
     n = min(jobs(), len(items))
     if n == 0:
         return
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload([getattr(func, "func", func).__module__])
+    context.set_forkserver_preload([_module(func)])
     with _worker_environment():
         forkserver.ensure_running()
     bar = tqdm(
@@ -309,13 +359,13 @@ def isolated_map(
 
 
 def run_items(
-    func: Callable[[T], ItemResult], items: Iterable[T], desc: str, unit: str
+    func: Callable[[T], ItemResult], items: Iterable[T], desc: str, unit: str, out_dir: Path
 ) -> tuple[Counter, list[tuple[np.ndarray, list[str]]]]:
     """A stage's items through :func:`isolated_map`: report each item's lines in input
     order; return how many items had each outcome, and the contact-sheet tiles in order."""
     outcomes: Counter = Counter()
     tiles = []
-    for result in isolated_map(func, items, desc=desc, unit=unit):
+    for result in isolated_map(func, items, desc=desc, unit=unit, out_dir=out_dir):
         outcomes[result.outcome] += 1
         for message in result.messages:
             report(message)

@@ -82,11 +82,34 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         return
     from _pytest.nodeid import coerce_node_id
 
+    groups = {}
     for item in items:
         names = sorted({str(m.args[0]) for m in item.iter_markers("xdist_group") if m.args})
         names = names or [item.module.__name__.replace(".", "_")]
+        groups[item] = "_".join(names)
         if "@" not in item.nodeid.rsplit("]", 1)[-1]:
-            item._id = coerce_node_id(f"{item.nodeid}@{'_'.join(names)}")
+            item._id = coerce_node_id(f"{item.nodeid}@{groups[item]}")
+    # The longest groups first (./run test keeps this order: --no-loadscope-reorder), so
+    # no worker starts one of them when the other has little left to do.
+    items.sort(key=lambda item: LONGEST_FIRST.get(groups[item], len(LONGEST_FIRST)))
+
+
+LONGEST_FIRST = {
+    name: rank
+    for rank, name in enumerate(
+        (
+            "builds",
+            "matrix",
+            "tests_test_session",
+            "tests_interactions_test_smudge",
+            "tests_pigment_test_fitting",
+            "tests_interactions_test_stage",
+            "tests_charts_test_stage",
+            "tests_e2e_test_real_scan",
+        )
+    )
+}
+"""Test groups by how long they take (``--durations`` of ./run test), longest first."""
 
 
 def imported(code: str, modules: tuple[str, ...]) -> list[str]:

@@ -9,7 +9,9 @@ import time
 
 import pytest
 
+from pipeline.errors import InputError
 from pipeline.parallel import ItemResult, jobs, ordered_map, run_items
+from tests.conftest import REPO
 
 
 def _slow_square(x: int) -> tuple[int, int]:
@@ -63,6 +65,36 @@ def test_a_workers_error_is_raised_in_order(monkeypatch):
     assert seen == [0, 1, 2]
 
 
+def _where(x: int) -> tuple[int, int, str | None, str | None]:
+    """x², after a pause that makes early items finish last; where and how it ran."""
+    time.sleep(0.05 * (6 - x))
+    env = os.environ
+    return x * x, os.getpid(), env.get("PIPELINE_JOBS"), env.get("PIPELINE_SCHEDULER")
+
+
+def test_on_a_dask_cluster_results_and_errors_keep_input_order(monkeypatch):
+    """``PIPELINE_SCHEDULER=local:2``: items run in two Dask worker processes, one job each
+    and no cluster of their own; results come back in input order, an error in its turn."""
+    monkeypatch.setenv("PIPELINE_SCHEDULER", "local:2")
+    monkeypatch.chdir(REPO)
+    results = list(ordered_map(_where, range(6), desc="test", unit="item"))
+    assert [r[0] for r in results] == [x * x for x in range(6)]
+    assert len({r[1] for r in results}) == 2 and os.getpid() not in {r[1] for r in results}
+    assert {r[2:] for r in results} == {("1", None)}
+    seen = []
+    with pytest.raises(ValueError, match="item 3 is bad"):
+        for value in ordered_map(_fail_on_three, range(8), desc="test", unit="item"):
+            seen.append(value)
+    assert seen == [0, 1, 2]
+
+
+@pytest.mark.parametrize("value", ["tcp://nohost", "127.0.0.1:8786", "local:0"])
+def test_bad_schedulers_are_refused_by_name(monkeypatch, value):
+    monkeypatch.setenv("PIPELINE_SCHEDULER", value)
+    with pytest.raises(InputError, match=f"PIPELINE_SCHEDULER='{value}'.*tcp://HOST:PORT"):
+        list(ordered_map(_fail_on_three, range(2), desc="test", unit="item"))
+
+
 @pytest.mark.parametrize("value", ["0", "-2", "two"])
 def test_bad_job_counts_are_refused_by_name(monkeypatch, value):
     monkeypatch.setenv("PIPELINE_JOBS", value)
@@ -89,21 +121,33 @@ def _unlucky(x: int) -> ItemResult:
     return ItemResult("done", [f"note: item {x}"])
 
 
-@pytest.mark.parametrize("n_jobs", ["1", "3"])
-def test_a_crash_or_an_error_costs_its_item_only(monkeypatch, capsys, n_jobs):
+CRASHED = {
+    "local": "error: 2: the worker crashed (signal 11, SIGSEGV); the file may be corrupt: open"
+    " it in another program, or re-copy it",
+    "dask": "error: 2: every worker running it died; the file may be corrupt, or the workers"
+    " short of memory: see the workers' logs",
+}
+
+
+@pytest.mark.parametrize("n_jobs", ["1", "3", "local:2"])
+def test_a_crash_or_an_error_costs_its_item_only(monkeypatch, capsys, tmp_path, n_jobs):
     """Each item runs in its own process: a segfault, a MemoryError, a full disk and a bug
     each give one ``error:`` line naming the item, in input order, and every other item
-    is done — with one job as with three."""
-    monkeypatch.setenv("PIPELINE_JOBS", n_jobs)
-    outcomes, _ = run_items(_unlucky, range(8), desc="test", unit="item")
+    is done — with one job as with three, and on a Dask cluster of two worker processes
+    (where the segfaulting item is retried on restarted workers, then given up)."""
+    dask = n_jobs.startswith("local:")
+    monkeypatch.setenv("PIPELINE_SCHEDULER" if dask else "PIPELINE_JOBS", n_jobs)
+    monkeypatch.chdir(REPO)  # Dask workers import this module from here
+    (tmp_path / ".left.tmp123").write_text("a dead item's temporary")
+    outcomes, _ = run_items(_unlucky, range(8), desc="test", unit="item", out_dir=tmp_path)
     assert outcomes == {"done": 4, "failed": 4}
+    assert not list(tmp_path.iterdir())  # swept once every item had finished
     err = capsys.readouterr().err.splitlines()
     lines = [line for line in err if line.startswith(("error:", "note:"))]
     assert lines == [
         "note: item 0",
         "note: item 1",
-        "error: 2: the worker crashed (signal 11, SIGSEGV); the file may be corrupt: open it"
-        " in another program, or re-copy it",
+        CRASHED["dask" if dask else "local"],
         "error: 3: out of memory; free memory, or run fewer items at once (PIPELINE_JOBS=1)",
         "error: 4: No space left on device (/out/4.exr); free disk space and run the stage again",
         "error: 5: unexpected ZeroDivisionError: division by zero; please report it with this"
@@ -136,14 +180,13 @@ def test_killing_the_stage_leaves_no_worker_behind(tmp_path):
     import subprocess
     import sys
 
-    from tests.conftest import REPO
-
     notes = [str(tmp_path / name) for name in ("a", "b")]
+    out = str(tmp_path)
     code = (
         "from pipeline.parallel import isolated_map\n"
         "from tests.test_parallel import _note_pids_and_wait\n"
         "if __name__ == '__main__':\n"
-        f"    list(isolated_map(_note_pids_and_wait, {notes!r}, 'wait', 'item'))\n"
+        f"    list(isolated_map(_note_pids_and_wait, {notes!r}, 'wait', 'item', {out!r}))\n"
     )
     stage = subprocess.Popen(
         [sys.executable, "-c", code], cwd=REPO, env={**os.environ, "PIPELINE_JOBS": "2"},

@@ -114,7 +114,8 @@ def test_the_readme_walk_through_releases_and_paints_a_library(tmp_path):
     assert "my_brush" in report
 
     # A second session: the scan re-encoded at 200 dpi, turned 90°, without a dpi tag. Its
-    # resolution comes from the sheet's scale bars; only its own stages run.
+    # resolution comes from the sheet's scale bars; only its own stages run, and its 20
+    # strokes are cut out (the later stages are the first library's).
     copy = tmp_path / "turned" / "turned_sheet.png"
     copy.parent.mkdir()
     with Image.open(REAL_SCAN) as scan:
@@ -123,13 +124,13 @@ def test_the_readme_walk_through_releases_and_paints_a_library(tmp_path):
     added = run_pipeline("session", "add", "turned", str(copy), "--capture", "scan", cwd=clone)
     assert added.returncode == 0, added.stderr
     run_pipeline("library", "add", "turned_brush", "--session", "turned", cwd=clone)
-    out = dvc("repro", "release@turned_brush", cwd=clone)
-    assert _stages_run(out) == _own("turned", "turned_brush")
-    assert "up to date" in dvc("status", "release@turned_brush", cwd=clone)
+    out = dvc("repro", "mask@turned_brush", cwd=clone)
+    assert _stages_run(out) == ["decode@turned", "mask@turned_brush"]
+    assert "up to date" in dvc("status", "mask@turned_brush", cwd=clone)
     record = json.loads((clone / "processed/decode/turned/turned_sheet.json").read_text())
     resolution = record["scan_resolution"]
     print(f"\nturned 200-dpi copy: {resolution['px_per_mm'] * 25.4:.1f} dpi from the scale bar")
     assert resolution["source"] == "scale bar" and resolution["stated_px_per_mm"] is None
     assert abs(resolution["px_per_mm"] * 25.4 / 200 - 1) < 0.02
-    turned_library = load(clone / "processed" / "libraries" / "turned_brush" / "0.1.0")
-    assert len(turned_library.exemplars) == 20
+    masks = (clone / "processed" / "mask" / "turned_brush").iterdir()
+    assert sum((p / "exemplar.json").is_file() for p in masks) == 20

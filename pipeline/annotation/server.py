@@ -15,16 +15,14 @@ API (JSON unless said otherwise; every error is ``{"error": ..., "fix": ...}``):
   on. 200 with the saved annotation, 409 with the current one when that is stale,
   422 when the body breaks the schema, 413 over 1 MB.
 
-Hardening: exemplars are looked up in the index by name (no path is built from a
-request), bodies are capped, responses carry a Content-Security-Policy, loopback binds
-accept only loopback host names (DNS rebinding), and with a token every ``/api`` call
-needs ``Authorization: Bearer <token>``.
+Hardening (:mod:`pipeline.web`): exemplars are looked up in the index by name (no path is
+built from a request), bodies are capped, responses carry a Content-Security-Policy,
+loopback binds accept only loopback host names (DNS rebinding), and with a token every
+``/api`` call needs ``Authorization: Bearer <token>``.
 """
 
 from __future__ import annotations
 
-import hmac
-import ipaddress
 import json
 import threading
 from collections import Counter
@@ -33,10 +31,8 @@ from pathlib import Path
 from typing import TypeVar
 
 from fastapi import FastAPI, Request
-from fastapi.responses import JSONResponse, Response
-from fastapi.staticfiles import StaticFiles
+from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
-from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from pipeline.annotation.index import STATES, ExemplarEntry, ExemplarIndex, state_of
 from pipeline.annotation.spine_service import SpineService, exemplar_picture
@@ -49,34 +45,9 @@ from pipeline.formats.annotation import (
     parse_annotation,
 )
 from pipeline.png import png_bytes
+from pipeline.web import ApiError, bind_refusal, harden, is_loopback, mount_pages
 
-MAX_BODY_BYTES = 1 << 20
-"""Request bodies above 1 MB are refused (HTTP 413)."""
 UI_DIR = Path(__file__).resolve().parents[2] / "annotation_ui"
-LOOPBACK_HOSTS = ["127.0.0.1", "localhost", "::1", "[::1]"]
-CSP = (
-    "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob:; "
-    "connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
-)
-
-
-def is_loopback(host: str) -> bool:
-    """True for ``localhost`` and loopback addresses (``127.0.0.0/8``, ``::1``)."""
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host.strip("[]")).is_loopback
-    except ValueError:
-        return False
-
-
-class ApiError(Exception):
-    """An error answered as ``{"error", "fix"}`` with an HTTP status."""
-
-    def __init__(self, status: int, error: str, fix: str = "", **extra):
-        self.status, self.error, self.fix, self.extra = status, error, fix, extra
-        super().__init__(error)
-
 
 SOLVES_PER_CLIENT = 2
 """Spine solves and uv pictures one client address may have running at once: one client
@@ -111,48 +82,6 @@ class SolveLimit:
                 self._running[client] -= 1
 
 
-def _error(status: int, error: str, fix: str = "", **extra) -> JSONResponse:
-    return JSONResponse({"error": error, "fix": fix, **extra}, status_code=status)
-
-
-class BodyLimit:
-    """ASGI middleware: refuse bodies over ``limit`` bytes (declared or streamed) with 413."""
-
-    def __init__(self, app, limit: int = MAX_BODY_BYTES):
-        self.app, self.limit = app, limit
-
-    async def __call__(self, scope, receive, send):
-        if scope["type"] != "http":
-            return await self.app(scope, receive, send)
-        declared = dict(scope.get("headers") or []).get(b"content-length")
-        too_big = _secure(_error(413, f"the request body is over {self.limit} bytes", "send less"))
-        if declared is not None and (not declared.isdigit() or int(declared) > self.limit):
-            return await too_big(scope, receive, send)
-        if declared is not None:
-            return await self.app(scope, receive, send)
-        # A streamed (chunked) body: read it up to the limit before the app sees any of it.
-        chunks, size, more = [], 0, True
-        while more:
-            message = await receive()
-            if message["type"] != "http.request":
-                return await self.app(scope, receive, send)  # the client went away
-            chunks.append(message.get("body", b""))
-            size += len(chunks[-1])
-            more = message.get("more_body", False)
-            if size > self.limit:
-                return await too_big(scope, receive, send)
-        replayed = False
-
-        async def replay():
-            nonlocal replayed
-            if not replayed:
-                replayed = True
-                return {"type": "http.request", "body": b"".join(chunks), "more_body": False}
-            return await receive()
-
-        return await self.app(scope, replay, send)
-
-
 def create_app(
     index: ExemplarIndex,
     store: AnnotationStore,
@@ -163,33 +92,8 @@ def create_app(
 ) -> FastAPI:
     """The annotation web app (API under ``/api``, the front end at ``/``)."""
     app = FastAPI(title="exemplar annotation", docs_url=None, redoc_url=None, openapi_url=None)
+    harden(app, token, loopback_only, "annotation page itself")
     solves = SolveLimit()
-
-    @app.exception_handler(ApiError)
-    async def api_error(_request: Request, exc: ApiError):
-        return _error(exc.status, exc.error, exc.fix, **exc.extra)
-
-    @app.middleware("http")
-    async def guard(request: Request, call_next):
-        if request.method not in SAFE_METHODS and not _same_origin(request):
-            # A page of another site may make a browser send a request here (text/plain
-            # needs no preflight): every request that writes or computes is refused.
-            return _secure(
-                _error(403, "a request from another site", "use the annotation page itself")
-            )
-        if token is not None and request.url.path.startswith("/api"):
-            given = request.headers.get("authorization", "")
-            if not hmac.compare_digest(given.encode(), f"Bearer {token}".encode()):
-                response = _error(
-                    401, "this server needs a token", "open the URL the server printed"
-                )
-                response.headers["WWW-Authenticate"] = "Bearer"
-                return _secure(response)
-        return _secure(await call_next(request))
-
-    if loopback_only:
-        app.add_middleware(TrustedHostMiddleware, allowed_hosts=LOOPBACK_HOSTS)
-    app.add_middleware(BodyLimit)
 
     def entry(library: str, exemplar_id: str) -> ExemplarEntry:
         try:
@@ -341,33 +245,8 @@ def create_app(
             raise ApiError(423, str(exc), "fix or delete the file on disk, then save") from exc
         return {"annotation": written.to_json(), "state": state_of(written)}
 
-    if UI_DIR.is_dir():
-        app.mount("/", StaticFiles(directory=UI_DIR, html=True), name="ui")
+    mount_pages(app, UI_DIR)
     return app
-
-
-SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
-
-
-def _same_origin(request: Request) -> bool:
-    """No browser says the request comes from another site: ``Sec-Fetch-Site`` is absent,
-    ``same-origin`` or ``none``, and ``Origin`` is absent or this server's own."""
-    site = request.headers.get("sec-fetch-site")
-    if site is not None and site not in ("same-origin", "none"):
-        return False
-    origin = request.headers.get("origin")
-    if origin is None:
-        return True
-    own = f"{request.url.scheme}://{request.headers.get('host', '')}"
-    return origin.rstrip("/").lower() == own.lower()
-
-
-def _secure(response: Response) -> Response:
-    response.headers["Content-Security-Policy"] = CSP
-    response.headers["X-Content-Type-Options"] = "nosniff"
-    response.headers["Referrer-Policy"] = "no-referrer"
-    response.headers["Cache-Control"] = "no-store"
-    return response
 
 
 def serve(
@@ -382,12 +261,9 @@ def serve(
 
     import uvicorn
 
-    if not is_loopback(host) and not token:
-        print(
-            f"error: binding {host} (not loopback) needs a token; "
-            "pass --token T (or set PIPELINE_UI_TOKEN), or bind 127.0.0.1",
-            file=sys.stderr,
-        )
+    refusal = bind_refusal(host, token, "PIPELINE_UI_TOKEN")
+    if refusal is not None:
+        print(refusal, file=sys.stderr)
         return 2
     if not Path(masks).is_dir():
         print(

@@ -11,13 +11,11 @@ serialised too, and nothing but the annotation files appears in ``raw/annotation
 
 from __future__ import annotations
 
-import fcntl
 import os
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
+from pipeline.atomic import folder_lock
 from pipeline.formats.annotation import (
     Annotation,
     annotation_path,
@@ -36,17 +34,6 @@ class StaleRevisionError(Exception):
         super().__init__(
             f"this save is based on revision {base_revision}, but the file is at revision {now}"
         )
-
-
-@contextmanager
-def folder_lock(folder: Path) -> Iterator[None]:
-    """An exclusive ``flock`` on a folder (blocks until it is free)."""
-    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
-        yield
-    finally:
-        os.close(fd)
 
 
 def _fsync_folder(folder: Path) -> None:

@@ -12,6 +12,8 @@ BENCHMARKS = (
     "library",
     "mask",
     "runtime",
+    "scale",
+    "studio",
     "vectorize",
 )
 """The benchmarks there are: each a module ``pipeline.bench.<name>``."""

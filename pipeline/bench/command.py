@@ -12,8 +12,11 @@ HELP = "benchmark a stage against a baseline in the same run"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("stage", choices=BENCHMARKS)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--repeats", type=int, help="timed runs per measurement (default: the benchmark's own)"
+    )
 
 
 def main(args: argparse.Namespace) -> int:
-    return importlib.import_module(f"pipeline.bench.{args.stage}").run(repeats=args.repeats)
+    bench = importlib.import_module(f"pipeline.bench.{args.stage}")
+    return bench.run() if args.repeats is None else bench.run(repeats=args.repeats)

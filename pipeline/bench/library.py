@@ -84,6 +84,8 @@ def run(repeats: int = 5) -> int:
         f"{t_loop * 1e6:.0f} us/px per-pixel loop ({t_loop / t_vec:.0f}x)"
     )
 
+    _print_import_times(repeats)
+
     from pipeline.checkout import clone_checkout
     from pipeline.hashing import sha256_tree
     from pipeline.parallel import jobs
@@ -113,6 +115,37 @@ def run(repeats: int = 5) -> int:
     for stage in sorted(stages, key=stages.get, reverse=True)[:8]:
         print(f"    {stage:32s} {stages[stage]:6.1f} s  {serial_stages.get(stage, 0):6.1f} s")
     return 0 if identical else 1
+
+
+STAGE_MODULES = {
+    "sample": "pipeline.simulate.sample",
+    "decode": "pipeline.decode.stage",
+    "mask": "pipeline.masking.stage",
+    "vectorize": "pipeline.vectorize.stage",
+    "precompute": "pipeline.precompute.stage",
+    "release": "pipeline.release.assemble",
+    "charts": "pipeline.charts.stage",
+    "interactions": "pipeline.interactions.stage",
+    "smudges": "pipeline.interactions.smudge",
+}
+"""Each DVC stage's command → the module its ``main`` imports (what a stage's new Python
+process pays for before it does any work)."""
+
+
+def _print_import_times(repeats: int) -> None:
+    """Seconds a new Python process takes for ``--help`` and to import each stage."""
+    import subprocess
+    import sys
+
+    def seconds(*args: str) -> float:
+        run = lambda: subprocess.run([sys.executable, *args], capture_output=True, check=True)  # noqa: E731
+        return median_seconds(run, max(repeats, 3))
+
+    print(f"  python -m pipeline --help: {seconds('-m', 'pipeline', '--help'):.2f} s (goal <= 0.5)")
+    bare = seconds("-c", "pass")
+    times = {stage: seconds("-c", f"import {m}") - bare for stage, m in STAGE_MODULES.items()}
+    said = ", ".join(f"{stage} {t:.2f}" for stage, t in times.items())
+    print(f"  import time per stage, s (beyond Python's own {bare:.2f} s): {said}")
 
 
 def _timed_repro(clone: Path, env: dict[str, str]) -> tuple[float | None, dict[str, float]]:

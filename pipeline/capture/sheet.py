@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cache
 
-import cv2
 import numpy as np
 
 from pipeline.colorimetry.srgb import srgb_encode
@@ -28,7 +27,8 @@ MARKERS_PER_SHEET = 6
 N_LAYOUT_CODES = len(PAPERS_MM) * len(LAYOUTS)
 MARKER_SIZE_MM = 15.0
 MARKER_INSET_MM = 6.0
-ARUCO_DICTIONARY = cv2.aruco.DICT_4X4_50
+ARUCO_DICTIONARY = 0
+"""``cv2.aruco.DICT_4X4_50`` (OpenCV is imported where it draws, not to list the layouts)."""
 
 WHITE_REFLECTANCE = 0.90
 GREY_REFLECTANCE = 0.18
@@ -212,6 +212,8 @@ def mm_to_px_matrix(px_per_mm: float) -> np.ndarray:
 @cache
 def marker_bits(marker_id: int) -> np.ndarray:
     """The 6×6 module pattern (1 = white) of an ArUco marker, border included."""
+    import cv2
+
     dictionary = cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY)
     image = cv2.aruco.generateImageMarker(dictionary, marker_id, 6, borderBits=1)
     return (image > 127).astype(np.uint8)
@@ -224,6 +226,8 @@ def rect_coverage(
 
     Returns the raster slices of the touched window and the coverage within it.
     """
+    import cv2
+
     shift = 4
     x0, y0, x1, y1 = (np.array(rect) * px_per_mm * (1 << shift)).round().astype(np.int64)
     pad = 2
@@ -262,6 +266,8 @@ def _text(
     ink: np.ndarray, text: str, at_mm: tuple[float, float], px_per_mm: float, height_mm: float = 2.5
 ) -> None:
     """Small black label with its baseline-left at ``at_mm``."""
+    import cv2
+
     scale = height_mm * px_per_mm / 22.0
     thickness = max(1, round(scale * 1.6))
     (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, thickness)

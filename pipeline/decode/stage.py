@@ -361,7 +361,7 @@ def run_decode(inputs: list[Path], out_dir: Path, params: dict, no_sheet: bool =
         seen[path.stem] = path
         todo.append(path)
     work = partial(decode_one, out_dir=out_dir, params=params, no_sheet=no_sheet)
-    outcomes, tiles = run_items(work, todo, desc="decode", unit="capture")
+    outcomes, tiles = run_items(work, todo, desc="decode", unit="capture", out_dir=out_dir)
     failed += outcomes["failed"]
     if tiles:
         write_png(out_dir / "contact_sheet.png", contact_sheet(tiles))

@@ -3,7 +3,7 @@ error (an :class:`~pipeline.errors.InputError`, the runtime's ``ValueError``). A
 exception, a hang or a native crash is a finding.
 
 >>> sorted(TARGETS)
-['annotation', 'images', 'manifest', 'paints', 'path']
+['annotation', 'images', 'manifest', 'painting', 'paints', 'path']
 """
 
 from __future__ import annotations
@@ -152,6 +152,42 @@ def _path(data: bytes) -> None:
         make_query(s["points"], s["pressure"], s["width"] or 20.0, 4.0)
 
 
+# ---------------------------------------------------------------- paintings
+
+
+def _painting_seeds() -> list[bytes]:
+    ref = {"name": "ink", "version": "0.1.0", "manifest_sha256": "0" * 64}
+    pigment = {**ref, "name": "acrylic"}
+    return [
+        json.dumps(
+            {
+                "schema": 1, "revision": 3, "canvas": [400, 300], "paper": "#fbfaf6",
+                "libraries": {"ink": ref, "acrylic": pigment},
+                "strokes": [
+                    {"id": "a1", "tool": "brush", "library": "ink", "pointer": "pen",
+                     "points": [[10, 10], [200, 120]], "pressure": [0.2, 0.9], "width": 20,
+                     "color": "#203060"},
+                    {"tool": "glaze", "library": "ink", "pigment": "acrylic", "method": "km",
+                     "points": [[50, 10], [60, 250]], "width": 80, "color": ["lab", 80, 5, 60]},
+                ],
+            }
+        ).encode()
+    ]  # fmt: skip
+
+
+def _painting(data: bytes) -> None:
+    """A painting parsed and written back: what it holds parses again to the same."""
+    from pipeline.runtime.painting import parse_painting
+
+    try:
+        obj = json.loads(data)
+    except (ValueError, RecursionError):
+        return
+    painting = parse_painting(obj, "painting")
+    again = parse_painting(json.loads(json.dumps(painting.to_json())), "again")
+    assert again.to_json() == painting.to_json()
+
+
 # ---------------------------------------------------------------- paint tables
 
 
@@ -213,6 +249,7 @@ TARGETS: dict[str, Target] = {
     "annotation": Target(_annotation_seeds, _annotation, (InputError,)),
     "manifest": Target(_manifest_seeds, _manifest, (InputError,)),
     "path": Target(_path_seeds, _path, (ValueError,)),
+    "painting": Target(_painting_seeds, _painting, (ValueError,)),
     "paints": Target(_paints_seeds, _paints, (InputError,)),
     "images": Target(lambda: list(_image_seeds()), _image, (InputError,)),
 }

@@ -282,7 +282,7 @@ def run_smudges(pairs: list[tuple[Path, Path]], decoded: Path, out_dir: Path, pa
             params=params,
             out_dir=out_dir,
         )
-        outcomes, done = run_items(work, cells, desc=stem, unit="cell")
+        outcomes, done = run_items(work, cells, desc=stem, unit="cell", out_dir=out_dir)
         failed += outcomes["failed"]
         tiles += done
     return finish_stage(

@@ -199,7 +199,7 @@ def run_interactions(inputs: list[Path], out_dir: Path, params: dict, inset_mm: 
             failed += 1
             continue
         work = partial(smear_one, path=path, meta=meta, params=params, out_dir=out_dir)
-        outcomes, done = run_items(work, cells, desc=Path(path).stem, unit="pair")
+        outcomes, done = run_items(work, cells, desc=Path(path).stem, unit="pair", out_dir=out_dir)
         total += outcomes["done"] + outcomes["failed"]
         failed += outcomes["failed"]
         tiles += done

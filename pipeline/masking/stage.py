@@ -376,7 +376,7 @@ def run_mask(
     sweep_stopped_run(out_dir, "mask")
     failed, tiles, overviews = 0, [], []
     work = partial(mask_one, out_dir=out_dir, params=params, matte=matte, px_per_mm=px_per_mm)
-    for result in isolated_map(work, inputs, desc="mask", unit="capture"):
+    for result in isolated_map(work, inputs, desc="mask", unit="capture", out_dir=out_dir):
         for message in result.messages:
             report(message)
         if result.outcome == "failed":

@@ -169,7 +169,7 @@ def run_precompute(
     work = partial(
         precompute_one, mask_dir=mask_dir, out_dir=out_dir, settings={**params, "sdf": sdf}
     )
-    outcomes, _ = run_items(work, folders, desc="precompute", unit="exemplar")
+    outcomes, _ = run_items(work, folders, desc="precompute", unit="exemplar", out_dir=out_dir)
     built, skipped, failed = (outcomes[k] for k in ("done", "unchanged", "failed"))
     print(
         f"precomputed {built} exemplars ({skipped} unchanged, {failed} failed) into {out_dir}",

@@ -12,9 +12,23 @@ evaluated by :class:`pipeline.pigment.prediction.PigmentModel`, which is numpy a
 >>> canvas.paint(stroke)  # doctest: +SKIP
 """
 
-from pipeline.runtime.brush import Brush, Stroke
-from pipeline.runtime.canvas import Canvas, Pigment
-from pipeline.runtime.interaction import Interaction
-from pipeline.runtime.matching import MatchingWeights
+import importlib
 
-__all__ = ["Brush", "Canvas", "Interaction", "MatchingWeights", "Pigment", "Stroke"]
+EXPORTS = {
+    "Brush": "pipeline.runtime.brush",
+    "Stroke": "pipeline.runtime.brush",
+    "Canvas": "pipeline.runtime.canvas",
+    "Pigment": "pipeline.runtime.canvas",
+    "Interaction": "pipeline.runtime.interaction",
+    "MatchingWeights": "pipeline.runtime.matching",
+}
+"""Public name → its module, imported on first use: ``python -m pipeline render --help``
+(or any other command's) does not pay for scipy."""
+
+__all__ = sorted(EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in EXPORTS:
+        raise AttributeError(f"module 'pipeline.runtime' has no attribute {name!r}")
+    return getattr(importlib.import_module(EXPORTS[name]), name)

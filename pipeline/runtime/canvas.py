@@ -66,7 +66,9 @@ class Canvas:
     def shape(self) -> tuple[int, int]:
         return self.coverage.shape
 
-    def _window(self, stroke: Stroke) -> tuple[tuple[slice, slice], tuple[slice, slice]]:
+    def window(self, stroke: Stroke) -> tuple[tuple[slice, slice], tuple[slice, slice]]:
+        """The canvas's (rows, cols) slices a stroke covers, and the same in the stroke's
+        own window; a ValueError for a stroke entirely off the canvas."""
         x0, y0 = stroke.origin
         h, w = stroke.shape
         H, W = self.shape
@@ -98,7 +100,7 @@ class Canvas:
         ValueError
             A stroke entirely off the canvas.
         """
-        canvas, local = self._window(stroke)
+        canvas, local = self.window(stroke)
         # The stroke's own pixels, in the window's coordinates (indices: faster than masks).
         rows, cols = stroke.pixels
         cover = stroke.coverage[rows, cols]
@@ -170,9 +172,10 @@ class Canvas:
             used.append(region.exemplar)
         return used
 
-    def srgb8(self) -> np.ndarray:
-        """The canvas as 8-bit sRGB."""
-        return np.round(Lab_to_srgb(self.Lab) * 255).astype(np.uint8)
+    def srgb8(self, window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """The canvas, or its ``(x0, y0, x1, y1)`` window, as 8-bit sRGB."""
+        Lab = self.Lab if window is None else self.Lab[window[1] : window[3], window[0] : window[2]]
+        return np.round(Lab_to_srgb(Lab) * 255).astype(np.uint8)
 
     def save(self, path) -> None:
         """Write the canvas as a PNG."""

@@ -46,7 +46,13 @@ def parse_colour(colour) -> np.ndarray:
             raise ValueError(f"colour {colour!r} is not #rrggbb") from exc
         return srgb_to_Lab(np.array(rgb))
     if isinstance(colour, tuple | list) and len(colour) == 4 and colour[0] == "lab":
-        return np.array(colour[1:], np.float64)
+        try:
+            Lab = np.array(colour[1:], np.float64)
+        except (TypeError, ValueError):
+            Lab = np.full(3, np.nan)
+        if not (np.all(np.isfinite(Lab)) and 0 <= Lab[0] <= 100 and np.all(np.abs(Lab[1:]) <= 200)):
+            raise ValueError(f"colour {colour!r}: CIELAB needs L 0-100 and |a|, |b| <= 200")
+        return Lab
     try:
         values = np.asarray(colour, np.float64)
     except (TypeError, ValueError):

@@ -17,6 +17,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--path", type=Path, help="JSON path file (points, pressure, width, color)")
     parser.add_argument("--out", type=Path, help="PNG to write")
     parser.add_argument("--demo", type=Path, metavar="OUT", help="paint the demo picture into OUT")
+    parser.add_argument(
+        "--painting", type=Path, help="replay a studio painting (processed/paintings/NAME.json)"
+    )
+    parser.add_argument(
+        "--libraries",
+        type=Path,
+        default=Path("processed/libraries"),
+        help="where a painting's libraries are released (default processed/libraries)",
+    )
 
 
 def _demo_canvas():
@@ -33,16 +42,37 @@ def _demo_canvas():
     return demo_picture(brushes, pigment, smear, smudge)
 
 
+def _painting_canvas(path: Path, libraries: Path):
+    """A studio painting replayed with its own releases of its libraries."""
+    import json
+
+    from pipeline.runtime.painting import PaintingError, open_libraries, parse_painting, replay
+
+    try:
+        obj = json.loads(path.read_bytes())
+    except (OSError, ValueError, RecursionError) as exc:
+        raise PaintingError(f"{path}: not a readable painting ({exc})") from None
+    painting = parse_painting(obj, str(path))
+    return replay(painting, open_libraries(painting, libraries))
+
+
 def main(args: argparse.Namespace) -> int:
     from pipeline.library import LibraryError, load
     from pipeline.runtime.render import read_path_file, render_paths
 
-    if not args.demo and not (args.library and args.path and args.out):
-        print("error: render needs --library, --path and --out (or --demo OUT)", file=sys.stderr)
-        return 2
+    if not args.demo and not (args.painting and args.out):
+        if not (args.library and args.path and args.out):
+            print(
+                "error: render needs --library, --path and --out (or --painting FILE --out "
+                "OUT, or --demo OUT)",
+                file=sys.stderr,
+            )
+            return 2
     try:
         if args.demo:
             canvas, out = _demo_canvas(), args.demo
+        elif args.painting:
+            canvas, out = _painting_canvas(args.painting, args.libraries), args.out
         else:
             canvas = render_paths(load(args.library), read_path_file(args.path))
             out = args.out

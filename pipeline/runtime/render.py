@@ -49,7 +49,7 @@ def read_path_file(path: Path) -> dict:
         raise ValueError(f"{path}: 'strokes' must be a list of strokes")
     parse_colour(paper)
     return {
-        "strokes": [_stroke(s, f"{path}: stroke {k}") for k, s in enumerate(strokes)],
+        "strokes": [check_stroke(s, f"{path}: stroke {k}") for k, s in enumerate(strokes)],
         "canvas": None if canvas is None else _canvas(canvas, path),
         "paper": paper,
     }
@@ -65,7 +65,7 @@ def _canvas(canvas: object, path: Path) -> tuple[int, int]:
     return canvas[0], canvas[1]
 
 
-def _stroke(stroke: object, where: str) -> dict:
+def check_stroke(stroke: object, where: str) -> dict:
     """One stroke of a path file, its values checked (:meth:`Brush.stroke`'s arguments)."""
     if not isinstance(stroke, dict) or "points" not in stroke:
         raise ValueError(f"{where}: every stroke needs 'points' ([[x, y], ...])")
@@ -75,7 +75,10 @@ def _stroke(stroke: object, where: str) -> dict:
         pressure = None if pressure is None else np.asarray(pressure, np.float64)
     except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"{where}: points and pressure must be numbers") from exc
-    points, pressure = check_path(points, pressure)
+    try:
+        points, pressure = check_path(points, pressure)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
     if np.abs(points).max() > MAX_CANVAS_PX:
         raise ValueError(f"{where}: a point lies beyond {MAX_CANVAS_PX} px")
     width = stroke.get("width")
@@ -86,7 +89,10 @@ def _stroke(stroke: object, where: str) -> dict:
     ):
         raise ValueError(f"{where}: width must be a number of px in (0, {MAX_WIDTH_PX:g}]")
     color = stroke.get("color", "#1e1e1e")
-    parse_colour(color)
+    try:
+        parse_colour(color)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
     shading = stroke.get("shading", "exemplar")
     if shading not in SHADINGS:
         raise ValueError(f"{where}: shading must be one of {', '.join(SHADINGS)}")

@@ -420,7 +420,7 @@ def run_vectorize(
     for stale in remove_stale_dirs(out_dir, {f.name for f in folders}):
         report(f"note: {stale}: no longer in {mask_dir}, removed")
     work = partial(vectorize_one, out_dir=out_dir, params=params, annotations_dir=annotations_dir)
-    outcomes, tiles = run_items(work, folders, desc="vectorize", unit="exemplar")
+    outcomes, tiles = run_items(work, folders, desc="vectorize", unit="exemplar", out_dir=out_dir)
     if tiles:
         write_png(out_dir / "contact_sheet.png", contact_sheet(tiles, columns=6))
     unchanged, skipped, failed = (outcomes[k] for k in ("unchanged", "skipped", "failed"))

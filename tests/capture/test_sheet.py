@@ -72,3 +72,12 @@ def test_sheet_has_references_ruler_and_cells():
     for i, a in enumerate(rects):
         for b in rects[i + 1 :]:
             assert a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1], (a, b)
+
+
+def test_the_marker_dictionary_is_opencvs_4x4_50():
+    """The sheet names its ArUco dictionary by number (OpenCV loads only where it draws)."""
+    import cv2
+
+    from pipeline.capture.sheet import ARUCO_DICTIONARY
+
+    assert ARUCO_DICTIONARY == cv2.aruco.DICT_4X4_50

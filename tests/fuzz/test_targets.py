@@ -12,10 +12,17 @@ from hypothesis import strategies as st
 
 from pipeline.fuzz.targets import TARGETS
 
-EXAMPLES = {"annotation": 1200, "manifest": 1000, "path": 1200, "paints": 1500, "images": 800}
+EXAMPLES = {
+    "annotation": 1200,
+    "manifest": 1000,
+    "path": 1200,
+    "painting": 1200,
+    "paints": 1500,
+    "images": 800,
+}
 """Inputs per target: about 25 s for all five on one core (the suite's budget is 60 s)."""
 
-JSON_TARGETS = ("annotation", "manifest", "path")
+JSON_TARGETS = ("annotation", "manifest", "path", "painting")
 
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=12),

@@ -1,0 +1,290 @@
+"""A painting: the log of strokes that replays to its picture (docs/formats/painting.md).
+
+A painting names the canvas (size, paper), the libraries it was painted with (each by
+name, version and manifest sha256) and its strokes in the order they were laid, each with
+its tool and everything the tool needs. Replaying the log with the same libraries gives
+the same pixels, so the studio's canvas, ``render --painting`` and a PNG export are the
+same bytes. :func:`parse_painting` checks everything a file or a request may hold;
+:func:`open_libraries` refuses a library that is not released or not the one painted with.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.library.reader import Library, load
+from pipeline.runtime.brush import Brush
+from pipeline.runtime.canvas import Canvas, Pigment
+from pipeline.runtime.colour import parse_colour
+from pipeline.runtime.interaction import Interaction
+from pipeline.runtime.render import check_stroke
+
+SCHEMA = 1
+MAX_CANVAS_PX = 8192
+MAX_STROKES = 20000
+MAX_POINTS = 20000
+"""Points one stroke may hold (a 10-second pen stroke at 240 Hz holds 2400)."""
+STROKE_KINDS = ("shape", "decorative")
+TOOLS = {"brush": STROKE_KINDS, "glaze": STROKE_KINDS, "smear": STROKE_KINDS, "smudge": ("smudge",)}
+"""Tool → the kinds of library its ``library`` may be; a glaze's ``pigment`` is a pigment
+library, a smear's ``smear`` a smear library."""
+PIGMENT_METHODS = ("km", "rbf", "alpha")
+POINTERS = ("pen", "mouse", "touch")
+"""What drew a stroke (Pointer Events' pointerType): a mouse's or finger's pressure is a
+taper the page chose, a pen's its own."""
+NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
+VERSION = re.compile(r"^\d{1,4}\.\d{1,4}\.\d{1,4}$")
+SHA256 = re.compile(r"^[0-9a-f]{64}$")
+STROKE_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+"""A stroke's id (the studio's, so a retried request is never painted twice)."""
+
+
+class PaintingError(ValueError):
+    """A painting that cannot be read or replayed; the message names the file and the fix."""
+
+
+@dataclass(frozen=True)
+class LibraryRef:
+    """A released library as a painting names it."""
+
+    name: str
+    version: str
+    manifest_sha256: str
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "version": self.version, "manifest_sha256": self.manifest_sha256}
+
+
+@dataclass
+class Painting:
+    """A canvas and its stroke log. ``strokes`` are checked dicts (:func:`_check_stroke`)."""
+
+    width: int
+    height: int
+    paper: str = "#fbfaf6"
+    libraries: dict[str, LibraryRef] = field(default_factory=dict)
+    strokes: list[dict] = field(default_factory=list)
+    revision: int = 0
+
+    def to_json(self) -> dict:
+        return {
+            "schema": SCHEMA,
+            "revision": self.revision,
+            "canvas": [self.width, self.height],
+            "paper": self.paper,
+            "libraries": {k: ref.to_json() for k, ref in sorted(self.libraries.items())},
+            "strokes": [_stroke_json(s) for s in self.strokes],
+        }
+
+
+def parse_painting(obj: object, where: str) -> Painting:
+    """A painting from its JSON, every value checked, or a :class:`PaintingError`."""
+    if not isinstance(obj, dict) or obj.get("schema") != SCHEMA:
+        raise PaintingError(f"{where}: not a painting (schema {SCHEMA}): write it with the studio")
+    canvas = obj.get("canvas")
+    if (
+        not isinstance(canvas, list)
+        or len(canvas) != 2
+        or not all(type(v) is int and 1 <= v <= MAX_CANVAS_PX for v in canvas)
+    ):
+        raise PaintingError(f"{where}: canvas must be [width, height], 1-{MAX_CANVAS_PX} px")
+    revision = obj.get("revision", 0)
+    if type(revision) is not int or revision < 0:
+        raise PaintingError(f"{where}: revision must be a whole number >= 0")
+    paper = obj.get("paper", "#fbfaf6")
+    _check_colour(paper, f"{where}: paper")
+    libraries = _libraries(obj.get("libraries", {}), where)
+    strokes = obj.get("strokes", [])
+    if not isinstance(strokes, list) or len(strokes) > MAX_STROKES:
+        raise PaintingError(f"{where}: strokes must be a list of at most {MAX_STROKES}")
+    painting = Painting(canvas[0], canvas[1], paper, libraries, [], revision)
+    for k, stroke in enumerate(strokes):
+        painting.strokes.append(check_painted_stroke(stroke, painting, f"{where}: stroke {k}"))
+    return painting
+
+
+def _check_colour(colour: object, where: str) -> None:
+    try:
+        parse_colour(colour)
+    except (TypeError, ValueError) as exc:
+        raise PaintingError(f"{where}: {exc}") from None
+
+
+def _libraries(obj: object, where: str) -> dict[str, LibraryRef]:
+    if not isinstance(obj, dict) or len(obj) > 64:
+        raise PaintingError(f"{where}: libraries must map names to releases (at most 64)")
+    refs = {}
+    for key, ref in obj.items():
+        if (
+            not isinstance(ref, dict)
+            or not isinstance(key, str)
+            or key != ref.get("name")
+            or not NAME.match(key)
+            or not isinstance(ref.get("version"), str)
+            or not VERSION.match(ref["version"])
+            or not isinstance(ref.get("manifest_sha256"), str)
+            or not SHA256.match(ref["manifest_sha256"])
+        ):
+            raise PaintingError(
+                f"{where}: library {str(key)[:40]!r} must be {{name, version, manifest_sha256}}"
+            )
+        refs[key] = LibraryRef(key, ref["version"], ref["manifest_sha256"])
+    return refs
+
+
+def _one_of(value: object, options) -> bool:
+    """``value`` is a string among ``options`` (a JSON list or object is never hashed)."""
+    return isinstance(value, str) and value in options
+
+
+def check_painted_stroke(stroke: object, painting: Painting, where: str) -> dict:
+    """One stroke of a painting, checked against the painting's canvas and libraries."""
+    if not isinstance(stroke, dict):
+        raise PaintingError(f"{where}: a stroke is a JSON object")
+    tool = stroke.get("tool")
+    if not _one_of(tool, TOOLS):
+        raise PaintingError(f"{where}: tool must be one of {', '.join(TOOLS)}")
+    points = stroke.get("points")
+    if not isinstance(points, list) or len(points) > MAX_POINTS:
+        raise PaintingError(f"{where}: points must be a list of at most {MAX_POINTS} [x, y]")
+    needed = {"library": True, "pigment": tool == "glaze", "smear": tool == "smear"}
+    for role, wanted in needed.items():
+        if wanted and not _one_of(stroke.get(role), painting.libraries):
+            raise PaintingError(f"{where}: {role} must name one of the painting's libraries")
+    try:
+        checked = check_stroke(stroke, where)
+    except ValueError as exc:
+        raise PaintingError(str(exc)) from None
+    limit = 2 * MAX_CANVAS_PX
+    if np.abs(checked["points"]).max() > limit:
+        raise PaintingError(f"{where}: a point lies beyond {limit} px")
+    stroke_id = stroke.get("id")
+    if stroke_id is not None and (not isinstance(stroke_id, str) or not STROKE_ID.match(stroke_id)):
+        raise PaintingError(f"{where}: id must be 1-64 letters, digits, '-' or '_'")
+    pointer = stroke.get("pointer")
+    if pointer is not None and not _one_of(pointer, POINTERS):
+        raise PaintingError(f"{where}: pointer must be one of {', '.join(POINTERS)}")
+    method = stroke.get("method", "km")
+    if tool == "glaze" and not _one_of(method, PIGMENT_METHODS):
+        raise PaintingError(f"{where}: method must be one of {', '.join(PIGMENT_METHODS)}")
+    if tool == "smudge" and checked["width"] is None:
+        raise PaintingError(f"{where}: a smudge needs a width in px")
+    return {
+        **({"id": stroke_id} if stroke_id is not None else {}),
+        **({"pointer": pointer} if pointer is not None else {}),
+        "tool": tool,
+        "library": stroke["library"],
+        **({"pigment": stroke["pigment"], "method": method} if tool == "glaze" else {}),
+        **({"smear": stroke["smear"]} if tool == "smear" else {}),
+        **checked,
+    }
+
+
+def _stroke_json(stroke: dict) -> dict:
+    """A checked stroke as it is written: arrays as lists, nothing the tool does not use."""
+    out = {k: v for k, v in stroke.items() if k not in ("points", "pressure")}
+    out["points"] = stroke["points"].tolist()
+    if not np.all(stroke["pressure"] == 1.0):
+        out["pressure"] = stroke["pressure"].tolist()
+    if out.get("width") is None:
+        out.pop("width", None)
+    return out
+
+
+def open_libraries(painting: Painting, root: Path | str) -> dict[str, Library]:
+    """The painting's libraries from ``root/<name>/<version>/``, each verified (checksums)
+    and the very release the painting was made with (its manifest sha256)."""
+    opened = {}
+    for key, ref in painting.libraries.items():
+        folder = Path(root) / ref.name / ref.version
+        if not (folder / "library.json").is_file():
+            raise PaintingError(
+                f"{folder}: {ref.name} {ref.version} is not released here; release it "
+                "(dvc repro) or open the painting where it is"
+            )
+        library = load(folder)
+        if library.manifest["manifest_sha256"] != ref.manifest_sha256:
+            raise PaintingError(
+                f"{folder}: not the release this painting was made with (manifest sha256 "
+                "differs); restore that release or repaint"
+            )
+        opened[key] = library
+    return opened
+
+
+class Painter:
+    """Lays a painting's strokes on a canvas with its libraries (opened once per tool)."""
+
+    def __init__(self, libraries: dict[str, Library]) -> None:
+        self.libraries = libraries
+        self._tools: dict[tuple[str, str], object] = {}
+
+    def _tool(self, kind: str, key: str, make: Callable[[Library], object]):
+        if (kind, key) not in self._tools:
+            self._tools[kind, key] = make(self.libraries[key])
+        return self._tools[kind, key]
+
+    def _check_kind(self, key: str, kinds: tuple[str, ...], role: str) -> None:
+        kind = self.libraries[key].kind
+        if kind not in kinds:
+            fix = f"pick a {kinds[0]} library"
+            raise PaintingError(f"{key}: a {kind} library cannot be a {role}; {fix}")
+
+    def apply(self, canvas: Canvas, stroke: dict) -> tuple[int, int, int, int]:
+        """Lay one checked stroke on ``canvas``; return the window it may have changed,
+        ``(x0, y0, x1, y1)`` clipped to the canvas.
+
+        Raises
+        ------
+        PaintingError
+            A library of the wrong kind for the tool, or a stroke off the canvas.
+        """
+        tool, key = stroke["tool"], stroke["library"]
+        self._check_kind(key, TOOLS[tool], tool)
+        try:
+            if tool == "smudge":
+                smudge = self._tool("interaction", key, Interaction)
+                canvas.smudge(stroke["points"], smudge, stroke["width"], stroke["pressure"])
+                return _path_window(stroke, canvas)
+            brush = self._tool("brush", key, Brush)
+            shading = "flat" if tool == "glaze" else stroke["shading"]
+            painted = brush.stroke(
+                stroke["points"], stroke["pressure"], stroke["width"], stroke["color"], shading
+            )
+            pigment = smear = None
+            if tool == "glaze":
+                self._check_kind(stroke["pigment"], ("pigment",), "glaze's pigment")
+                method = stroke["method"]
+                make = lambda library: Pigment(library, method)  # noqa: E731
+                pigment = self._tool(f"pigment-{method}", stroke["pigment"], make)
+            if tool == "smear":
+                self._check_kind(stroke["smear"], ("smear",), "smear's drag")
+                smear = self._tool("interaction", stroke["smear"], Interaction)
+            canvas.paint(painted, pigment, smear=smear)
+        except ValueError as exc:
+            raise PaintingError(str(exc)) from None
+        (ys, xs), _ = canvas.window(painted)
+        return xs.start, ys.start, xs.stop, ys.stop
+
+
+def _path_window(stroke: dict, canvas: Canvas) -> tuple[int, int, int, int]:
+    """The pixels within the tool's width of a smudge's path, clipped to the canvas."""
+    reach = stroke["width"] + 2
+    lo = np.floor(stroke["points"].min(axis=0) - reach).astype(int)
+    hi = np.ceil(stroke["points"].max(axis=0) + reach).astype(int)
+    height, width = canvas.shape
+    return max(lo[0], 0), max(lo[1], 0), min(hi[0], width), min(hi[1], height)
+
+
+def replay(painting: Painting, libraries: dict[str, Library]) -> Canvas:
+    """The painting's canvas: every stroke laid in order on the paper."""
+    canvas = Canvas(painting.width, painting.height, painting.paper)
+    painter = Painter(libraries)
+    for stroke in painting.strokes:
+        painter.apply(canvas, stroke)
+    return canvas

@@ -1,0 +1,164 @@
+"""The painting studio's web server: libraries, paintings and their strokes (docs/studio.md).
+
+API (JSON unless said otherwise; every error is ``{"error": ..., "fix": ...}``):
+
+- ``GET /api/libraries``: the newest release of every library (name, version, kind,
+  manifest sha256);
+- ``GET /api/paintings``; ``POST /api/paintings`` ``{name, canvas: [w, h], paper}``
+  creates one (409 if the name is taken);
+- ``GET /api/paintings/{name}``: the painting (its stroke log);
+- ``GET /api/paintings/{name}/canvas.png``: the canvas at full resolution, the bytes
+  ``render --painting`` writes;
+- ``POST /api/paintings/{name}/strokes`` ``{stroke}``: lays the stroke and saves; answers
+  the changed window as a PNG, with ``X-Window: x0,y0,x1,y1`` and ``X-Revision``;
+- ``POST /api/paintings/{name}/undo`` and ``/redo``: the canvas as a PNG after it.
+
+Hardening as the annotation server's (:mod:`pipeline.web`); a painting is found by name
+in the paintings folder, a library by name in the releases folder.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.responses import Response
+from starlette.concurrency import run_in_threadpool
+
+from pipeline.library.reader import LibraryError
+from pipeline.png import png_bytes
+from pipeline.runtime.painting import PaintingError
+from pipeline.studio.store import NotFound, OpenPainting, Studio
+from pipeline.web import ApiError, bind_refusal, harden, is_loopback, mount_pages
+
+UI_DIR = Path(__file__).resolve().parents[2] / "studio_ui"
+
+
+def _png(opened: OpenPainting, window: tuple[int, int, int, int] | None = None) -> bytes:
+    """The canvas, or its ``(x0, y0, x1, y1)`` window, as PNG bytes."""
+    return png_bytes(opened.canvas.srgb8(window))
+
+
+async def _json_body(request: Request) -> dict:
+    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if kind != "application/json":
+        raise ApiError(415, f"the body is {kind or 'untyped'}", "send application/json")
+    try:
+        obj = json.loads(await request.body())
+    except (ValueError, RecursionError) as exc:
+        raise ApiError(422, "the body is not JSON", "send a JSON object") from exc
+    if not isinstance(obj, dict):
+        raise ApiError(422, "the body is not a JSON object", "send a JSON object")
+    return obj
+
+
+def create_app(studio: Studio, *, token: str | None = None, loopback_only: bool = True) -> FastAPI:
+    """The studio web app (API under ``/api``, the page at ``/``)."""
+    app = FastAPI(title="painting studio", docs_url=None, redoc_url=None, openapi_url=None)
+    harden(app, token, loopback_only, "studio page itself")
+
+    async def work(func, *args):
+        """``func(*args)`` in a worker thread; a bad painting or library is one 4xx."""
+        try:
+            return await run_in_threadpool(func, *args)
+        except NotFound as exc:
+            raise ApiError(404, str(exc), "pick one from the list") from exc
+        except (PaintingError, LibraryError) as exc:
+            raise ApiError(422, str(exc), "the painting is left as it was") from exc
+
+    @app.get("/api/libraries")
+    async def libraries() -> list[dict]:
+        out = []
+        for library in await work(studio.released):
+            entry = {
+                "name": library.name,
+                "version": library.version,
+                "kind": library.kind,
+                "manifest_sha256": library.manifest["manifest_sha256"],
+            }
+            out.append(entry)
+        return out
+
+    @app.get("/api/paintings")
+    def paintings() -> list[str]:
+        return studio.names()
+
+    @app.post("/api/paintings")
+    async def create(request: Request) -> dict:
+        body = await _json_body(request)
+        name, canvas, paper = body.get("name"), body.get("canvas"), body.get("paper", "#fbfaf6")
+        if not isinstance(name, str) or not isinstance(canvas, list) or len(canvas) != 2:
+            raise ApiError(422, "a new painting needs a name and canvas [w, h]", "send both")
+        try:
+            painting = await work(studio.create, name, *canvas, paper)
+        except FileExistsError:
+            fix = "open it, or pick a new name"
+            raise ApiError(409, f"a painting {name!r} exists", fix) from None
+        return painting.to_json()
+
+    @app.get("/api/paintings/{name}")
+    async def painting(name: str) -> dict:
+        return (await work(studio.open, name)).painting.to_json()
+
+    @app.get("/api/paintings/{name}/canvas.png")
+    async def canvas(name: str) -> Response:
+        opened = await work(studio.open, name)
+        return Response(await run_in_threadpool(_png, opened), media_type="image/png")
+
+    @app.post("/api/paintings/{name}/strokes")
+    async def stroke(name: str, request: Request) -> Response:
+        body = await _json_body(request)
+        if not isinstance(body.get("stroke"), dict):
+            raise ApiError(422, "the body needs a stroke", "send {stroke: {...}}")
+        opened, window = await work(studio.add_stroke, name, body["stroke"])
+        if window is None:
+            window = (0, 0, opened.painting.width, opened.painting.height)
+        png = await run_in_threadpool(_png, opened, window)
+        headers = {
+            "X-Window": ",".join(map(str, window)),
+            "X-Revision": str(opened.painting.revision),
+        }
+        return Response(png, media_type="image/png", headers=headers)
+
+    @app.post("/api/paintings/{name}/{action}")
+    async def history(name: str, action: str) -> Response:
+        if action not in ("undo", "redo"):
+            raise ApiError(404, f"no action {action!r}", "undo or redo")
+        opened = await work(getattr(studio, action), name)
+        png = await run_in_threadpool(_png, opened)
+        strokes = len(opened.painting.strokes)
+        headers = {"X-Revision": str(opened.painting.revision), "X-Strokes": str(strokes)}
+        return Response(png, media_type="image/png", headers=headers)
+
+    mount_pages(app, UI_DIR)
+    return app
+
+
+def serve(paintings: Path, libraries: Path, host: str, port: int, token: str | None) -> int:
+    """Run the studio until interrupted; 2 when it must not start."""
+    import sys
+
+    import uvicorn
+
+    refusal = bind_refusal(host, token, "PIPELINE_UI_TOKEN")
+    if refusal is not None:
+        print(refusal, file=sys.stderr)
+        return 2
+    if not Path(libraries).is_dir():
+        print(
+            f"error: {libraries}: no released libraries; run ./run demo (or dvc repro) first",
+            file=sys.stderr,
+        )
+        return 2
+    app = create_app(
+        Studio(paintings, libraries), token=token or None, loopback_only=is_loopback(host)
+    )
+    shown = f"[{host}]" if ":" in host else host
+    print(
+        f"studio: http://{shown}:{port}/" + (f"#token={token}" if token else ""),
+        file=sys.stderr,
+        flush=True,
+    )
+    uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False)
+    return 0

@@ -1,0 +1,191 @@
+"""Paintings on disk, and the open ones in memory with their canvases (docs/studio.md).
+
+A painting is ``<folder>/<name>.json`` (:mod:`pipeline.runtime.painting`), written
+atomically with its revision + 1 on every change, under the folder's ``flock`` (two
+servers on one folder are serialised). An open painting keeps its canvas: a new stroke is
+laid on it, never the whole log again; undo replays the log without its last stroke.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pipeline.atomic import folder_lock, write_bytes_atomic
+from pipeline.library.reader import Library, LibraryError, latest_release, load
+from pipeline.runtime.canvas import Canvas
+from pipeline.runtime.painting import (
+    LibraryRef,
+    Painter,
+    Painting,
+    PaintingError,
+    check_painted_stroke,
+    open_libraries,
+    parse_painting,
+    replay,
+)
+
+NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+"""A painting's name: its file's stem (no path ever comes from a request)."""
+MAX_OPEN = 8
+"""Open paintings kept in memory (a 1000 × 1000 canvas holds ≈ 40 MB)."""
+
+
+def _write(path: Path, painting: Painting, new: bool = False) -> None:
+    """The painting file, atomically, under the folder's lock (``new``: only if there is
+    none yet, else FileExistsError); compact JSON with sorted keys, since a long log is
+    written again after every stroke."""
+    text = json.dumps(painting.to_json(), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    with folder_lock(path.parent):
+        if new and path.exists():
+            raise FileExistsError(path.stem)
+        write_bytes_atomic(path, (text + "\n").encode())
+
+
+class NotFound(LookupError):
+    """No such painting or library."""
+
+
+@dataclass
+class OpenPainting:
+    """A painting, its canvas as the log paints it, and the strokes undone since."""
+
+    painting: Painting
+    canvas: Canvas
+    painter: Painter
+    redo: list[dict] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+class Studio:
+    """The paintings of ``folder`` painted with the releases under ``libraries``."""
+
+    def __init__(self, folder: Path, libraries: Path) -> None:
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.libraries_root = Path(libraries)
+        self._open: dict[str, OpenPainting] = {}
+        self._released: dict[Path, Library] = {}
+        self._lock = threading.Lock()
+
+    # Libraries ------------------------------------------------------------------------
+
+    def released(self) -> list[Library]:
+        """The newest release of every library under the root, verified once each."""
+        found = []
+        for folder in sorted(p for p in self.libraries_root.glob("*") if p.is_dir()):
+            try:
+                found.append(self._library(latest_release(folder.name, self.libraries_root)))
+            except LibraryError:
+                continue  # not released, or tampered: not offered
+        return found
+
+    def _library(self, folder: Path) -> Library:
+        with self._lock:
+            if folder not in self._released:
+                self._released[folder] = load(folder)
+            return self._released[folder]
+
+    def _ref(self, name: str) -> tuple[LibraryRef, Library]:
+        try:
+            library = self._library(latest_release(name, self.libraries_root))
+        except LibraryError as exc:
+            raise NotFound(f"no released library {name!r}") from exc
+        ref = LibraryRef(library.name, library.version, library.manifest["manifest_sha256"])
+        return ref, library
+
+    # Paintings ------------------------------------------------------------------------
+
+    def path(self, name: str) -> Path:
+        if not NAME.match(name):
+            raise NotFound(f"{name[:64]!r} is not a painting name (letters, digits, - and _)")
+        return self.folder / f"{name}.json"
+
+    def names(self) -> list[str]:
+        return sorted(p.stem for p in self.folder.glob("*.json") if NAME.match(p.stem))
+
+    def create(self, name: str, width: int, height: int, paper: str) -> Painting:
+        path = self.path(name)
+        painting = parse_painting(
+            {"schema": 1, "canvas": [width, height], "paper": paper}, f"painting {name}"
+        )
+        painting.revision = 1
+        _write(path, painting, new=True)
+        return painting
+
+    def open(self, name: str) -> OpenPainting:
+        """The open painting ``name`` (read, checked and replayed on first use)."""
+        with self._lock:
+            if name in self._open:
+                return self._open[name]
+        path = self.path(name)
+        try:
+            obj = json.loads(path.read_bytes())
+        except FileNotFoundError:
+            raise NotFound(f"no painting {name!r}") from None
+        except (OSError, ValueError, RecursionError) as exc:
+            raise PaintingError(f"{path}: not a readable painting ({exc})") from None
+        painting = parse_painting(obj, str(path))
+        libraries = open_libraries(painting, self.libraries_root)
+        opened = OpenPainting(painting, replay(painting, libraries), Painter(libraries))
+        with self._lock:
+            if len(self._open) >= MAX_OPEN:
+                self._open.pop(next(iter(self._open)))
+            return self._open.setdefault(name, opened)
+
+    def _save(self, name: str, opened: OpenPainting) -> None:
+        opened.painting.revision += 1
+        _write(self.path(name), opened.painting)
+
+    def add_stroke(self, name: str, stroke: dict) -> tuple[OpenPainting, tuple | None]:
+        """Lay ``stroke`` (its libraries by name) on the painting and save it; return the
+        painting and the window that changed (None: a stroke of that id is there already)."""
+        opened = self.open(name)
+        with opened.lock:
+            painting = opened.painting
+            ids = {s.get("id") for s in painting.strokes}
+            if stroke.get("id") is not None and stroke["id"] in ids:
+                return opened, None  # a retried request: painted once
+            roles = [r for r in ("library", "pigment", "smear") if isinstance(stroke.get(r), str)]
+            refs = dict(painting.libraries)
+            for role in roles:
+                if stroke[role] not in refs:
+                    ref, library = self._ref(stroke[role])
+                    refs[ref.name] = ref
+                    opened.painter.libraries[ref.name] = library
+            trial = Painting(painting.width, painting.height, painting.paper, refs)
+            checked = check_painted_stroke(stroke, trial, f"stroke {len(painting.strokes)}")
+            try:
+                window = opened.painter.apply(opened.canvas, checked)
+            except Exception:  # nothing half-laid stays on the canvas
+                opened.canvas = replay(painting, opened.painter.libraries)
+                raise
+            painting.libraries = refs
+            painting.strokes.append(checked)
+            opened.redo.clear()
+            self._save(name, opened)
+            return opened, window
+
+    def undo(self, name: str) -> OpenPainting:
+        """Take the last stroke off (it can be redone) and save."""
+        opened = self.open(name)
+        with opened.lock:
+            if opened.painting.strokes:
+                opened.redo.append(opened.painting.strokes.pop())
+                opened.canvas = replay(opened.painting, opened.painter.libraries)
+                self._save(name, opened)
+            return opened
+
+    def redo(self, name: str) -> OpenPainting:
+        """Lay the last undone stroke again and save."""
+        opened = self.open(name)
+        with opened.lock:
+            if opened.redo:
+                stroke = opened.redo.pop()
+                opened.painter.apply(opened.canvas, stroke)
+                opened.painting.strokes.append(stroke)
+                self._save(name, opened)
+            return opened

@@ -1,0 +1,228 @@
+// The painting studio (pipeline/studio/server.py). While a stroke is drawn its raw path
+// shows at once on the ink layer; on pointer-up the server synthesises it from the chosen
+// library, lays it on the painting and answers the changed window, which replaces the
+// raw path. Strokes are sent one at a time, in the order they were drawn.
+
+import { request, call } from "/common/http.js";
+
+const $ = (id) => document.getElementById(id);
+const picture = $("picture");
+const ink = $("ink");
+const status = $("status");
+const KINDS = { brush: ["shape", "decorative"], glaze: ["shape", "decorative"],
+  smear: ["shape", "decorative"], smudge: ["smudge"] };
+
+let libraries = [];
+let name = null;
+let drawing = null; // {points, pressure, pointerType} while the pointer is down
+let queue = Promise.resolve(); // the strokes and history calls, one after another
+let pending = 0;
+document.body.dataset.pending = "0";
+
+function say(text, error = false) {
+  status.textContent = text;
+  status.classList.toggle("error", error);
+}
+
+function tool() {
+  return document.querySelector("input[name=tool]:checked").value;
+}
+
+function fill(select, items) {
+  const keep = select.value;
+  select.replaceChildren(...items.map((l) => new Option(`${l.name} ${l.version}`, l.name)));
+  if (items.some((l) => l.name === keep)) select.value = keep;
+}
+
+function showTool() {
+  const t = tool();
+  fill($("library"), libraries.filter((l) => KINDS[t].includes(l.kind)));
+  fill($("pigment"), libraries.filter((l) => l.kind === "pigment"));
+  fill($("smear"), libraries.filter((l) => l.kind === "smear"));
+  $("pigment-field").hidden = t !== "glaze";
+  $("smear-field").hidden = t !== "smear";
+}
+
+async function drawPng(blob, x = 0, y = 0) {
+  const bitmap = await createImageBitmap(blob);
+  picture.getContext("2d").drawImage(bitmap, x, y);
+  bitmap.close();
+}
+
+async function open(painting) {
+  name = painting;
+  const doc = await call("GET", `/api/paintings/${encodeURIComponent(name)}`);
+  const [w, h] = doc.canvas;
+  for (const c of [picture, ink]) { c.width = w; c.height = h; }
+  await drawPng(await call("GET", `/api/paintings/${encodeURIComponent(name)}/canvas.png`));
+  $("export").href = `/api/paintings/${encodeURIComponent(name)}/canvas.png`;
+  $("export").download = `${name}.png`;
+  say(`${name}: ${doc.strokes.length} strokes, revision ${doc.revision}`);
+  document.body.dataset.strokes = String(doc.strokes.length);
+}
+
+async function refreshPaintings(select) {
+  const names = await call("GET", "/api/paintings");
+  $("painting").replaceChildren(...names.map((n) => new Option(n, n)));
+  if (select) $("painting").value = select;
+  return names;
+}
+
+// A taper where the device gives no pressure (mouse, touch): full in the middle, thinner
+// at both ends, over the stroke's arc length.
+function taper(points) {
+  const s = [0];
+  for (let i = 1; i < points.length; i++) {
+    s.push(s[i - 1] + Math.hypot(points[i][0] - points[i - 1][0], points[i][1] - points[i - 1][1]));
+  }
+  const total = s[s.length - 1] || 1;
+  return s.map((d) => Math.round((0.35 + 0.65 * Math.sin(Math.PI * d / total) ** 0.6) * 1000) / 1000);
+}
+
+function position(event) {
+  const box = ink.getBoundingClientRect();
+  const x = (event.clientX - box.left) * (ink.width / box.width);
+  const y = (event.clientY - box.top) * (ink.height / box.height);
+  return [Math.round(x * 100) / 100, Math.round(y * 100) / 100];
+}
+
+function inkSegment(from, to, p) {
+  const g = ink.getContext("2d");
+  g.strokeStyle = $("colour").value;
+  g.globalAlpha = 0.5;
+  g.lineCap = "round";
+  g.lineWidth = Math.max(1, Number($("width").value) * p);
+  g.beginPath();
+  g.moveTo(...from);
+  g.lineTo(...to);
+  g.stroke();
+}
+
+ink.addEventListener("pointerdown", (event) => {
+  if (!name || event.button !== 0) return;
+  ink.setPointerCapture(event.pointerId);
+  drawing = { points: [position(event)], pressure: [event.pressure], pointerType: event.pointerType };
+});
+
+ink.addEventListener("pointermove", (event) => {
+  if (!drawing) return;
+  const samples = event.getCoalescedEvents ? event.getCoalescedEvents() : [event];
+  for (const e of samples.length ? samples : [event]) {
+    const at = position(e);
+    const last = drawing.points[drawing.points.length - 1];
+    if (at[0] === last[0] && at[1] === last[1]) continue;
+    inkSegment(last, at, drawing.pointerType === "pen" ? e.pressure : 0.8);
+    drawing.points.push(at);
+    drawing.pressure.push(e.pressure);
+  }
+});
+
+function finish(event) {
+  if (!drawing) return;
+  const { points, pressure, pointerType } = drawing;
+  drawing = null;
+  if (points.length < 2) {
+    ink.getContext("2d").clearRect(0, 0, ink.width, ink.height);
+    return;
+  }
+  const t = tool();
+  const stroke = {
+    id: crypto.randomUUID(),
+    tool: t,
+    library: $("library").value,
+    points,
+    width: Number($("width").value),
+    color: $("colour").value,
+    pointer: pointerType,
+  };
+  // A pen's own pressure; elsewhere a taper (the pose is not invented per sample).
+  stroke.pressure = pointerType === "pen" ? pressure.map((p) => Math.min(Math.max(p, 0), 1)) : taper(points);
+  if (t === "glaze") { stroke.pigment = $("pigment").value; stroke.method = $("method").value; }
+  if (t === "smear") stroke.smear = $("smear").value;
+  send(stroke);
+}
+
+ink.addEventListener("pointerup", finish);
+ink.addEventListener("pointercancel", finish);
+
+function enqueue(work) {
+  pending += 1;
+  document.body.dataset.pending = String(pending);
+  queue = queue.then(work).catch((error) => say(error.message, true)).finally(() => {
+    pending -= 1;
+    document.body.dataset.pending = String(pending);
+  });
+  return queue;
+}
+
+function send(stroke) {
+  const painting = name;
+  const started = performance.now();
+  say("painting…");
+  return enqueue(async () => {
+    try {
+      const response = await request("POST", `/api/paintings/${encodeURIComponent(painting)}/strokes`, { stroke });
+      const [x0, y0] = response.headers.get("X-Window").split(",").map(Number);
+      await drawPng(await response.blob(), x0, y0);
+      const ms = Math.round(performance.now() - started);
+      document.body.dataset.strokes = String(Number(document.body.dataset.strokes || 0) + 1);
+      say(`${painting}: stroke laid in ${ms} ms, revision ${response.headers.get("X-Revision")}`);
+    } finally {
+      ink.getContext("2d").clearRect(0, 0, ink.width, ink.height);
+    }
+  });
+}
+
+function history(action) {
+  if (!name) return;
+  const painting = name;
+  enqueue(async () => {
+    const response = await request("POST", `/api/paintings/${encodeURIComponent(painting)}/${action}`);
+    await drawPng(await response.blob());
+    document.body.dataset.strokes = response.headers.get("X-Strokes");
+    say(`${painting}: ${action}, ${response.headers.get("X-Strokes")} strokes`);
+  });
+}
+
+$("undo").addEventListener("click", () => history("undo"));
+$("redo").addEventListener("click", () => history("redo"));
+document.addEventListener("keydown", (event) => {
+  if ((event.ctrlKey || event.metaKey) && event.key.toLowerCase() === "z") {
+    event.preventDefault();
+    history(event.shiftKey ? "redo" : "undo");
+  }
+});
+for (const radio of document.querySelectorAll("input[name=tool]")) {
+  radio.addEventListener("change", showTool);
+}
+$("width").addEventListener("input", () => { $("width-value").textContent = $("width").value; });
+$("painting").addEventListener("change", () => open($("painting").value).catch((e) => say(e.message, true)));
+$("create").addEventListener("click", async () => {
+  const body = {
+    name: $("new-name").value.trim(),
+    canvas: [Number($("new-width").value), Number($("new-height").value)],
+    paper: $("new-paper").value,
+  };
+  try {
+    await call("POST", "/api/paintings", body);
+    await refreshPaintings(body.name);
+    await open(body.name);
+  } catch (error) {
+    say(error.message, true);
+  }
+});
+
+async function start() {
+  try {
+    libraries = await call("GET", "/api/libraries");
+    showTool();
+    const names = await refreshPaintings();
+    if (names.length) await open(names[0]);
+    else say("no painting yet: name one and press New");
+  } catch (error) {
+    say(error.message, true);
+  }
+  document.body.dataset.ready = "1";
+}
+
+start();

@@ -1,0 +1,366 @@
+"""The painting studio: a real server on loopback, the page in real headless Chromium."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+from PIL import Image
+
+from tests.conftest import REPO, free_port, run_pipeline
+from tests.e2e.test_annotation_ui import ARGS, CHROMIUM, SHOTS
+
+pytestmark = [pytest.mark.e2e, pytest.mark.xdist_group("builds")]
+
+
+class Studio:
+    """``python -m pipeline studio`` in a subprocess on a free loopback port."""
+
+    def __init__(self, libraries: Path, paintings: Path):
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.paintings = paintings
+        args = ["--libraries", libraries, "--paintings", paintings, "--port", str(self.port)]
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "pipeline", "studio", *map(str, args)],
+            cwd=REPO,
+            env={**os.environ, "PYTHONPATH": str(REPO)},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(f"{self.url}/api/libraries").status_code == 200:
+                    return
+            except httpx.TransportError:
+                time.sleep(0.2)
+        self.stop()
+        raise RuntimeError(f"the studio did not start: {self.process.stdout.read()}")
+
+    def stop(self) -> None:
+        self.process.terminate()
+        self.process.wait(timeout=30)
+
+
+@pytest.fixture(scope="module")
+def libraries(sample_builds, tmp_path_factory) -> Path:
+    """A copy of the releases of a fresh-clone build (one can be tampered with)."""
+    root = tmp_path_factory.mktemp("studio") / "libraries"
+    shutil.copytree(sample_builds["a"][0] / "processed" / "libraries", root)
+    return root
+
+
+@pytest.fixture
+def studio(libraries, tmp_path):
+    server = Studio(libraries, tmp_path / "paintings")
+    yield server
+    server.stop()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
+        yield b
+        b.close()
+
+
+def _open(browser, url: str):
+    page = browser.new_context(viewport={"width": 1300, "height": 900}).new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(url)
+    page.wait_for_function("() => document.body.dataset.ready === '1'")
+    return page, errors
+
+
+def _draw(page, points, forces, pointer: str) -> None:
+    """A stroke as the browser sees a device's (DevTools' Input.dispatchMouseEvent)."""
+    cdp = page.context.new_cdp_session(page)
+    box = "e => { const r = e.getBoundingClientRect(); return [r.left, r.top]; }"
+    left, top = page.eval_on_selector("#ink", box)
+    events = ["mousePressed"] + ["mouseMoved"] * (len(points) - 2) + ["mouseReleased"]
+    for kind, (x, y), force in zip(events, points, forces, strict=True):
+        cdp.send(
+            "Input.dispatchMouseEvent",
+            {
+                "type": kind, "x": left + x, "y": top + y, "button": "left",
+                "buttons": 0 if kind == "mouseReleased" else 1, "clickCount": 1,
+                "pointerType": pointer, "force": force,
+            },
+        )  # fmt: skip
+    cdp.detach()
+
+
+def _painted(page, strokes: int) -> None:
+    page.wait_for_function(
+        f"() => document.body.dataset.pending === '0' && document.body.dataset.strokes === '{strokes}'",  # noqa: E501
+        timeout=60000,
+    )
+
+
+def _canvas(url: str, name: str) -> bytes:
+    response = httpx.get(f"{url}/api/paintings/{name}/canvas.png", timeout=60)
+    assert response.status_code == 200, response.text
+    return response.content
+
+
+def _grey(png: bytes) -> np.ndarray:
+    with Image.open(io.BytesIO(png)) as image:
+        return np.asarray(image.convert("L"))
+
+
+def _ink(png: bytes) -> np.ndarray:
+    return _grey(png) < 200
+
+
+def test_pen_and_mouse_strokes_undo_reload_and_export(browser, studio, libraries, tmp_path):
+    """A pen stroke whose force rises is thin where it starts and thick where it ends; a
+    mouse stroke tapers at both ends; undo takes exactly the last stroke off; a reload
+    shows the saved painting; the exported PNG is what ``render --painting`` writes."""
+    page, errors = _open(browser, studio.url)
+    page.fill("#new-name", "first")
+    page.fill("#new-width", "900")
+    page.fill("#new-height", "500")
+    page.click("#create")
+    _painted(page, 0)
+    n = 80
+    pen = [(60 + 10 * i, 130 + 30 * math.sin(i / 12)) for i in range(n)]
+    _draw(page, pen, [0.15 + 0.85 * i / (n - 1) for i in range(n)], "pen")
+    _painted(page, 1)
+    after_pen = _canvas(studio.url, "first")
+    mouse = [(60 + 10 * i, 360.0) for i in range(n)]
+    _draw(page, mouse, [0.5] * n, "mouse")
+    _painted(page, 2)
+    ink = _ink(_canvas(studio.url, "first"))
+    top, bottom = ink[:250], ink[250:]
+    thick_start, thick_end = top[:, 90:130].sum(0).mean(), top[:, 780:820].sum(0).mean()
+    print(f"\npen stroke thickness, force 0.2 vs 0.95: {thick_start:.1f} vs {thick_end:.1f} px")
+    assert thick_end > 2.5 * thick_start > 0
+    ends, middle = bottom[:, 70:100].sum(0).mean(), bottom[:, 430:470].sum(0).mean()
+    print(f"mouse stroke (taper) thickness, ends vs middle: {ends:.1f} vs {middle:.1f} px")
+    assert middle > 1.3 * ends > 0
+
+    page.click("#undo")
+    _painted(page, 1)
+    assert _canvas(studio.url, "first") == after_pen  # exactly the last stroke is gone
+    page.click("#redo")
+    _painted(page, 2)
+
+    page.reload()
+    page.wait_for_function("() => document.body.dataset.ready === '1'")
+    _painted(page, 2)
+    shown = page.evaluate(
+        "() => { const c = document.getElementById('picture');"
+        " return Array.from(c.getContext('2d').getImageData(0, 0, c.width, c.height).data); }"
+    )
+    exported = _canvas(studio.url, "first")
+    with Image.open(io.BytesIO(exported)) as image:
+        expected = np.asarray(image.convert("RGBA")).ravel()
+    assert np.array_equal(np.asarray(shown, np.uint8), expected)  # the page shows the painting
+
+    out = tmp_path / "replayed.png"
+    painting = studio.paintings / "first.json"
+    result = run_pipeline("render", "--painting", painting, "--libraries", libraries, "--out", out)
+    assert result.returncode == 0, result.stderr
+    assert out.read_bytes() == exported
+    record = json.loads(painting.read_text())
+    assert [s["pointer"] for s in record["strokes"]] == ["pen", "mouse"]
+    assert record["libraries"]["charcoal"]["version"] == "0.1.0"
+    page.screenshot(path=str(SHOTS / "studio-pen-and-mouse.png"))
+    assert errors == []
+
+
+def _create(url: str, name: str, width: int, height: int) -> None:
+    response = httpx.post(f"{url}/api/paintings", json={"name": name, "canvas": [width, height]})
+    assert response.status_code == 200, response.text
+
+
+def _post(url: str, name: str, stroke: dict) -> httpx.Response:
+    return httpx.post(f"{url}/api/paintings/{name}/strokes", json={"stroke": stroke}, timeout=120)
+
+
+def _wave(x0: float, y: float, n: int = 40, length: float = 700.0) -> list[list[float]]:
+    return [[x0 + length * i / (n - 1), y + 25 * math.sin(i / 5)] for i in range(n)]
+
+
+def test_every_tool_on_one_painting(browser, studio):
+    """Strokes from two media, a decorative stroke, a glaze, a smear and a smudge: each
+    changes the canvas where it goes; the page shows them all (a picture for the eye)."""
+    _create(studio.url, "tools", 900, 700)
+    strokes = [
+        {
+            "tool": "brush",
+            "library": "charcoal",
+            "points": _wave(100, 120),
+            "width": 60,
+            "color": "#1c3d8c",
+        },
+        {
+            "tool": "brush",
+            "library": "decorative",
+            "points": _wave(100, 240),
+            "width": 50,
+            "color": "#2e6b34",
+        },
+        {
+            "tool": "brush",
+            "library": "charcoal",
+            "points": _wave(100, 360),
+            "width": 70,
+            "color": "#a3261d",
+        },
+        {
+            "tool": "glaze",
+            "library": "charcoal",
+            "pigment": "acrylic_thin",
+            "method": "km",
+            "points": [[450, 60], [470, 400], [450, 660]],
+            "width": 120,
+            "color": "#d8b020",
+        },
+        {
+            "tool": "smear",
+            "library": "charcoal",
+            "smear": "smear",
+            "points": [[200, 60], [240, 300], [260, 480]],
+            "width": 50,
+            "color": "#b3202a",
+        },
+        {
+            "tool": "smudge",
+            "library": "smudge",
+            "points": [[700, 90], [720, 260], [730, 420]],
+            "width": 60,
+        },
+    ]
+    before = _grey(_canvas(studio.url, "tools"))
+    for stroke in strokes:
+        start = time.perf_counter()
+        response = _post(studio.url, "tools", stroke)
+        assert response.status_code == 200, response.text
+        x0, y0, x1, y1 = map(int, response.headers["X-Window"].split(","))
+        print(f"\n{stroke['tool']} with {stroke['library']}: {time.perf_counter() - start:.2f} s")
+        after = _grey(_canvas(studio.url, "tools"))
+        changed = np.abs(after.astype(int) - before) > 2
+        assert changed.any() and not changed[:y0].any() and not changed[y1:].any()
+        assert not changed[:, :x0].any() and not changed[:, x1:].any()  # inside its window
+        before = after
+    page, errors = _open(browser, studio.url)
+    _painted(page, len(strokes))
+    page.screenshot(path=str(SHOTS / "studio-every-tool.png"))
+    assert errors == []
+
+
+def test_bad_input_leaves_the_painting_as_it_was(studio, libraries, tmp_path):
+    """A malformed stroke, a 10 MB path, a library that is not released, a tampered
+    library: a clear error, and the painting file and canvas unchanged."""
+    url = studio.url
+    _create(url, "kept", 400, 300)
+    good = {"tool": "brush", "library": "charcoal", "points": [[40, 150], [360, 150]], "width": 40}
+    assert _post(url, "kept", good).status_code == 200
+    file = studio.paintings / "kept.json"
+    saved, canvas = file.read_bytes(), _canvas(url, "kept")
+    bad = [
+        ({**good, "points": [[40, 150], [float("nan"), 1]]}, 422),
+        ({**good, "points": "a line"}, 422),
+        ({**good, "tool": "spray"}, 422),
+        ({**good, "library": "nosuch"}, 404),
+        ({**good, "width": -3}, 422),
+        ({**good, "points": [[0, 0]] * 600_000}, 413),  # ≈ 10 MB of JSON
+    ]
+    for stroke, status in bad:
+        response = httpx.post(
+            f"{url}/api/paintings/kept/strokes",
+            content=json.dumps({"stroke": stroke}),
+            headers={"Content-Type": "application/json"},
+            timeout=60,
+        )
+        assert response.status_code == status, (stroke.get("tool"), response.text[:200])
+        assert response.json()["error"]
+    assert file.read_bytes() == saved and _canvas(url, "kept") == canvas
+
+    # A painting naming a release that is not there, and one whose library was tampered.
+    record = json.loads(saved)
+    record["libraries"]["charcoal"]["version"] = "9.9.9"
+    (studio.paintings / "moved.json").write_text(json.dumps(record))
+    response = httpx.get(f"{url}/api/paintings/moved")
+    assert response.status_code == 422 and "9.9.9 is not released" in response.json()["error"]
+    out = tmp_path / "out.png"
+    result = run_pipeline(
+        "render", "--painting", studio.paintings / "moved.json", "--libraries", libraries,
+        "--out", out,
+    )  # fmt: skip
+    assert result.returncode == 2 and not out.exists()
+    assert result.stderr.startswith("error: ") and len(result.stderr.strip().splitlines()) == 1
+    tampered = libraries / "decorative" / "0.1.0"
+    target = next(tampered.glob("exemplars/*.npz"))
+    original = target.read_bytes()
+    try:
+        target.write_bytes(original[:-1] + bytes([original[-1] ^ 1]))
+        record = json.loads(saved)
+        manifest = json.loads((tampered / "library.json").read_text())
+        record["libraries"]["decorative"] = {
+            "name": "decorative", "version": "0.1.0",
+            "manifest_sha256": manifest["manifest_sha256"],
+        }  # fmt: skip
+        (studio.paintings / "tampered.json").write_text(json.dumps(record))
+        response = httpx.get(f"{url}/api/paintings/tampered")
+        assert response.status_code == 422 and "tampered" in response.json()["error"]
+    finally:
+        target.write_bytes(original)
+    assert file.read_bytes() == saved
+
+
+def test_four_clients_painting_at_once_lose_and_repeat_nothing(studio, libraries, tmp_path):
+    """4 clients × 6 strokes on one painting, every request sent twice (a retry): each
+    stroke is laid exactly once, and the canvas is the log's replay."""
+    url = studio.url
+    _create(url, "shared", 800, 800)
+    sent: list[str] = []
+    failures: list[str] = []
+
+    def client(c: int) -> None:
+        for k in range(6):
+            stroke = {
+                "id": uuid.uuid4().hex, "tool": "brush", "library": "charcoal",
+                "points": _wave(50, 60 + 120 * c + 15 * k, n=12, length=600), "width": 20,
+            }  # fmt: skip
+            for _ in range(2):
+                response = _post(url, "shared", stroke)
+                if response.status_code != 200:
+                    failures.append(response.text)
+            sent.append(stroke["id"])
+
+    threads = [threading.Thread(target=client, args=(c,)) for c in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert failures == []
+    record = json.loads((studio.paintings / "shared.json").read_text())
+    ids = [s["id"] for s in record["strokes"]]
+    assert sorted(ids) == sorted(sent) and len(set(ids)) == len(ids) == 24
+    out = tmp_path / "shared.png"
+    result = run_pipeline(
+        "render", "--painting", studio.paintings / "shared.json", "--libraries", libraries,
+        "--out", out,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert out.read_bytes() == _canvas(url, "shared")

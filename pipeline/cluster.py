@@ -11,9 +11,11 @@ Items run as Dask tasks, one at a time per worker thread; results come back here
 order, so what a stage assembles from them is the same as on one machine. A worker that
 dies running an item (killed, out of memory, a decoder's segfault) is restarted by its
 nanny and the scheduler runs the item again elsewhere, up to
-``distributed.scheduler.allowed-failures`` times; then that item comes back as
-:class:`WorkerLost`. A scheduler that cannot be reached, or goes away, or workers that
-cannot import the project, stop the stage with one :class:`~pipeline.errors.InputError`.
+``distributed.scheduler.allowed-failures`` times; an item given up that way runs once
+more on its own (Dask also counts a death against the items queued on that worker), and
+only then comes back as :class:`WorkerLost`. A scheduler that cannot be reached, or goes
+away, or workers that cannot import the project, stop the stage with one
+:class:`~pipeline.errors.InputError`.
 """
 
 from __future__ import annotations
@@ -22,16 +24,14 @@ import hashlib
 import logging
 import os
 import re
-import sys
 import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
 
-from tqdm import tqdm
-
 from pipeline.errors import InputError
+from pipeline.progress import progress_bar
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -188,14 +188,7 @@ def cluster_map(
             for i, item in enumerate(items)
         ]
         index = {future.key: i for i, future in enumerate(futures)}
-        bar = tqdm(
-            total=len(items),
-            desc=f"{desc} (Dask, {address})",
-            unit=unit,
-            file=sys.stderr,
-            dynamic_ncols=True,
-            mininterval=0.5,
-        )
+        bar = progress_bar(len(items), f"{desc} (Dask, {address})", unit)
         finished: set[int] = set()
         turn = 0
         try:
@@ -203,7 +196,16 @@ def cluster_map(
                 finished.add(index[future.key])
                 bar.update()
                 while turn in finished:
-                    yield _outcome(futures[turn], address)
+                    outcome = _outcome(futures[turn], address)
+                    if isinstance(outcome, WorkerLost):
+                        # Dask counts a worker's death against every item queued on it
+                        # too: an item gets a run of its own before it is blamed.
+                        again = client.submit(
+                            _on_worker, folder, func, items[turn], key=f"{desc}-{run}-{turn}-alone"
+                        )
+                        distributed.wait([again])
+                        outcome = _outcome(again, address)
+                    yield outcome
                     futures[turn] = None  # release its result on the cluster
                     turn += 1
         finally:

@@ -26,7 +26,6 @@ import multiprocessing
 import os
 import select
 import signal
-import sys
 import threading
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
@@ -39,12 +38,11 @@ from pathlib import Path
 from typing import Literal, TypeVar
 
 import numpy as np
-from tqdm import tqdm
 
 from pipeline import cluster
 from pipeline.atomic import sweep_temporaries
 from pipeline.errors import InputError
-from pipeline.progress import progress, report
+from pipeline.progress import progress, progress_bar, report
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -156,14 +154,7 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
     pool = ProcessPoolExecutor(
         max_workers=n - 1, mp_context=context, initializer=exit_with, initargs=(os.getpid(),)
     )
-    bar = tqdm(
-        total=len(items),
-        desc=f"{desc} ({n} jobs)",
-        unit=unit,
-        file=sys.stderr,
-        dynamic_ncols=True,
-        mininterval=0.5,
-    )
+    bar = progress_bar(len(items), f"{desc} ({n} jobs)", unit)
     done: dict[int, Future] = {}  # finished items, by index, not yet yielded
     running: dict[int, Future] = {}  # items in a worker
     front = 0  # the next item to hand out
@@ -315,14 +306,7 @@ def _isolated(
     context.set_forkserver_preload([_module(func)])
     with _worker_environment():
         forkserver.ensure_running()
-    bar = tqdm(
-        total=len(items),
-        desc=f"{desc} ({n} jobs)" if n > 1 else desc,
-        unit=unit,
-        file=sys.stderr,
-        dynamic_ncols=True,
-        mininterval=0.5,
-    )
+    bar = progress_bar(len(items), f"{desc} ({n} jobs)" if n > 1 else desc, unit)
     finished: dict[int, ItemResult] = {}
     running: dict[int, tuple] = {}  # index -> (process, the end results arrive on)
     front = 0

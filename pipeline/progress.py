@@ -18,16 +18,21 @@ T = TypeVar("T")
 def progress(items: Iterable[T], desc: str, unit: str) -> Iterator[T]:
     """Iterate with a progress bar on stderr (plain, non-animated lines when not a TTY)."""
     items = list(items)
-    return iter(
-        tqdm(
-            items,
-            desc=desc,
-            unit=unit,
-            file=sys.stderr,
-            dynamic_ncols=True,
-            mininterval=0.5,
-            disable=len(items) == 0,
-        )
+    return iter(progress_bar(len(items), desc, unit, items))
+
+
+def progress_bar(total: int, desc: str, unit: str, items: Iterable | None = None) -> tqdm:
+    """A progress bar on stderr of ``total`` items (``update()`` as each finishes), the
+    one style of every stage."""
+    return tqdm(
+        items,
+        total=total,
+        desc=desc,
+        unit=unit,
+        file=sys.stderr,
+        dynamic_ncols=True,
+        mininterval=0.5,
+        disable=total == 0,
     )
 
 

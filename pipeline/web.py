@@ -54,6 +54,20 @@ def bind_refusal(host: str, token: str | None, variable: str) -> str | None:
     )
 
 
+def run_server(app: FastAPI, host: str, port: int, token: str | None, title: str) -> int:
+    """Print the page's URL (with the token, which the page keeps) and serve ``app`` with
+    uvicorn until interrupted."""
+    import sys
+
+    import uvicorn
+
+    shown = f"[{host}]" if ":" in host else host
+    secret = f"#token={token}" if token else ""
+    print(f"{title}: http://{shown}:{port}/{secret}", file=sys.stderr, flush=True)
+    uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False)
+    return 0
+
+
 class ApiError(Exception):
     """An error answered as ``{"error", "fix"}`` with an HTTP status."""
 

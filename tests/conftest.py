@@ -237,19 +237,19 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-class ServerProcess:
-    """``python -m pipeline serve`` in a subprocess on a free loopback port (real uvicorn)."""
+class PipelineServer:
+    """``python -m pipeline COMMAND ARGS`` (a web server) in a subprocess on a free loopback
+    port (real uvicorn), up once ``/api/libraries`` answers."""
 
-    def __init__(self, masks: Path, annotations: Path, *extra: str, token: str | None = None):
+    def __init__(self, command: str, *args: object, token: str | None = None):
         import httpx
 
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.token = token
-        args = ["--masks", masks, "--annotations", annotations, "--port", str(self.port)]
-        args += [*extra, *(["--token", token] if token else [])]
+        args = (*args, "--port", str(self.port), *(["--token", token] if token else []))
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "pipeline", "serve", *map(str, args)],
+            [sys.executable, "-m", "pipeline", command, *map(str, args)],
             cwd=REPO,
             env={**os.environ, "PYTHONPATH": str(REPO)},
             stdout=subprocess.PIPE,
@@ -275,6 +275,15 @@ class ServerProcess:
         if self.process.poll() is None:
             self.process.kill() if kill else self.process.terminate()
         self.process.wait(timeout=30)
+
+
+class ServerProcess(PipelineServer):
+    """``python -m pipeline serve``: the annotation server of ``masks`` and ``annotations``."""
+
+    def __init__(self, masks: Path, annotations: Path, *extra: str, token: str | None = None):
+        super().__init__(
+            "serve", "--masks", masks, "--annotations", annotations, *extra, token=token
+        )
 
 
 @pytest.fixture(scope="session")

@@ -45,7 +45,7 @@ from pipeline.formats.annotation import (
     parse_annotation,
 )
 from pipeline.png import png_bytes
-from pipeline.web import ApiError, bind_refusal, harden, is_loopback, mount_pages
+from pipeline.web import ApiError, bind_refusal, harden, is_loopback, mount_pages, run_server
 
 UI_DIR = Path(__file__).resolve().parents[2] / "annotation_ui"
 
@@ -259,8 +259,6 @@ def serve(
     """
     import sys
 
-    import uvicorn
-
     refusal = bind_refusal(host, token, "PIPELINE_UI_TOKEN")
     if refusal is not None:
         print(refusal, file=sys.stderr)
@@ -279,11 +277,4 @@ def serve(
         token=token or None,
         loopback_only=is_loopback(host),
     )
-    shown = f"[{host}]" if ":" in host else host
-    print(
-        f"annotation UI: http://{shown}:{port}/" + (f"#token={token}" if token else ""),
-        file=sys.stderr,
-        flush=True,
-    )
-    uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False)
-    return 0
+    return run_server(app, host, port, token, "annotation UI")

@@ -30,7 +30,7 @@ from pipeline.library.reader import LibraryError
 from pipeline.png import png_bytes
 from pipeline.runtime.painting import PaintingError
 from pipeline.studio.store import NotFound, OpenPainting, Studio
-from pipeline.web import ApiError, bind_refusal, harden, is_loopback, mount_pages
+from pipeline.web import ApiError, bind_refusal, harden, is_loopback, mount_pages, run_server
 
 UI_DIR = Path(__file__).resolve().parents[2] / "studio_ui"
 
@@ -139,8 +139,6 @@ def serve(paintings: Path, libraries: Path, host: str, port: int, token: str | N
     """Run the studio until interrupted; 2 when it must not start."""
     import sys
 
-    import uvicorn
-
     refusal = bind_refusal(host, token, "PIPELINE_UI_TOKEN")
     if refusal is not None:
         print(refusal, file=sys.stderr)
@@ -154,11 +152,4 @@ def serve(paintings: Path, libraries: Path, host: str, port: int, token: str | N
     app = create_app(
         Studio(paintings, libraries), token=token or None, loopback_only=is_loopback(host)
     )
-    shown = f"[{host}]" if ":" in host else host
-    print(
-        f"studio: http://{shown}:{port}/" + (f"#token={token}" if token else ""),
-        file=sys.stderr,
-        flush=True,
-    )
-    uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False)
-    return 0
+    return run_server(app, host, port, token, "studio")

@@ -5,10 +5,7 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
 import shutil
-import subprocess
-import sys
 import threading
 import time
 import uuid
@@ -19,41 +16,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.conftest import REPO, free_port, run_pipeline
+from tests.conftest import PipelineServer, run_pipeline
 from tests.e2e.test_annotation_ui import ARGS, CHROMIUM, SHOTS
 
 pytestmark = [pytest.mark.e2e, pytest.mark.xdist_group("builds")]
-
-
-class Studio:
-    """``python -m pipeline studio`` in a subprocess on a free loopback port."""
-
-    def __init__(self, libraries: Path, paintings: Path):
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.paintings = paintings
-        args = ["--libraries", libraries, "--paintings", paintings, "--port", str(self.port)]
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "pipeline", "studio", *map(str, args)],
-            cwd=REPO,
-            env={**os.environ, "PYTHONPATH": str(REPO)},
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            try:
-                if httpx.get(f"{self.url}/api/libraries").status_code == 200:
-                    return
-            except httpx.TransportError:
-                time.sleep(0.2)
-        self.stop()
-        raise RuntimeError(f"the studio did not start: {self.process.stdout.read()}")
-
-    def stop(self) -> None:
-        self.process.terminate()
-        self.process.wait(timeout=30)
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +32,9 @@ def libraries(sample_builds, tmp_path_factory) -> Path:
 
 @pytest.fixture
 def studio(libraries, tmp_path):
-    server = Studio(libraries, tmp_path / "paintings")
+    paintings = tmp_path / "paintings"
+    server = PipelineServer("studio", "--libraries", libraries, "--paintings", paintings)
+    server.paintings = paintings
     yield server
     server.stop()
 
@@ -75,6 +43,7 @@ def studio(libraries, tmp_path):
 def browser():
     from playwright.sync_api import sync_playwright
 
+    SHOTS.mkdir(parents=True, exist_ok=True)
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
         yield b

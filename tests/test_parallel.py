@@ -10,7 +10,7 @@ import time
 import pytest
 
 from pipeline.errors import InputError
-from pipeline.parallel import ItemResult, jobs, ordered_map, run_items
+from pipeline.parallel import ItemResult, isolated_map, jobs, ordered_map, run_items
 from tests.conftest import REPO
 
 
@@ -203,3 +203,49 @@ def test_killing_the_stage_leaves_no_worker_behind(tmp_path):
     while any(_alive(p) for p in pids) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not [p for p in pids if _alive(p)], "processes outlived the killed stage"
+
+
+def _slow_item(x: int) -> ItemResult:
+    time.sleep(1.5)
+    return ItemResult("done", [f"note: item {x}"])
+
+
+def test_a_scheduler_that_goes_away_stops_the_map_with_one_error(tmp_path, monkeypatch):
+    """A real ``dask scheduler`` and ``dask worker`` (processes of their own); the scheduler
+    is SIGKILLed while items run: the map stops with one InputError naming the address."""
+    import subprocess
+    import sys
+    import threading
+    from pathlib import Path
+
+    from tests.conftest import free_port
+
+    dask = str(Path(sys.executable).with_name("dask"))
+    address = f"tcp://127.0.0.1:{free_port()}"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    quiet = {"cwd": REPO, "env": env, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    port = address.rsplit(":", 1)[1]
+    scheduler = subprocess.Popen(
+        [dask, "scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard"], **quiet
+    )
+    worker = subprocess.Popen(
+        [dask, "worker", address, "--nthreads", "1", "--no-dashboard"], **quiet
+    )
+    try:
+        import distributed
+
+        with distributed.Client(address, timeout=60) as client:
+            client.wait_for_workers(1, timeout=60)
+        monkeypatch.setenv("PIPELINE_SCHEDULER", address)
+        monkeypatch.chdir(REPO)
+        threading.Timer(4.0, scheduler.kill).start()
+        done = []
+        with pytest.raises(InputError, match="the scheduler went away") as caught:
+            for result in isolated_map(_slow_item, range(12), "test", "item", tmp_path):
+                done.append(result)
+        assert str(caught.value).startswith(f"PIPELINE_SCHEDULER={address}: ")
+        assert "\n" not in str(caught.value) and 0 < len(done) < 12
+    finally:
+        for process in (scheduler, worker):
+            process.kill()
+            process.wait()

@@ -79,6 +79,13 @@ function taper(points) {
   return s.map((d) => Math.round((0.35 + 0.65 * Math.sin(Math.PI * d / total) ** 0.6) * 1000) / 1000);
 }
 
+// A random id per stroke (crypto.randomUUID exists only on https or loopback pages; a
+// studio bound to the network with a token is plain http).
+function strokeId() {
+  const bytes = crypto.getRandomValues(new Uint8Array(16));
+  return Array.from(bytes, (b) => b.toString(16).padStart(2, "0")).join("");
+}
+
 function position(event) {
   const box = ink.getBoundingClientRect();
   const x = (event.clientX - box.left) * (ink.width / box.width);
@@ -127,7 +134,7 @@ function finish(event) {
   }
   const t = tool();
   const stroke = {
-    id: crypto.randomUUID(),
+    id: strokeId(),
     tool: t,
     library: $("library").value,
     points,

@@ -126,7 +126,6 @@ stages:
       deps:
         - processed/mask/${key}
         - raw/annotations/${key}
-        - pipeline/formats
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
@@ -136,6 +135,8 @@ stages:
         - pipeline/colorimetry/srgb.py
         - pipeline/contact_sheet.py
         - pipeline/errors.py
+        - pipeline/formats/__init__.py
+        - pipeline/formats/annotation.py
         - pipeline/geometry.py
         - pipeline/hashing.py
         - pipeline/image_io.py
@@ -169,7 +170,6 @@ stages:
       deps:
         - processed/mask/${key}
         - processed/vectorize/${key}
-        - pipeline/library
         - pipeline/precompute
         - pipeline/__init__.py
         - pipeline/__main__.py
@@ -182,6 +182,9 @@ stages:
         - pipeline/hashing.py
         - pipeline/image_io.py
         - pipeline/inputs.py
+        - pipeline/library/__init__.py
+        - pipeline/library/features.py
+        - pipeline/library/reader.py
         - pipeline/parallel.py
         - pipeline/params.py
         - pipeline/progress.py
@@ -228,11 +231,13 @@ stages:
         - pipeline/release/command.py
         - pipeline/release/folder.py
         - pipeline/release/interaction.py
+        - pipeline/release/pen.py
         - pipeline/release/pigment.py
         - pipeline/runtime/__init__.py
         - pipeline/runtime/brush.py
         - pipeline/runtime/canvas.py
         - pipeline/runtime/colour.py
+        - pipeline/runtime/hand.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
         - pipeline/runtime/preview.py
@@ -319,11 +324,13 @@ stages:
         - pipeline/release/command.py
         - pipeline/release/folder.py
         - pipeline/release/interaction.py
+        - pipeline/release/pen.py
         - pipeline/release/pigment.py
         - pipeline/runtime/__init__.py
         - pipeline/runtime/brush.py
         - pipeline/runtime/canvas.py
         - pipeline/runtime/colour.py
+        - pipeline/runtime/hand.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
         - pipeline/runtime/preview.py
@@ -345,7 +352,6 @@ stages:
       deps:
         - processed/decode/${item.session}
         - pipeline/colorimetry
-        - pipeline/formats
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
@@ -357,6 +363,8 @@ stages:
         - pipeline/decode/__init__.py
         - pipeline/decode/calibration.py
         - pipeline/errors.py
+        - pipeline/formats/__init__.py
+        - pipeline/formats/annotation.py
         - pipeline/geometry.py
         - pipeline/hashing.py
         - pipeline/image_io.py
@@ -396,7 +404,6 @@ stages:
         - raw/${item.session}
         - processed/decode/${item.session}
         - pipeline/colorimetry
-        - pipeline/formats
         - pipeline/__init__.py
         - pipeline/__main__.py
         - pipeline/atomic.py
@@ -409,6 +416,8 @@ stages:
         - pipeline/decode/calibration.py
         - pipeline/decode/raw_input.py
         - pipeline/errors.py
+        - pipeline/formats/__init__.py
+        - pipeline/formats/annotation.py
         - pipeline/geometry.py
         - pipeline/hashing.py
         - pipeline/image_io.py
@@ -473,11 +482,13 @@ stages:
         - pipeline/release/command.py
         - pipeline/release/folder.py
         - pipeline/release/interaction.py
+        - pipeline/release/pen.py
         - pipeline/release/pigment.py
         - pipeline/runtime/__init__.py
         - pipeline/runtime/brush.py
         - pipeline/runtime/canvas.py
         - pipeline/runtime/colour.py
+        - pipeline/runtime/hand.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
         - pipeline/runtime/preview.py
@@ -525,11 +536,13 @@ stages:
         - pipeline/release/command.py
         - pipeline/release/folder.py
         - pipeline/release/interaction.py
+        - pipeline/release/pen.py
         - pipeline/release/pigment.py
         - pipeline/runtime/__init__.py
         - pipeline/runtime/brush.py
         - pipeline/runtime/canvas.py
         - pipeline/runtime/colour.py
+        - pipeline/runtime/hand.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
         - pipeline/runtime/preview.py
@@ -540,6 +553,105 @@ stages:
         - mask
         - vectorize
         - interactions
+      outs:
+        # Kept: a rerun that builds other bytes under a released version stops and asks
+        # for a version bump instead of changing the release.
+        - processed/libraries/${key}/${item.version}:
+            persist: true
+  sample_pen:
+    # The sample artists' pen recordings (HelpingHand, §2.3): generated, not committed;
+    # deterministic per params.yaml.
+    cmd: python -m pipeline pen simulate --out raw/sample_pen
+    deps:
+      - pipeline/formats
+      - pipeline/library
+      - pipeline/pen
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/errors.py
+      - pipeline/geometry.py
+      - pipeline/hashing.py
+      - pipeline/params.py
+      - pipeline/simulate/__init__.py
+      - pipeline/simulate/pen.py
+    params:
+      - sample_pen
+    outs:
+      - raw/sample_pen
+  pen:
+    foreach: ${pens}
+    do:
+      cmd: >-
+        python -m pipeline pen strokes ${item.recordings} --name ${key}
+        --out processed/pen/${key}
+      deps:
+        - ${item.recordings}
+        - pipeline/formats
+        - pipeline/library
+        - pipeline/pen
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/atomic.py
+        - pipeline/cli.py
+        - pipeline/errors.py
+        - pipeline/geometry.py
+        - pipeline/hashing.py
+        - pipeline/params.py
+        - pipeline/simulate/__init__.py
+        - pipeline/simulate/pen.py
+      params:
+        - pen
+        - pens.${key}
+      outs:
+        - processed/pen/${key}
+  release_pen:
+    foreach: ${pens}
+    do:
+      cmd: python -m pipeline release --kind pen --name ${key} --version ${item.version}
+      deps:
+        - processed/pen/${key}
+        - pipeline/library
+        - pipeline/pigment
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/atomic.py
+        - pipeline/cli.py
+        - pipeline/cluster.py
+        - pipeline/colorimetry/__init__.py
+        - pipeline/colorimetry/cielab.py
+        - pipeline/colorimetry/colour_science.py
+        - pipeline/colorimetry/srgb.py
+        - pipeline/contact_sheet.py
+        - pipeline/errors.py
+        - pipeline/geometry.py
+        - pipeline/hashing.py
+        - pipeline/image_io.py
+        - pipeline/morphology.py
+        - pipeline/parallel.py
+        - pipeline/params.py
+        - pipeline/png.py
+        - pipeline/progress.py
+        - pipeline/release/__init__.py
+        - pipeline/release/assemble.py
+        - pipeline/release/command.py
+        - pipeline/release/folder.py
+        - pipeline/release/interaction.py
+        - pipeline/release/pen.py
+        - pipeline/release/pigment.py
+        - pipeline/runtime/__init__.py
+        - pipeline/runtime/brush.py
+        - pipeline/runtime/canvas.py
+        - pipeline/runtime/colour.py
+        - pipeline/runtime/hand.py
+        - pipeline/runtime/interaction.py
+        - pipeline/runtime/matching.py
+        - pipeline/runtime/preview.py
+        - pipeline/runtime/query.py
+      params:
+        - pen
+        - pens.${key}
       outs:
         # Kept: a rerun that builds other bytes under a released version stops and asks
         # for a version bump instead of changing the release.

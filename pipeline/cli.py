@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "vectorize": "pipeline.vectorize.command",
     "serve": "pipeline.annotation.command",
     "charts": "pipeline.charts.command",
+    "pen": "pipeline.pen.command",
     "interactions": "pipeline.interactions.command",
     "smudges": "pipeline.interactions.smudge_command",
     "precompute": "pipeline.precompute.command",

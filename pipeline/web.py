@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hmac
 import ipaddress
+import json
 from pathlib import Path
 
 from fastapi import FastAPI, Request
@@ -76,6 +77,22 @@ class ApiError(Exception):
         super().__init__(error)
 
 
+async def json_body(request: Request) -> dict:
+    """The request's JSON object, or an ApiError: 415 for another content type, 422 for a
+    body that is not JSON or not an object."""
+    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if kind != "application/json":
+        raise ApiError(415, f"the body is {kind or 'untyped'}", "send application/json")
+    try:
+        obj = json.loads(await request.body())
+    except (ValueError, RecursionError) as exc:
+        said = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+        raise ApiError(422, f"the body is not JSON ({said})", "send a JSON object") from exc
+    if not isinstance(obj, dict):
+        raise ApiError(422, "the body is not a JSON object", "send a JSON object")
+    return obj
+
+
 def error_response(status: int, error: str, fix: str = "", **extra) -> JSONResponse:
     return JSONResponse({"error": error, "fix": fix, **extra}, status_code=status)
 
@@ -89,8 +106,15 @@ def mount_pages(app: FastAPI, folder: Path) -> None:
         app.mount("/", StaticFiles(directory=folder, html=True), name="ui")
 
 
-def harden(app: FastAPI, token: str | None, loopback_only: bool, page: str) -> None:
-    """Install the hardening on ``app``; ``page`` names the page a refusal points to."""
+def harden(
+    app: FastAPI,
+    token: str | None,
+    loopback_only: bool,
+    page: str,
+    larger: dict[str, int] | None = None,
+) -> None:
+    """Install the hardening on ``app``; ``page`` names the page a refusal points to;
+    ``larger`` raises the body limit for paths under some prefixes (a pen page's save)."""
 
     @app.exception_handler(ApiError)
     async def api_error(_request: Request, exc: ApiError):
@@ -114,23 +138,26 @@ def harden(app: FastAPI, token: str | None, loopback_only: bool, page: str) -> N
 
     if loopback_only:
         app.add_middleware(TrustedHostMiddleware, allowed_hosts=LOOPBACK_HOSTS)
-    app.add_middleware(BodyLimit)
+    app.add_middleware(BodyLimit, larger=larger or {})
 
 
 class BodyLimit:
-    """ASGI middleware: refuse bodies over ``limit`` bytes (declared or streamed) with 413."""
+    """ASGI middleware: refuse bodies over ``limit`` bytes (declared or streamed) with 413;
+    ``larger`` maps path prefixes to their own limit."""
 
-    def __init__(self, app, limit: int = MAX_BODY_BYTES):
-        self.app, self.limit = app, limit
+    def __init__(self, app, limit: int = MAX_BODY_BYTES, larger: dict[str, int] | None = None):
+        self.app, self.limit, self.larger = app, limit, larger or {}
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
+        path = scope.get("path", "")
+        limit = next((v for k, v in self.larger.items() if path.startswith(k)), self.limit)
         declared = dict(scope.get("headers") or []).get(b"content-length")
         too_big = secure(
-            error_response(413, f"the request body is over {self.limit} bytes", "send less")
+            error_response(413, f"the request body is over {limit} bytes", "send less")
         )
-        if declared is not None and (not declared.isdigit() or int(declared) > self.limit):
+        if declared is not None and (not declared.isdigit() or int(declared) > limit):
             return await too_big(scope, receive, send)
         if declared is not None:
             return await self.app(scope, receive, send)
@@ -143,7 +170,7 @@ class BodyLimit:
             chunks.append(message.get("body", b""))
             size += len(chunks[-1])
             more = message.get("more_body", False)
-            if size > self.limit:
+            if size > limit:
                 return await too_big(scope, receive, send)
         replayed = False
 

@@ -13,6 +13,7 @@ const KINDS = { brush: ["shape", "decorative"], glaze: ["shape", "decorative"],
   smear: ["shape", "decorative"], smudge: ["smudge"] };
 
 let libraries = [];
+let handChosen = false; // the user picked a hand (or the taper) themselves
 let name = null;
 let drawing = null; // {points, pressure, pointerType} while the pointer is down
 let queue = Promise.resolve(); // the strokes and history calls, one after another
@@ -39,6 +40,12 @@ function showTool() {
   fill($("library"), libraries.filter((l) => KINDS[t].includes(l.kind)));
   fill($("pigment"), libraries.filter((l) => l.kind === "pigment"));
   fill($("smear"), libraries.filter((l) => l.kind === "smear"));
+  const hand = $("hand").value;
+  $("hand").replaceChildren(new Option("taper", ""),
+    ...libraries.filter((l) => l.kind === "pen").map((l) => new Option(`${l.name} ${l.version}`, l.name)));
+  // By default a mouse or finger draws with the first pen library's hand, if there is one.
+  const pens = [...$("hand").options].map((o) => o.value);
+  $("hand").value = pens.includes(hand) && handChosen ? hand : (pens[1] || "");
   $("pigment-field").hidden = t !== "glaze";
   $("smear-field").hidden = t !== "smear";
 }
@@ -142,8 +149,11 @@ function finish(event) {
     color: $("colour").value,
     pointer: pointerType,
   };
-  // A pen's own pressure; elsewhere a taper (the pose is not invented per sample).
-  stroke.pressure = pointerType === "pen" ? pressure.map((p) => Math.min(Math.max(p, 0), 1)) : taper(points);
+  // A pen's own pressure; a mouse's or finger's from the chosen pen library's artist
+  // (HelpingHand, synthesised on the server), else a taper.
+  if (pointerType === "pen") stroke.pressure = pressure.map((p) => Math.min(Math.max(p, 0), 1));
+  else if ($("hand").value) stroke.hand = $("hand").value;
+  else stroke.pressure = taper(points);
   if (t === "glaze") { stroke.pigment = $("pigment").value; stroke.method = $("method").value; }
   if (t === "smear") stroke.smear = $("smear").value;
   send(stroke);
@@ -204,6 +214,7 @@ for (const radio of document.querySelectorAll("input[name=tool]")) {
 }
 $("width").addEventListener("input", () => { $("width-value").textContent = $("width").value; });
 $("painting").addEventListener("change", () => open($("painting").value).catch((e) => say(e.message, true)));
+$("hand").addEventListener("change", () => { handChosen = true; });
 $("create").addEventListener("click", async () => {
   const body = {
     name: $("new-name").value.trim(),

@@ -178,8 +178,8 @@ def dvc(*args: str, cwd: Path, fails: bool = False) -> str:
 def fresh_clone(target: Path) -> Path:
     """The repo's tracked and unignored files in a new git repo, with a small sample session.
 
-    Two shape-like libraries (charcoal, decorative) and two pairs per smear and smudge sheet
-    keep the build short; every stage still runs.
+    Two shape-like libraries (charcoal, decorative), two pairs per smear and smudge sheet
+    and one pen library keep the build short; every stage still runs.
     """
 
     def smaller_sample(params: dict) -> None:
@@ -187,7 +187,8 @@ def fresh_clone(target: Path) -> Path:
         params["sample"]["decorative_sheets"] = 1
         params["sample"]["pairs_per_sheet"] = PAIRS_IN_CLONES
         params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "decorative")}
-        for section in ("libraries", "smears", "smudges", "pigments"):
+        params["pens"] = {"pen_ada": params["pens"]["pen_ada"]}
+        for section in ("libraries", "smears", "smudges", "pigments", "pens"):
             for library in params[section].values():  # tests name the first release 0.1.0
                 library["version"] = "0.1.0"
         params["sessions"] = {"sample": params["sessions"]["sample"]}
@@ -223,7 +224,11 @@ def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str, dict[str, dict
     for k, p in runs.items():
         assert p.returncode == 0, outputs[k][-4000:]
     return {
-        k: (c, outputs[k], {d: sha256_tree(c / d) for d in ("raw/sample", "processed")})
+        k: (
+            c,
+            outputs[k],
+            {d: sha256_tree(c / d) for d in ("raw/sample", "raw/sample_pen", "processed")},
+        )
         for k, c in clones.items()
     }
 

@@ -12,6 +12,9 @@ HELP = "the annotation web UI (FastAPI, loopback by default)"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--annotations", type=Path, default=Path("raw/annotations"))
     parser.add_argument("--masks", type=Path, default=Path("processed/mask"))
+    parser.add_argument(
+        "--pen", type=Path, default=Path("raw/pen"), help="where the /pen page saves recordings"
+    )
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=8765)
     parser.add_argument("--token", help="required off loopback (or PIPELINE_UI_TOKEN)")
@@ -23,5 +26,11 @@ def main(args: argparse.Namespace) -> int:
 
     token = args.token or os.environ.get("PIPELINE_UI_TOKEN")
     return serve(
-        args.masks, args.annotations, load_params("vectorize"), args.host, args.port, token
+        args.masks,
+        args.annotations,
+        load_params("vectorize"),
+        args.host,
+        args.port,
+        token,
+        args.pen,
     )

@@ -13,7 +13,8 @@ API (JSON unless said otherwise; every error is ``{"error": ..., "fix": ...}``):
   a rough polyline, mask edits); ``POST .../{id}/uv`` its uv field as a PNG;
 - ``PUT .../{id}/annotation``: save; the body's ``revision`` is the revision it was based
   on. 200 with the saved annotation, 409 with the current one when that is stale,
-  422 when the body breaks the schema, 413 over 1 MB.
+  422 when the body breaks the schema, 413 over 1 MB;
+- ``/api/pen...``: the pen page's recordings (:func:`add_pen_routes`), page at ``/pen/``.
 
 Hardening (:mod:`pipeline.web`): exemplars are looked up in the index by name (no path is
 built from a request), bodies are capped, responses carry a Content-Security-Policy,
@@ -23,7 +24,6 @@ loopback binds accept only loopback host names (DNS rebinding), and with a token
 
 from __future__ import annotations
 
-import json
 import threading
 from collections import Counter
 from collections.abc import Callable
@@ -35,6 +35,7 @@ from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
 from pipeline.annotation.index import STATES, ExemplarEntry, ExemplarIndex, state_of
+from pipeline.annotation.pen_store import PenStore
 from pipeline.annotation.spine_service import SpineService, exemplar_picture
 from pipeline.annotation.store import AnnotationStore, StaleRevisionError
 from pipeline.errors import InputError
@@ -44,11 +45,26 @@ from pipeline.formats.annotation import (
     AnnotationError,
     parse_annotation,
 )
+from pipeline.formats.pen import SCHEMA_VERSION as PEN_SCHEMA
+from pipeline.formats.pen import Recording, RecordingError, parse_recording
 from pipeline.png import png_bytes
-from pipeline.web import ApiError, bind_refusal, harden, is_loopback, mount_pages, run_server
+from pipeline.web import (
+    ApiError,
+    bind_refusal,
+    harden,
+    is_loopback,
+    json_body,
+    mount_pages,
+    run_server,
+)
 
 UI_DIR = Path(__file__).resolve().parents[2] / "annotation_ui"
 
+PEN_BODY_BYTES = 32 << 20
+"""A pen page's save may be this large (a page of a few hundred strokes at 140 Hz with pose
+is a few MB of JSON); every other body stays under the servers' 1 MB."""
+FRESH_SURFACE = (1200.0, 700.0)
+"""A new pen page's drawing area, px (the page's canvas; a save records its own)."""
 SOLVES_PER_CLIENT = 2
 """Spine solves and uv pictures one client address may have running at once: one client
 cannot take every core from the others (a large exemplar's solve is seconds of CPU)."""
@@ -87,12 +103,13 @@ def create_app(
     store: AnnotationStore,
     service: SpineService,
     *,
+    pens: PenStore | None = None,
     token: str | None = None,
     loopback_only: bool = True,
 ) -> FastAPI:
     """The annotation web app (API under ``/api``, the front end at ``/``)."""
     app = FastAPI(title="exemplar annotation", docs_url=None, redoc_url=None, openapi_url=None)
-    harden(app, token, loopback_only, "annotation page itself")
+    harden(app, token, loopback_only, "annotation page itself", {"/api/pen/": PEN_BODY_BYTES})
     solves = SolveLimit()
 
     def entry(library: str, exemplar_id: str) -> ExemplarEntry:
@@ -120,19 +137,10 @@ def create_app(
         return "broken" if problem else state_of(a)
 
     async def body_annotation(request: Request, e: ExemplarEntry) -> Annotation:
-        raw = await request.body()
-        kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
-        if kind != "application/json":
-            raise ApiError(415, f"the body is {kind or 'untyped'}", "send application/json")
-        try:
-            obj = json.loads(raw)
-        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
-            said = str(exc) if not isinstance(exc, RecursionError) else "nested too deeply"
-            raise ApiError(422, f"the body is not JSON ({said})", "send a JSON object") from exc
-        if isinstance(obj, dict):
-            obj.setdefault("schema", SCHEMA_VERSION)
-            obj.setdefault("exemplar_id", e.exemplar_id)
-            obj.setdefault("library", e.library)
+        obj = await json_body(request)
+        obj.setdefault("schema", SCHEMA_VERSION)
+        obj.setdefault("exemplar_id", e.exemplar_id)
+        obj.setdefault("library", e.library)
         try:
             annotation = parse_annotation(obj, f"annotation of {e.exemplar_id}")
         except AnnotationError as exc:
@@ -245,12 +253,75 @@ def create_app(
             raise ApiError(423, str(exc), "fix or delete the file on disk, then save") from exc
         return {"annotation": written.to_json(), "state": state_of(written)}
 
+    if pens is not None:
+        add_pen_routes(app, pens)
     mount_pages(app, UI_DIR)
     return app
 
 
+def add_pen_routes(app: FastAPI, pens: PenStore) -> None:
+    """The pen page's API (HelpingHand capture, §2.3; docs/annotation.md):
+
+    - ``GET /api/pen``: the saved pages (artist, page, revision, strokes);
+    - ``GET /api/pen/{artist}/{page}``: one page (a fresh one at revision 0 when none);
+    - ``PUT /api/pen/{artist}/{page}``: save; 200 with the saved page, 409 with the current
+      one when the body's ``revision`` is stale, 422 when it breaks the format.
+    """
+
+    def names(artist: str, page: str) -> None:
+        try:
+            pens.path(artist, page)
+        except RecordingError as exc:
+            raise ApiError(404, exc.problem, exc.fix) from None
+
+    @app.get("/api/pen")
+    def pen_pages() -> list[dict]:
+        return pens.pages()
+
+    @app.get("/api/pen/{artist}/{page}")
+    def pen_page(artist: str, page: str) -> dict:
+        names(artist, page)
+        try:
+            found = pens.read(artist, page)
+        except RecordingError as exc:
+            raise ApiError(423, str(exc), "fix or delete the file on disk") from exc
+        if found is None:
+            found = Recording(artist, page, "", "browser", FRESH_SURFACE, ())
+        return found.to_json()
+
+    @app.put("/api/pen/{artist}/{page}")
+    async def pen_save(artist: str, page: str, request: Request) -> dict:
+        names(artist, page)
+        obj = await json_body(request)
+        obj.setdefault("schema", PEN_SCHEMA)
+        if (obj.get("artist"), obj.get("page")) != (artist, page):
+            raise ApiError(422, "the body names another page", "save it at its own URL")
+        if obj.get("source") != "browser":
+            raise ApiError(422, "a page saved here is drawn in the browser", "send source browser")
+        try:
+            recording = parse_recording(obj, f"pen page {artist}/{page}")
+        except RecordingError as exc:
+            raise ApiError(422, exc.problem, exc.fix) from exc
+        try:
+            written = await run_in_threadpool(pens.save, recording)
+        except StaleRevisionError as exc:
+            current = exc.current.to_json() if exc.current is not None else None
+            raise ApiError(
+                409, str(exc), "reload to see the other save, or keep yours", current=current
+            ) from exc
+        except RecordingError as exc:
+            raise ApiError(423, str(exc), "fix or delete the file on disk, then save") from exc
+        return written.to_json()
+
+
 def serve(
-    masks: Path, annotations: Path, params: dict, host: str, port: int, token: str | None
+    masks: Path,
+    annotations: Path,
+    params: dict,
+    host: str,
+    port: int,
+    token: str | None,
+    pen: Path = Path("raw/pen"),
 ) -> int:
     """Run the annotation server until interrupted; 2 when it must not start.
 
@@ -274,6 +345,7 @@ def serve(
         ExemplarIndex(masks),
         AnnotationStore(annotations),
         SpineService(params),
+        pens=PenStore(pen),
         token=token or None,
         loopback_only=is_loopback(host),
     )

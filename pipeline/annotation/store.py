@@ -12,8 +12,10 @@ serialised too, and nothing but the annotation files appears in ``raw/annotation
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import TypeVar
 
 from pipeline.atomic import folder_lock
 from pipeline.formats.annotation import (
@@ -23,11 +25,13 @@ from pipeline.formats.annotation import (
     save_annotation,
 )
 
+R = TypeVar("R")
+
 
 class StaleRevisionError(Exception):
     """A save based on a revision that is no longer the file's (HTTP 409)."""
 
-    def __init__(self, base_revision: int, current: Annotation | None):
+    def __init__(self, base_revision: int, current):
         self.base_revision = base_revision
         self.current = current
         now = 0 if current is None else current.revision
@@ -36,7 +40,8 @@ class StaleRevisionError(Exception):
         )
 
 
-def _fsync_folder(folder: Path) -> None:
+def fsync_folder(folder: Path) -> None:
+    """Make a rename in ``folder`` durable."""
     fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
     try:
         os.fsync(fd)
@@ -72,13 +77,33 @@ class AnnotationStore:
             The file on disk is broken (edited by hand); nothing is written.
         """
         path = annotation_path(self.root, annotation.library, annotation.exemplar_id)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with folder_lock(path.parent):
-            current = load_annotation(path) if path.is_file() else None
-            now = 0 if current is None else current.revision
-            if annotation.revision != now:
-                raise StaleRevisionError(annotation.revision, current)
-            saved = replace(annotation, revision=now + 1)
-            save_annotation(path, saved)
-            _fsync_folder(path.parent)
-        return saved
+        return checked_save(
+            path,
+            annotation,
+            lambda: load_annotation(path) if path.is_file() else None,
+            lambda saved: save_annotation(path, saved),
+        )
+
+
+def checked_save(path: Path, record: R, read: Callable[[], R | None], write) -> R:
+    """Write ``record`` (a dataclass with a ``revision``: the base it was made from) at
+    ``path`` with revision + 1, under the folder's lock, if the file is still at that base.
+
+    ``read()`` gives the file's current record (None: no file yet) and may raise what a
+    broken file raises; ``write(saved)`` writes atomically.
+
+    Raises
+    ------
+    StaleRevisionError
+        The file is no longer at the base revision; carries the current record.
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with folder_lock(path.parent):
+        current = read()
+        now = 0 if current is None else current.revision
+        if record.revision != now:
+            raise StaleRevisionError(record.revision, current)
+        saved = replace(record, revision=now + 1)
+        write(saved)
+        fsync_folder(path.parent)
+    return saved

@@ -11,6 +11,7 @@ BENCHMARKS = (
     "interactions",
     "library",
     "mask",
+    "pen",
     "runtime",
     "scale",
     "studio",

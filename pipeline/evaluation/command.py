@@ -1,5 +1,5 @@
 """``python -m pipeline eval``: a stage against simulator truth, or the runtime against the
-exemplars (docs/stages/decode.md, docs/stages/charts.md, docs/runtime.md)."""
+exemplars (docs/stages/decode.md, docs/stages/charts.md, docs/runtime.md, docs/pen.md)."""
 
 from __future__ import annotations
 
@@ -39,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         help="runtime: released stroke libraries (default: the latest release of every one "
         "under processed/libraries)",
+    )
+    p.add_argument(
+        "--queries", type=int, default=60, help="pen: strokes of each other artist per library"
     )
     p.add_argument("--json", action="store_true")
 
@@ -116,10 +119,20 @@ def _runtime(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pen(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.pen_eval import evaluate_pen, pen_report
+    from pipeline.params import load_params
+
+    result = evaluate_pen(load_params("sample_pen"), load_params("pen"), args.queries)
+    print(json.dumps(result, indent=2, sort_keys=True) if args.json else pen_report(result))
+    return 0
+
+
 EVALUATIONS: dict[str, Callable[[argparse.Namespace], int]] = {
     "decode": _decode,
     "charts": _charts,
     "runtime": _runtime,
+    "pen": _pen,
 }
 """What ``eval`` measures → how."""
 

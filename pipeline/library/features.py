@@ -94,10 +94,18 @@ def matching_features(samples: np.ndarray, left: np.ndarray, right: np.ndarray) 
     """``(n, 32)`` float64: 15 filtered turning angles, 15 filtered thicknesses, 2 end features."""
     theta = tap_filter(turning_angles(samples))
     lam = tap_filter(thickness(samples, left, right))
+    return np.concatenate([theta, lam, END_WEIGHT * end_features(samples)], axis=1)
+
+
+def end_features(samples: np.ndarray) -> np.ndarray:
+    """``(n, 2)``: ``x⁻ = min(1, sqrt(d / d_h))`` and ``x⁺`` likewise to the end (§2.5.1).
+
+    ``d`` is the arc length to the start (end), ``d_h`` the history (future) window's
+    length: the outermost tap's offset times the median sample spacing.
+    """
     step = np.linalg.norm(np.diff(samples, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(step)])
     window = OFFSETS[-1] * (np.median(step) if len(step) else 1.0)
-    ends = np.stack(
+    return np.stack(
         [np.minimum(1, np.sqrt(s / window)), np.minimum(1, np.sqrt((s[-1] - s) / window))], axis=1
     )
-    return np.concatenate([theta, lam, END_WEIGHT * ends], axis=1)

@@ -16,7 +16,8 @@ from pipeline.errors import InputError
 from pipeline.hashing import sha256_bytes, sha256_file
 
 SCHEMA_VERSION = 1
-KINDS = ("shape", "decorative", "smear", "smudge", "pigment")
+KINDS = ("shape", "decorative", "smear", "smudge", "pigment", "pen")
+PEN_ATTRIBUTES = ("pressure", "tilt_x", "tilt_y", "rotation")
 
 
 class LibraryError(InputError):
@@ -154,12 +155,81 @@ class Library:
             )
         return _verified_json(self.path, models[method], self.manifest["files"])
 
+    def pen_strokes(self) -> PenStrokes:
+        """A pen library's strokes (§2.3), read and checked again as they load.
+
+        Raises
+        ------
+        LibraryError
+            Not a pen library, or arrays that do not fit together (shapes, offsets, NaN).
+        """
+        if self.kind != "pen":
+            raise LibraryError(
+                self.path, f"a {self.kind!r} library holds no pen strokes", "open a pen one"
+            )
+        name = self.manifest["pen"]["strokes"]
+        file = _inside(self.path, name)
+        arrays = np.load(
+            io.BytesIO(_verified_bytes(file, self.manifest["files"][name])), allow_pickle=False
+        )
+        return _pen_strokes(file, arrays, float(self.manifest["pen"]["spacing_px"]))
+
     def exemplar(self, exemplar_id: str) -> Exemplar:
         """The exemplar with this id."""
         for e in self.exemplars:
             if e.id == exemplar_id:
                 return e
         raise KeyError(f"{self.path}: no exemplar {exemplar_id!r}")
+
+
+@dataclass(frozen=True)
+class PenStrokes:
+    """The strokes of a pen library, concatenated: stroke ``k`` is rows
+    ``offsets[k]:offsets[k + 1]`` (docs/formats/library.md, kind pen)."""
+
+    positions: np.ndarray  # (N, 2) px
+    pose: np.ndarray  # (N, 4) PEN_ATTRIBUTES: pressure 0-1, tilt_x, tilt_y, rotation (deg)
+    offsets: np.ndarray  # (S + 1,)
+    features: dict[str, np.ndarray]  # design → (N, F)
+    spacing: float
+
+
+def _pen_strokes(file: Path, arrays, spacing: float) -> PenStrokes:
+    """Check that a pen library's arrays fit together."""
+    try:
+        positions, pose, offsets = arrays["positions"], arrays["pose"], arrays["offsets"]
+        features = {
+            k[len("features_") :]: arrays[k].astype(np.float64)
+            for k in arrays.files
+            if k.startswith("features_")
+        }
+    except KeyError as exc:
+        raise LibraryError(file, f"no array {exc}", _FIX) from None
+    n = len(positions)
+    ok = (
+        positions.shape == (n, 2)
+        and pose.shape == (n, len(PEN_ATTRIBUTES))
+        and offsets.ndim == 1
+        and len(offsets) >= 2
+        and offsets.dtype.kind in "iu"
+        and offsets[0] == 0
+        and offsets[-1] == n
+        and np.all(np.diff(offsets) >= 2)
+        and features
+        and all(f.ndim == 2 and len(f) == n for f in features.values())
+        and all(np.all(np.isfinite(a)) for a in (positions, pose, *features.values()))
+        and np.isfinite(spacing)
+        and spacing > 0
+    )
+    if not ok:
+        raise LibraryError(file, "pen arrays that do not fit together", _FIX)
+    return PenStrokes(
+        positions.astype(np.float64),
+        pose.astype(np.float64),
+        offsets.astype(np.int64),
+        features,
+        spacing,
+    )
 
 
 _FIX = "rebuild or re-fetch the release (dvc pull / dvc get); never edit a release by hand"
@@ -279,6 +349,14 @@ def _check_structure(manifest: object, manifest_path: Path) -> dict:
             isinstance(v, str) and v in files for v in models.values()
         ):
             raise _manifest_error(manifest_path, "has pigment models not listed in files")
+    if manifest["kind"] == "pen":
+        pen = manifest.get("pen")
+        if (
+            not isinstance(pen, dict)
+            or pen.get("strokes") not in files
+            or not isinstance(pen.get("spacing_px"), (int, float))
+        ):
+            raise _manifest_error(manifest_path, "has no pen strokes listed in files")
     return manifest
 
 

@@ -12,7 +12,7 @@ from pipeline.errors import InputError
 
 HELP = "assemble a versioned library from the stage outputs"
 
-SECTION_KINDS = {"smears": "smear", "smudges": "smudge", "pigments": "pigment"}
+SECTION_KINDS = {"smears": "smear", "smudges": "smudge", "pigments": "pigment", "pens": "pen"}
 """``params.yaml`` sections whose entries are libraries of one kind; ``libraries`` entries
 name their kind (shape or decorative)."""
 
@@ -21,15 +21,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--name",
         required=True,
-        help="library name (a key of params.yaml: libraries, smears, smudges or pigments)",
+        help="library name (a key of params.yaml: libraries, smears, smudges, pigments or pens)",
     )
     parser.add_argument("--version", required=True, help="semantic version X.Y.Z")
-    parser.add_argument("--kind", help="shape | decorative | smear | smudge | pigment")
+    parser.add_argument("--kind", help="shape | decorative | smear | smudge | pigment | pen")
     parser.add_argument("--chart", type=Path, help="pigment: the chart.json to fit the models on")
     parser.add_argument(
         "--stage-dir",
         type=Path,
-        help="smear / smudge: the interactions or smudges output (default processed/<stage>/NAME)",
+        help="smear / smudge / pen: the interactions, smudges or pen stage output "
+        "(default processed/<stage>/NAME)",
     )
     parser.add_argument("--out", default="processed/libraries")
     parser.add_argument("--tag", action="store_true", help="also run git tag and dvc push")
@@ -73,12 +74,26 @@ def _pigments(args: argparse.Namespace, kind: str, entry: dict) -> Path:
     return assemble_pigment_library(args.name, args.version, chart, params, Path(args.out))
 
 
+def _pens(args: argparse.Namespace, kind: str, entry: dict) -> Path:
+    from pipeline.params import load_params
+    from pipeline.release.pen import assemble_pen_library
+
+    stage = args.stage_dir or Path("processed", "pen", args.name)
+    # Where the recordings lie is no part of the library (their hashes are its sources).
+    params = {
+        "library": {k: v for k, v in entry.items() if k != "recordings"},
+        "pen": load_params("pen"),
+    }
+    return assemble_pen_library(args.name, args.version, stage, params, Path(args.out))
+
+
 ASSEMBLERS: dict[str, Callable[[argparse.Namespace, str, dict], Path]] = {
     "shape": _strokes,
     "decorative": _strokes,
     "smear": _interactions,
     "smudge": _interactions,
     "pigment": _pigments,
+    "pen": _pens,
 }
 """Library kind → how its release is assembled (returns the release folder)."""
 

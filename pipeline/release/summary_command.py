@@ -28,12 +28,20 @@ def main(args: argparse.Namespace) -> int:
             print(
                 f"{stage} {sheet.parent.name}: {count} exemplars, contact sheet {sheet.resolve()}"
             )
+    if Path("raw/sample_pen").is_dir():
+        print(f"sample pen recordings (simulated artists): {Path('raw/sample_pen').resolve()}")
     for manifest in sorted(Path("processed/libraries").glob("*/*/library.json")):
         record = json.loads(manifest.read_text())
+        held = (
+            f"{record['pen']['stroke_count']} pen strokes"
+            if record["kind"] == "pen"
+            else f"{len(record['exemplars'])} exemplars"
+        )
         print(
             f"released library {record['name']} {record['version']} ({record['kind']}, "
-            f"{len(record['exemplars'])} exemplars): {manifest.parent.resolve()}"
+            f"{held}): {manifest.parent.resolve()}"
         )
-        if "preview_strokes.png" in record["files"]:
-            print(f"  what it paints: {(manifest.parent / 'preview_strokes.png').resolve()}")
+        for picture in ("preview_strokes.png", "pictures/preview.png"):
+            if picture in record["files"]:
+                print(f"  what it paints: {(manifest.parent / picture).resolve()}")
     return 0

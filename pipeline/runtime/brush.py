@@ -160,6 +160,7 @@ class Brush:
         width: float | None = None,
         color="#1e1e1e",
         shading: str = "exemplar",
+        hand=None,
     ) -> Stroke:
         """Synthesise a stroke along ``points`` (canvas px).
 
@@ -175,12 +176,17 @@ class Brush:
             ``"#rrggbb"``, an sRGB triple in [0, 1] or ``("lab", L, a, b)``.
         shading
             ``"exemplar"`` (§3.6 colouring by the exemplar's lightness) or ``"flat"``.
+        hand
+            A :class:`pipeline.runtime.hand.Hand`: where no pressure is given (a mouse), the
+            pressure its pen library's artist would have used along this path (§2.5).
 
         Raises
         ------
         ValueError
             An empty path, a single point, NaN coordinates, bad pressure, width or colour.
         """
+        if hand is not None and pressure is None:
+            pressure = np.clip(hand.pose(points).pressure, 0.0, 1.0)
         points, pressure = check_path(points, pressure)
         width = self.median_thickness if width is None else float(width)
         if not np.isfinite(width) or width <= 0:

@@ -10,6 +10,8 @@ HELP = "paint strokes from a released library (the runtime)"
 
 DEMO_BRUSHES = ("dry_brush", "watercolour")
 """The stroke libraries of the demo picture (the real scan's joins them when released)."""
+DEMO_PEN = "pen_ada"
+"""The pen library whose artist's pressure paints the demo's mouse-drawn stroke."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,7 +41,8 @@ def _demo_canvas():
     brushes = {name: load(latest_release(name)) for name in names}
     pigment = load(latest_release("acrylic_thin"))
     smear, smudge = (load(latest_release(name)) for name in ("smear", "smudge"))
-    return demo_picture(brushes, pigment, smear, smudge)
+    pen = load(latest_release(DEMO_PEN)) if Path("processed/libraries", DEMO_PEN).is_dir() else None
+    return demo_picture(brushes, pigment, smear, smudge, pen)
 
 
 def _painting_canvas(path: Path, libraries: Path):

@@ -35,7 +35,8 @@ from scipy.spatial.distance import cdist
 from pipeline.library.features import TAPS
 
 DENSE_DISTANCES = 1 << 22
-"""Query × library samples up to which all feature distances are computed at once."""
+"""Query × library samples up to which all feature distances are computed at once (for a
+library of at most 8192 samples: a larger one is gathered per step, candidates only)."""
 ANGLE = slice(0, 2 * TAPS + 1)
 THICKNESS = slice(2 * TAPS + 1, 2 * (2 * TAPS + 1))
 ENDS = slice(2 * (2 * TAPS + 1), None)
@@ -68,6 +69,8 @@ class MatchingWeights:
     beam: int = 32
     jump_sources: int = 12
     """The cheapest ended runs of the previous sample a jump may come from."""
+    spread: bool = True
+    """Move a segment that repaints an earlier one's samples to an unused run (texture)."""
 
 
 DEFAULT_WEIGHTS = MatchingWeights()
@@ -92,15 +95,69 @@ def normalise(features: np.ndarray, median_thickness: float, w: MatchingWeights)
 
 @dataclass(frozen=True)
 class LibraryIndex:
-    """All exemplar samples of a library, flattened, with what the transitions need."""
+    """All library samples, flattened, with what the transitions need.
 
-    features: np.ndarray  # (N, 32) normalised
-    exemplar: np.ndarray  # (N,) exemplar number
-    sample: np.ndarray  # (N,) sample index within its exemplar
-    length: np.ndarray  # (N,) samples in its exemplar
-    thickness: np.ndarray  # (N,) relative to its exemplar's median
-    seam: np.ndarray  # (N, P + 1) what a jump compares: weighted rib profile, thickness
+    A jump from sample ``a`` to ``b`` costs ``C_t`` plus the distance of their ``seam``
+    vectors under ``seam_metric`` (scipy's cdist: ``euclidean``, or ``sqeuclidean`` where
+    the cost is a squared difference, as §2.5.2's trajectory jump ``C_p (1 − v'_a·v'_b)``
+    of unit velocities scaled by ``sqrt(C_p / 2)``).
+    """
+
+    features: np.ndarray  # (N, F) normalised
+    exemplar: np.ndarray  # (N,) exemplar (or library stroke) number
+    sample: np.ndarray  # (N,) sample index within it
+    length: np.ndarray  # (N,) samples in it
+    seam: np.ndarray  # (N, P) what a jump compares
     tree: cKDTree
+    seam_metric: str = "euclidean"
+    basis: np.ndarray | None = None
+    """``(F, d)`` principal directions the tree searches in, or None: the full features."""
+
+    def nearest(self, query: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Distances and flat indices of the ``k`` nearest library samples per query row.
+
+        Exact with the full features. With a ``basis``, approximate (as §2.5.2 allows): the
+        ``4k`` nearest in the principal subspace, re-ranked by their full distances — a
+        k-d tree loses its speed in 32 dimensions, not in 8.
+        """
+        k = min(k, len(self.features))
+        if self.basis is None:
+            d, i = self.tree.query(query, k=k)
+            return d.reshape(len(query), k), i.reshape(len(query), k)
+        pool = min(len(self.features), 4 * k)
+        _, i = self.tree.query(query @ self.basis, k=pool)
+        i = i.reshape(len(query), pool)
+        diff = self.features[i] - query[:, None, :]
+        d = np.sqrt(np.einsum("npf,npf->np", diff, diff))
+        order = np.argsort(d, axis=1, kind="stable")[:, :k]
+        return np.take_along_axis(d, order, 1), np.take_along_axis(i, order, 1)
+
+
+def index_of(
+    features: list[np.ndarray],
+    seams: list[np.ndarray],
+    seam_metric: str = "euclidean",
+    search_dims: int | None = None,
+) -> LibraryIndex:
+    """The index of sequences (exemplars, pen strokes) given in order, each with its
+    features (normalised) and seam vectors per sample; ``search_dims``: search the k
+    nearest in that many principal components (:meth:`LibraryIndex.nearest`)."""
+    sizes = [len(f) for f in features]
+    F = np.concatenate(features).astype(np.float64)
+    basis = None
+    if search_dims is not None and search_dims < F.shape[1]:
+        _, _, vt = np.linalg.svd(F - F.mean(axis=0), full_matrices=False)
+        basis = np.ascontiguousarray(vt[:search_dims].T)
+    return LibraryIndex(
+        F,
+        np.repeat(np.arange(len(sizes)), sizes),
+        np.concatenate([np.arange(n) for n in sizes]),
+        np.repeat(sizes, sizes),
+        np.concatenate(seams).astype(np.float64),
+        cKDTree(F if basis is None else F @ basis),
+        seam_metric,
+        basis,
+    )
 
 
 def build_index(
@@ -109,28 +166,22 @@ def build_index(
     profiles: list[np.ndarray],
     weights: MatchingWeights = DEFAULT_WEIGHTS,
 ) -> LibraryIndex:
-    """The index of exemplars given per exemplar (in order)."""
-    sizes = [len(f) for f in features]
-    medians = [float(np.median(t)) for t in thickness]
-    F = np.concatenate([normalise(f, m, weights) for f, m in zip(features, medians, strict=True)])
-    relative = np.concatenate([t / m for t, m in zip(thickness, medians, strict=True)])
-    profile = np.concatenate(profiles)
-    seam = np.concatenate(
-        [
-            weights.appearance * profile / np.sqrt(profile.shape[1]),
-            weights.thickness * relative[:, None],
-        ],
-        axis=1,
-    )
-    return LibraryIndex(
-        F,
-        np.repeat(np.arange(len(sizes)), sizes),
-        np.concatenate([np.arange(n) for n in sizes]),
-        np.repeat(sizes, sizes),
-        relative,
-        seam,
-        cKDTree(F),
-    )
+    """The §3.6.1 index of stroke exemplars given per exemplar (in order): seams are the
+    weighted rib profile and the thickness relative to the exemplar's median."""
+    normalised, seams = [], []
+    for f, t, profile in zip(features, thickness, profiles, strict=True):
+        median = float(np.median(t))
+        normalised.append(normalise(f, median, weights))
+        seams.append(
+            np.concatenate(
+                [
+                    weights.appearance * profile / np.sqrt(profile.shape[1]),
+                    weights.thickness * (t / median)[:, None],
+                ],
+                axis=1,
+            )
+        )
+    return index_of(normalised, seams)
 
 
 @dataclass(frozen=True)
@@ -182,14 +233,12 @@ class _Problem:
 
     def __init__(self, index: LibraryIndex, query: np.ndarray, curvature, w: MatchingWeights):
         self.index, self.query, self.w = index, query, w
-        k = min(w.k, len(index.features))
-        _, near = index.tree.query(query, k=k)
-        self.near = near.reshape(len(query), -1)
+        self.near = index.nearest(query, w.k)[1]
         self.jump_base = w.C_t + w.curvature * np.abs(curvature)
         # Every query sample's distance to every library sample at once, where that is
         # small enough (one matrix product instead of a gather per step).
         self.distances = None
-        if len(query) * len(index.features) <= DENSE_DISTANCES:
+        if len(query) * len(index.features) <= DENSE_DISTANCES and len(index.features) <= 8192:
             F = index.features
             squared = (F * F).sum(axis=1)[None, :] + (query * query).sum(axis=1)[:, None]
             self.distances = np.sqrt(np.maximum(squared - 2.0 * query @ F.T, 0.0))
@@ -250,7 +299,7 @@ class _Problem:
             end_at = np.argmin(flat_end, axis=1)
             top = _smallest(flat_end[np.arange(P), end_at], w.jump_sources)
             p = prev[top]
-            pair = cdist(seam[p], seam[near])
+            pair = cdist(seam[p], seam[near], index.seam_metric)
             pair += flat_end[top, end_at[top]][:, None]
             pair[p[:, None] == near[None, :]] = np.inf  # a second repeat is no jump
             best = np.argmin(pair, axis=0)
@@ -301,7 +350,8 @@ def optimal_sequence(
     n = len(flat)
     starts = [i for i in range(n) if runs[i] == 0]
     segments = tuple((a, b - 1) for a, b in zip(starts, [*starts[1:], n], strict=True))
-    flat = _spread(index, query_features, flat, segments, weights)
+    if weights.spread:
+        flat = _spread(index, query_features, flat, segments, weights)
     return Match(flat, index.exemplar[flat], index.sample[flat], segments, cost)
 
 

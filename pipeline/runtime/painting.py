@@ -21,6 +21,7 @@ from pipeline.library.reader import Library, load
 from pipeline.runtime.brush import Brush
 from pipeline.runtime.canvas import Canvas, Pigment
 from pipeline.runtime.colour import parse_colour
+from pipeline.runtime.hand import Hand
 from pipeline.runtime.interaction import Interaction
 from pipeline.runtime.render import check_stroke
 
@@ -152,10 +153,17 @@ def check_painted_stroke(stroke: object, painting: Painting, where: str) -> dict
     points = stroke.get("points")
     if not isinstance(points, list) or len(points) > MAX_POINTS:
         raise PaintingError(f"{where}: points must be a list of at most {MAX_POINTS} [x, y]")
-    needed = {"library": True, "pigment": tool == "glaze", "smear": tool == "smear"}
+    needed = {
+        "library": True,
+        "pigment": tool == "glaze",
+        "smear": tool == "smear",
+        "hand": "hand" in stroke,
+    }
     for role, wanted in needed.items():
         if wanted and not _one_of(stroke.get(role), painting.libraries):
             raise PaintingError(f"{where}: {role} must name one of the painting's libraries")
+    if "hand" in stroke and "pressure" in stroke:
+        raise PaintingError(f"{where}: a stroke gives its pressure or names a hand, not both")
     try:
         checked = check_stroke(stroke, where)
     except ValueError as exc:
@@ -181,6 +189,7 @@ def check_painted_stroke(stroke: object, painting: Painting, where: str) -> dict
         "library": stroke["library"],
         **({"pigment": stroke["pigment"], "method": method} if tool == "glaze" else {}),
         **({"smear": stroke["smear"]} if tool == "smear" else {}),
+        **({"hand": stroke["hand"]} if "hand" in stroke else {}),
         **checked,
     }
 
@@ -247,14 +256,19 @@ class Painter:
         tool, key = stroke["tool"], stroke["library"]
         self._check_kind(key, TOOLS[tool], tool)
         try:
+            pressure = stroke["pressure"]
+            if "hand" in stroke:  # a mouse or finger: the pen library's artist's pressure
+                self._check_kind(stroke["hand"], ("pen",), "hand")
+                hand = self._tool("hand", stroke["hand"], Hand)
+                pressure = np.clip(hand.pose(stroke["points"]).pressure, 0.0, 1.0)
             if tool == "smudge":
                 smudge = self._tool("interaction", key, Interaction)
-                canvas.smudge(stroke["points"], smudge, stroke["width"], stroke["pressure"])
+                canvas.smudge(stroke["points"], smudge, stroke["width"], pressure)
                 return _path_window(stroke, canvas)
             brush = self._tool("brush", key, Brush)
             shading = "flat" if tool == "glaze" else stroke["shading"]
             painted = brush.stroke(
-                stroke["points"], stroke["pressure"], stroke["width"], stroke["color"], shading
+                stroke["points"], pressure, stroke["width"], stroke["color"], shading
             )
             pigment = smear = None
             if tool == "glaze":

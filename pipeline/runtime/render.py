@@ -132,14 +132,17 @@ def demo_picture(
     pigment: Library | None,
     smear: Library | None = None,
     smudge: Library | None = None,
+    pen: Library | None = None,
 ) -> Canvas:
     """A small picture: strokes from two or three media, a glaze composited by the KM
-    model, a stroke smeared across the others and a smudge.
+    model, a stroke smeared across the others and a smudge; with a pen library, a row
+    below: one mouse-drawn path (no pressure) painted with the pressure the pen library's
+    artist would have used (HelpingHand, §2.5) beside the same path at constant pressure.
 
     ``brushes`` maps a name to a stroke library: the first paints the two upper waves, the
     second the two lower ones, a third (the real scan's library) the third upper wave.
     """
-    canvas = Canvas(1200, 800, "#fbfaf6")
+    canvas = Canvas(1200, 800 if pen is None else 920, "#fbfaf6")
     libraries = list(brushes.values())
     a, b = Brush(libraries[0]), Brush(libraries[1])
     third = Brush(libraries[2]) if len(libraries) > 2 else a
@@ -167,4 +170,15 @@ def demo_picture(
     if smudge is not None:  # a finger across the two lower waves
         points = np.array([[900.0, 420.0], [930.0, 600.0], [950.0, 760.0]])
         canvas.smudge(points, Interaction(smudge), width=60)
+    if pen is not None:
+        from pipeline.runtime.hand import Hand
+
+        hand = Hand(pen)
+        for x0, given in ((110.0, hand), (650.0, None)):
+            t = np.linspace(0.0, 1.0, 160)
+            loops = np.stack(
+                [x0 + 420 * t - 45 * np.cos(4 * np.pi * t), 845 - 38 * np.sin(4 * np.pi * t)],
+                axis=1,
+            )
+            canvas.paint(a.stroke(loops, width=26, color="#1e1e1e", hand=given))
     return canvas

@@ -19,7 +19,6 @@ in the paintings folder, a library by name in the releases folder.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from fastapi import FastAPI, Request
@@ -30,7 +29,15 @@ from pipeline.library.reader import LibraryError
 from pipeline.png import png_bytes
 from pipeline.runtime.painting import PaintingError
 from pipeline.studio.store import NotFound, OpenPainting, Studio
-from pipeline.web import ApiError, bind_refusal, harden, is_loopback, mount_pages, run_server
+from pipeline.web import (
+    ApiError,
+    bind_refusal,
+    harden,
+    is_loopback,
+    json_body,
+    mount_pages,
+    run_server,
+)
 
 UI_DIR = Path(__file__).resolve().parents[2] / "studio_ui"
 
@@ -38,19 +45,6 @@ UI_DIR = Path(__file__).resolve().parents[2] / "studio_ui"
 def _png(opened: OpenPainting, window: tuple[int, int, int, int] | None = None) -> bytes:
     """The canvas, or its ``(x0, y0, x1, y1)`` window, as PNG bytes."""
     return png_bytes(opened.canvas.srgb8(window))
-
-
-async def _json_body(request: Request) -> dict:
-    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    if kind != "application/json":
-        raise ApiError(415, f"the body is {kind or 'untyped'}", "send application/json")
-    try:
-        obj = json.loads(await request.body())
-    except (ValueError, RecursionError) as exc:
-        raise ApiError(422, "the body is not JSON", "send a JSON object") from exc
-    if not isinstance(obj, dict):
-        raise ApiError(422, "the body is not a JSON object", "send a JSON object")
-    return obj
 
 
 def create_app(studio: Studio, *, token: str | None = None, loopback_only: bool = True) -> FastAPI:
@@ -86,7 +80,7 @@ def create_app(studio: Studio, *, token: str | None = None, loopback_only: bool 
 
     @app.post("/api/paintings")
     async def create(request: Request) -> dict:
-        body = await _json_body(request)
+        body = await json_body(request)
         name, canvas, paper = body.get("name"), body.get("canvas"), body.get("paper", "#fbfaf6")
         if not isinstance(name, str) or not isinstance(canvas, list) or len(canvas) != 2:
             raise ApiError(422, "a new painting needs a name and canvas [w, h]", "send both")
@@ -108,7 +102,7 @@ def create_app(studio: Studio, *, token: str | None = None, loopback_only: bool 
 
     @app.post("/api/paintings/{name}/strokes")
     async def stroke(name: str, request: Request) -> Response:
-        body = await _json_body(request)
+        body = await json_body(request)
         if not isinstance(body.get("stroke"), dict):
             raise ApiError(422, "the body needs a stroke", "send {stroke: {...}}")
         opened, window = await work(studio.add_stroke, name, body["stroke"])

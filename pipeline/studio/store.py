@@ -149,7 +149,9 @@ class Studio:
             ids = {s.get("id") for s in painting.strokes}
             if stroke.get("id") is not None and stroke["id"] in ids:
                 return opened, None  # a retried request: painted once
-            roles = [r for r in ("library", "pigment", "smear") if isinstance(stroke.get(r), str)]
+            roles = [
+                r for r in ("library", "pigment", "smear", "hand") if isinstance(stroke.get(r), str)
+            ]
             refs = dict(painting.libraries)
             for role in roles:
                 if stroke[role] not in refs:

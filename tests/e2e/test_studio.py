@@ -122,9 +122,13 @@ def test_pen_and_mouse_strokes_undo_reload_and_export(browser, studio, libraries
     thick_start, thick_end = top[:, 90:130].sum(0).mean(), top[:, 780:820].sum(0).mean()
     print(f"\npen stroke thickness, force 0.2 vs 0.95: {thick_start:.1f} vs {thick_end:.1f} px")
     assert thick_end > 2.5 * thick_start > 0
-    ends, middle = bottom[:, 70:100].sum(0).mean(), bottom[:, 430:470].sum(0).mean()
-    print(f"mouse stroke (taper) thickness, ends vs middle: {ends:.1f} vs {middle:.1f} px")
-    assert middle > 1.3 * ends > 0
+    start, middle = bottom[:, 60:80].sum(0).mean(), bottom[:, 430:470].sum(0).mean()
+    end = bottom[:, 820:840].sum(0).mean()
+    print(
+        f"mouse stroke (pen_ada's pressure) thickness: first 20 px {start:.1f}, middle "
+        f"{middle:.1f}, last 30 px {end:.1f}"
+    )
+    assert middle > 1.4 * max(start, end) > 0  # the artist's pen touches down, lifts lightly
 
     page.click("#undo")
     _painted(page, 1)
@@ -152,7 +156,22 @@ def test_pen_and_mouse_strokes_undo_reload_and_export(browser, studio, libraries
     record = json.loads(painting.read_text())
     assert [s["pointer"] for s in record["strokes"]] == ["pen", "mouse"]
     assert record["libraries"]["charcoal"]["version"] == "0.1.0"
+    # The mouse stroke's pressure is the pen library's artist's (HelpingHand), replayed
+    # from the release the painting names; the pen stroke keeps its own.
+    assert record["strokes"][1]["hand"] == "pen_ada" and "pressure" not in record["strokes"][1]
+    pen_stroke = record["strokes"][0]
+    assert "hand" not in pen_stroke and len(pen_stroke["pressure"]) == len(pen_stroke["points"])
+    assert record["libraries"]["pen_ada"]["version"] == "0.1.0"
     page.screenshot(path=str(SHOTS / "studio-pen-and-mouse.png"))
+    page.select_option("#hand", "")  # the taper instead
+    _draw(page, [(60 + 10 * i, 470.0) for i in range(n)], [0.5] * n, "mouse")
+    _painted(page, 3)
+    tapered = json.loads(painting.read_text())["strokes"][2]
+    assert "hand" not in tapered and min(tapered["pressure"]) < 0.5 < max(tapered["pressure"])
+    taper = _ink(_canvas(studio.url, "first"))[420:]
+    ends, middle = taper[:, 70:100].sum(0).mean(), taper[:, 430:470].sum(0).mean()
+    print(f"mouse stroke (taper) thickness, ends vs middle: {ends:.1f} vs {middle:.1f} px")
+    assert middle > 1.3 * ends > 0
     assert errors == []
 
 

@@ -92,9 +92,9 @@ def test_features_are_rotation_and_translation_invariant():
 def test_builds_from_scratch_are_byte_identical(sample_builds):
     (a, _, digests_a), (b, _, digests_b) = sample_builds["a"], sample_builds["b"]
     # Every file of the session and of every stage, built with two jobs ("a") and one ("b").
-    for folder in ("raw/sample", "processed"):
+    for folder in ("raw/sample", "raw/sample_pen", "processed"):
         a_files, b_files = digests_a[folder], digests_b[folder]
-        assert len(a_files) > 20, folder
+        assert len(a_files) > 5, folder
         assert a_files == b_files, sorted(
             p for p in a_files.keys() | b_files.keys() if a_files.get(p) != b_files.get(p)
         )[:20]
@@ -115,12 +115,20 @@ def test_builds_from_scratch_are_byte_identical(sample_builds):
         files_a, files_b = sha256_tree(_release(a, name)), sha256_tree(_release(b, name))
         assert len(files_a) == 1 + 4 * PAIRS_IN_CLONES + 1, name  # + 4 files per exemplar
         assert files_a == files_b, name
+    pen_a, pen_b = (sha256_tree(_release(c, "pen_ada")) for c in (a, b))
+    assert pen_a == pen_b and set(pen_a) == {
+        "library.json",
+        "pen/strokes.npz",
+        "pictures/library.png",
+        "pictures/preview.png",
+        "contact_sheet.png",
+    }
 
 
 def test_manifest_follows_the_schema(sample_builds):
     jsonschema = pytest.importorskip("jsonschema")
     schema = json.loads(LIBRARY_SCHEMA.read_text())
-    for name in ("charcoal", "decorative", "acrylic_thin", "smear", "smudge"):
+    for name in ("charcoal", "decorative", "acrylic_thin", "smear", "smudge", "pen_ada"):
         jsonschema.validate(
             json.loads((_release(sample_builds["a"][0], name) / "library.json").read_text()), schema
         )

@@ -15,6 +15,7 @@ from pipeline.image_io import read_grey
 from pipeline.library import LibraryError, load
 from pipeline.png import png_bytes
 from pipeline.runtime import Brush, Canvas, Interaction, Pigment
+from pipeline.runtime.hand import Hand
 from pipeline.runtime.interaction import MIN_EDGE_PX, across_omega, omega_edges, trailing_end
 from tests.conftest import imported, run_pipeline
 
@@ -37,6 +38,7 @@ def libraries(sample_builds) -> dict:
         "pigment": load(_release(clone, "acrylic_thin")),
         "smear": load(_release(clone, "smear")),
         "smudge": load(_release(clone, "smudge")),
+        "pen": load(_release(clone, "pen_ada")),
     }
 
 
@@ -136,6 +138,38 @@ def test_same_call_same_bytes(libraries):
         canvas.paint(brush.stroke(points, 0.5 + 0.5 * np.sin(np.pi * t), 45, "#224488"))
         pictures.append(png_bytes(canvas.srgb8()))
     assert pictures[0] == pictures[1]
+
+
+def _width_along(stroke, points: np.ndarray, radius: float = 14.0) -> np.ndarray:
+    """Painted px (coverage > 0.5) within ``radius`` of each path point: ∝ local width."""
+    rows, cols = np.nonzero(stroke.coverage > 0.5)
+    x0, y0 = stroke.origin
+    painted = np.stack([cols + x0, rows + y0], axis=1)
+    return np.array(
+        [np.count_nonzero(np.linalg.norm(painted - p, axis=1) < radius) for p in points]
+    )
+
+
+def test_a_mouse_stroke_is_painted_with_the_pen_librarys_pressure(libraries):
+    """HelpingHand (§2.5): no pressure given, the artist's synthesised pressure is used."""
+    brush, hand = Brush(libraries["charcoal"]), Hand(libraries["pen"])
+    t = np.linspace(0, 1, 160)
+    loops = np.stack(
+        [60 + 420 * t - 45 * np.cos(4 * np.pi * t), 90 - 38 * np.sin(4 * np.pi * t)], 1
+    )
+    with_hand = brush.stroke(loops, width=30, hand=hand)
+    constant = brush.stroke(loops, width=30)
+    pressure = hand.pose(loops).pressure
+    inner = slice(8, -8)  # a disc at a stroke's very end sees half a stroke
+    a, b = _width_along(with_hand, loops)[inner], _width_along(constant, loops)[inner]
+    r = np.corrcoef(a, pressure[inner])[0, 1]
+    print(
+        f"\npainted width ~ synthesised pressure: r = {r:.2f}; constant-pressure spread "
+        f"{b.std() / b.mean():.2f}, synthesised {a.std() / a.mean():.2f}"
+    )
+    assert r > 0.6 and a.std() / a.mean() > 2 * b.std() / b.mean()
+    ends = _width_along(with_hand, loops[[2, -3]]).mean()
+    assert ends < 0.6 * _width_along(constant, loops[[2, -3]]).mean()  # the pen lifts lightly
 
 
 def test_km_glaze_beats_plain_alpha(libraries):

@@ -47,6 +47,8 @@ def test_a_painting_is_written_back_as_it_was_read():
         ({"strokes": [{**STROKE, "color": ["lab", float("nan"), 0, 0]}]}, "CIELAB needs"),
         ({"strokes": [{**STROKE, "tool": "smudge", "width": None}]}, "smudge needs a width"),
         ({"strokes": [{**STROKE, "id": "../x"}]}, "id must be"),
+        ({"strokes": [{**STROKE, "hand": "nobody"}]}, "hand must name one of"),
+        ({"strokes": [{**STROKE, "hand": "ink", "pressure": [0.2, 0.4]}]}, "not both"),
     ],
 )
 def test_what_a_painting_may_not_hold_is_named(change, said):

@@ -34,6 +34,7 @@ COMMANDS: dict[str, str] = {
     "release": "pipeline.release.command",
     "render": "pipeline.runtime.command",
     "studio": "pipeline.studio.command",
+    "study": "pipeline.studio.study_command",
     "eval": "pipeline.evaluation.command",
     "bench": "pipeline.bench.command",
     "fuzz": "pipeline.fuzz.command",

@@ -179,7 +179,7 @@ def fresh_clone(target: Path) -> Path:
     """The repo's tracked and unignored files in a new git repo, with a small sample session.
 
     Two shape-like libraries (charcoal, decorative), two pairs per smear and smudge sheet
-    and one pen library keep the build short; every stage still runs.
+    and one pen library of one page keep the build short; every stage still runs.
     """
 
     def smaller_sample(params: dict) -> None:
@@ -187,6 +187,7 @@ def fresh_clone(target: Path) -> Path:
         params["sample"]["decorative_sheets"] = 1
         params["sample"]["pairs_per_sheet"] = PAIRS_IN_CLONES
         params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "decorative")}
+        params["sample_pen"].update(artists=["ada"], pages=["pangram"])
         params["pens"] = {"pen_ada": params["pens"]["pen_ada"]}
         for section in ("libraries", "smears", "smudges", "pigments", "pens"):
             for library in params[section].values():  # tests name the first release 0.1.0

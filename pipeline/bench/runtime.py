@@ -11,15 +11,13 @@ def run(repeats: int = 5) -> int:
     """One 1000-px stroke synthesised and composited on a 1000×1000 canvas; load + first stroke.
 
     Baseline in the same run: the longest exemplar stretched along the whole path (no
-    matching, the same query and warp, no compositing). The canvas is made once, outside the
+    matching; the same query, warp and compositing). The canvas is made once, outside the
     timing (an app paints on the canvas it has); load + first stroke includes making it.
     """
     import numpy as np
 
     from pipeline.library import LibraryError, latest_release, load
     from pipeline.runtime import Brush, Canvas, Interaction
-    from pipeline.runtime.matching import Match
-    from pipeline.runtime.query import make_query, query_pixels
 
     try:
         release = latest_release("dry_brush")
@@ -37,16 +35,8 @@ def run(repeats: int = 5) -> int:
     def ours():
         canvas.paint(brush.stroke(points, pressure, width=60, color="#803020"))
 
-    longest = int(np.argmax([len(e.samples.x) for e in brush.exemplars]))
-    n_longest = len(brush.exemplars[longest].samples.x)
-
     def naive():
-        query = make_query(points, pressure, 60.0, brush.spacing)
-        n = len(query)
-        picks = np.round(np.linspace(0, n_longest - 1, n)).astype(int)
-        match = Match(picks, np.full(n, longest), picks, ((0, n - 1),), 0.0)
-        pixels = query_pixels(query, None)
-        brush._warp(query, match, pixels)
+        canvas.paint(brush.stroke(points, pressure, width=60, color="#803020", naive=True))
 
     def first_stroke():
         b = Brush(load(release))

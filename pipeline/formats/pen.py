@@ -123,7 +123,10 @@ def _numbers(values: object, where: str, name: str, n: int | None) -> np.ndarray
         raise _fail(where, f"{name} must be a list of numbers")
     if n is not None and len(values) != n:
         raise _fail(where, f"{name} has {len(values)} values, x has {n}")
-    array = np.asarray(values, np.float64)
+    try:
+        array = np.asarray(values, np.float64)
+    except OverflowError:
+        raise _fail(where, f"{name} holds a number beyond floating point") from None
     if not np.all(np.isfinite(array)):
         raise _fail(where, f"{name} holds a value that is not a finite number")
     return array

@@ -3,7 +3,7 @@ error (an :class:`~pipeline.errors.InputError`, the runtime's ``ValueError``). A
 exception, a hang or a native crash is a finding.
 
 >>> sorted(TARGETS)
-['annotation', 'images', 'manifest', 'painting', 'paints', 'path']
+['annotation', 'images', 'manifest', 'painting', 'paints', 'path', 'pen']
 """
 
 from __future__ import annotations
@@ -158,17 +158,20 @@ def _path(data: bytes) -> None:
 def _painting_seeds() -> list[bytes]:
     ref = {"name": "ink", "version": "0.1.0", "manifest_sha256": "0" * 64}
     pigment = {**ref, "name": "acrylic"}
+    hand = {**ref, "name": "ada"}
     return [
         json.dumps(
             {
                 "schema": 1, "revision": 3, "canvas": [400, 300], "paper": "#fbfaf6",
-                "libraries": {"ink": ref, "acrylic": pigment},
+                "libraries": {"ink": ref, "acrylic": pigment, "ada": hand},
                 "strokes": [
                     {"id": "a1", "tool": "brush", "library": "ink", "pointer": "pen",
                      "points": [[10, 10], [200, 120]], "pressure": [0.2, 0.9], "width": 20,
                      "color": "#203060"},
                     {"tool": "glaze", "library": "ink", "pigment": "acrylic", "method": "km",
                      "points": [[50, 10], [60, 250]], "width": 80, "color": ["lab", 80, 5, 60]},
+                    {"tool": "brush", "library": "ink", "hand": "ada", "pointer": "mouse",
+                     "points": [[10, 200], [300, 210]], "width": 30},
                 ],
             }
         ).encode()
@@ -186,6 +189,49 @@ def _painting(data: bytes) -> None:
     painting = parse_painting(obj, "painting")
     again = parse_painting(json.loads(json.dumps(painting.to_json())), "again")
     assert again.to_json() == painting.to_json()
+
+
+# ---------------------------------------------------------------- pen recordings
+
+PEN_SUFFIXES = (".json", ".cyn", ".svc")
+"""The first byte of a ``pen`` input picks the reader: a recording, a .cyn or an .svc."""
+
+
+def _pen_seeds() -> list[bytes]:
+    stroke = {
+        "pointer_type": "pen", "t": [0, 7, 14], "x": [10, 12, 15], "y": [20, 21, 23],
+        "pressure": [0.1, 0.5, 0.3], "tilt_x": [-20, -21, -22], "tilt_y": [30, 30, 31],
+        "twist": [10, 11, 12], "altitude": [0.9, 0.9, 0.9], "azimuth": [2.1, 2.1, 2.2],
+    }  # fmt: skip
+    mouse = {k: None for k in stroke} | {k: stroke[k] for k in ("t", "x", "y")}
+    mouse["pointer_type"] = "mouse"
+    recording = {
+        "schema": 1, "artist": "ada", "page": "p1", "prompt": "", "source": "browser",
+        "surface": [1200, 700], "revision": 2, "strokes": [stroke, mouse],
+    }  # fmt: skip
+    cyn = b"# s t x y p r tx ty\n1 0 0.1 0.2 0.3 45 0.1 -0.2\n1 7 0.11 0.21 0.5 46 0.1 -0.2\n"
+    svc = b"3\n1000 2000 0 1 40 50 300\n1010 2004 7 1 41 50 400\n1020 2010 14 0 41 50 0\n"
+    return [b"\x00" + json.dumps(recording).encode(), b"\x01" + cyn, b"\x02" + svc]
+
+
+def _pen(data: bytes) -> None:
+    """A recording parsed and written back, or an imported .cyn / .svc (which parses)."""
+    from pipeline.formats.pen import parse_recording
+    from pipeline.pen.importers import import_recording
+
+    if not data:
+        return
+    suffix = PEN_SUFFIXES[data[0] % len(PEN_SUFFIXES)]
+    if suffix != ".json":
+        import_recording(_as_file(f"page{suffix}", data[1:]), "ada")
+        return
+    try:
+        obj = json.loads(data[1:])
+    except (ValueError, RecursionError):
+        return
+    recording = parse_recording(obj, "recording")
+    again = parse_recording(json.loads(json.dumps(recording.to_json())), "again")
+    assert again.to_json() == recording.to_json()
 
 
 # ---------------------------------------------------------------- paint tables
@@ -250,6 +296,7 @@ TARGETS: dict[str, Target] = {
     "manifest": Target(_manifest_seeds, _manifest, (InputError,)),
     "path": Target(_path_seeds, _path, (ValueError,)),
     "painting": Target(_painting_seeds, _painting, (ValueError,)),
+    "pen": Target(_pen_seeds, _pen, (InputError,)),
     "paints": Target(_paints_seeds, _paints, (InputError,)),
     "images": Target(lambda: list(_image_seeds()), _image, (InputError,)),
 }

@@ -31,6 +31,12 @@ def _rows(text: str, where: str, widths: tuple[int, ...]) -> np.ndarray:
         if not line:
             continue
         fields = re.split(r"[\s,;]+", line)
+        if rows and len(fields) != len(rows[0]):
+            raise RecordingError(
+                f"{where}:{number}",
+                f"{len(fields)} fields where the lines before have {len(rows[0])}",
+                "give every sample the same fields",
+            )
         if len(fields) not in widths:
             raise RecordingError(
                 f"{where}:{number}",

@@ -92,14 +92,14 @@ def preview_picture(library_folder: Path) -> np.ndarray:
             [700 + 240 * t + 30 * np.cos(6 * np.pi * t), y + 30 * np.sin(6 * np.pi * t)], axis=1
         )
         for path in (wave, loops):
-            draw_strokes(image, [(path, hand.pose(path, method).array())], 6.0)
+            draw_strokes(image, [(path, hand.pose(path, method).array())], 12.0)
         cv2.putText(image, method, (10, y - 50), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
     rng = np.random.default_rng(0)
     shaky = np.stack([60 + 880 * t, 560 + 25 * np.sin(2 * np.pi * t)], axis=1)
     shaky += np.cumsum(rng.normal(0, 0.8, shaky.shape), axis=0) * 0.3
     trajectory, pose = hand.draw(shaky)
     draw_strokes(image, [(shaky, None)], 1.0)
-    draw_strokes(image, [(trajectory, pose.array())], 6.0)
+    draw_strokes(image, [(trajectory, pose.array())], 12.0)
     cv2.putText(image, "stylised", (10, 510), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
     return image
 

@@ -161,6 +161,7 @@ class Brush:
         color="#1e1e1e",
         shading: str = "exemplar",
         hand=None,
+        naive: bool = False,
     ) -> Stroke:
         """Synthesise a stroke along ``points`` (canvas px).
 
@@ -179,6 +180,9 @@ class Brush:
         hand
             A :class:`pipeline.runtime.hand.Hand`: where no pressure is given (a mouse), the
             pressure its pen library's artist would have used along this path (§2.5).
+        naive
+            Paint the baseline of §3.8's study instead: the library's longest exemplar
+            stretched along the whole path (no matching).
 
         Raises
         ------
@@ -199,10 +203,13 @@ class Brush:
         # spacings.
         scale = max(typical_thickness(points, pressure, width), 1.0) / self.median_thickness
         query = make_query(points, pressure, width, self.spacing * scale)
-        features = normalise(query.features, float(np.median(query.thickness)), self.weights)
-        match = optimal_sequence(
-            self.index, features, query.features[:, 7], self.weights
-        )  # feature 7: the filtered turning angle at the sample itself
+        if naive:
+            match = self._stretched(len(query))
+        else:
+            features = normalise(query.features, float(np.median(query.thickness)), self.weights)
+            match = optimal_sequence(
+                self.index, features, query.features[:, 7], self.weights
+            )  # feature 7: the filtered turning angle at the sample itself
         pixels = query_pixels(query, None)
         lightness, coverage = self._warp(query, match, pixels)
         x0, y0 = int(pixels.cols.min()), int(pixels.rows.min())
@@ -234,6 +241,14 @@ class Brush:
             for a, b in match.segments
         )
         return Stroke((x0, y0), cov, uv, segments, match, query, (rows, cols), on, top, elsewhere)
+
+    def _stretched(self, n: int) -> Match:
+        """The longest exemplar's samples spread evenly over ``n`` query samples."""
+        longest = int(np.argmax([len(e.samples.x) for e in self.exemplars]))
+        length = len(self.exemplars[longest].samples.x)
+        picks = np.round(np.linspace(0, length - 1, n)).astype(np.int64)
+        first = int(np.flatnonzero(self.index.exemplar == longest)[0])
+        return Match(first + picks, np.full(n, longest), picks, ((0, n - 1),), 0.0)
 
     def _warp(self, query: Query, match: Match, pixels) -> tuple[np.ndarray, np.ndarray]:
         """Lightness and coverage per query pixel: warped segments, cross-faded (§3.6.2)."""

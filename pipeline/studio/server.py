@@ -11,7 +11,11 @@ API (JSON unless said otherwise; every error is ``{"error": ..., "fix": ...}``):
   ``render --painting`` writes;
 - ``POST /api/paintings/{name}/strokes`` ``{stroke}``: lays the stroke and saves; answers
   the changed window as a PNG, with ``X-Window: x0,y0,x1,y1`` and ``X-Revision``;
-- ``POST /api/paintings/{name}/undo`` and ``/redo``: the canvas as a PNG after it.
+- ``POST /api/paintings/{name}/undo`` and ``/redo``: the canvas as a PNG after it;
+- ``POST /api/study/{library}/trials``: a new real-or-synthetic trial (§3.8,
+  :mod:`pipeline.studio.study`): ``{id, library, version, left, right}`` (picture URLs);
+  ``GET /api/study/trials/{id}/{left|right}.png``; ``POST /api/study/trials/{id}/answer``
+  ``{pick, observer}`` records the pick (once; 409 after).
 
 Hardening as the annotation server's (:mod:`pipeline.web`); a painting is found by name
 in the paintings folder, a library by name in the releases folder.
@@ -29,6 +33,7 @@ from pipeline.library.reader import LibraryError
 from pipeline.png import png_bytes
 from pipeline.runtime.painting import PaintingError
 from pipeline.studio.store import NotFound, OpenPainting, Studio
+from pipeline.studio.study import SIDES, Study, StudyError
 from pipeline.web import (
     ApiError,
     bind_refusal,
@@ -47,8 +52,14 @@ def _png(opened: OpenPainting, window: tuple[int, int, int, int] | None = None) 
     return png_bytes(opened.canvas.srgb8(window))
 
 
-def create_app(studio: Studio, *, token: str | None = None, loopback_only: bool = True) -> FastAPI:
-    """The studio web app (API under ``/api``, the page at ``/``)."""
+def create_app(
+    studio: Studio,
+    *,
+    study: Study | None = None,
+    token: str | None = None,
+    loopback_only: bool = True,
+) -> FastAPI:
+    """The studio web app (API under ``/api``, the page at ``/``, the study at ``/study/``)."""
     app = FastAPI(title="painting studio", docs_url=None, redoc_url=None, openapi_url=None)
     harden(app, token, loopback_only, "studio page itself")
 
@@ -125,11 +136,51 @@ def create_app(studio: Studio, *, token: str | None = None, loopback_only: bool 
         headers = {"X-Revision": str(opened.painting.revision), "X-Strokes": str(strokes)}
         return Response(png, media_type="image/png", headers=headers)
 
+    if study is not None:
+        add_study_routes(app, studio, study, work)
     mount_pages(app, UI_DIR)
     return app
 
 
-def serve(paintings: Path, libraries: Path, host: str, port: int, token: str | None) -> int:
+def add_study_routes(app: FastAPI, studio: Studio, study: Study, work) -> None:
+    """The real-or-synthetic study's API (module docstring)."""
+
+    @app.post("/api/study/{library}/trials")
+    async def new_trial(library: str) -> dict:
+        released = await work(studio.latest, library)
+        try:
+            trial = await work(study.trial, released)
+        except StudyError as exc:
+            raise ApiError(422, str(exc), "pick a stroke library") from exc
+        pictures = {side: f"/api/study/trials/{trial.id}/{side}.png" for side in SIDES}
+        return {"id": trial.id, "library": released.name, "version": released.version, **pictures}
+
+    @app.get("/api/study/trials/{trial_id}/{side}.png")
+    def trial_picture(trial_id: str, side: str) -> Response:
+        try:
+            return Response(study.picture(trial_id, side), media_type="image/png")
+        except StudyError as exc:
+            raise ApiError(404, str(exc), "start a new trial") from exc
+
+    @app.post("/api/study/trials/{trial_id}/answer")
+    async def answer(trial_id: str, request: Request) -> dict:
+        body = await json_body(request)
+        try:
+            await run_in_threadpool(study.answer, trial_id, body.get("pick"), body.get("observer"))
+        except StudyError as exc:
+            status = 409 if "no open trial" in str(exc) else 422
+            raise ApiError(status, str(exc), "start a new trial") from exc
+        return {"recorded": True}
+
+
+def serve(
+    paintings: Path,
+    libraries: Path,
+    host: str,
+    port: int,
+    token: str | None,
+    study: Path = Path("processed/study"),
+) -> int:
     """Run the studio until interrupted; 2 when it must not start."""
     import sys
 
@@ -144,6 +195,9 @@ def serve(paintings: Path, libraries: Path, host: str, port: int, token: str | N
         )
         return 2
     app = create_app(
-        Studio(paintings, libraries), token=token or None, loopback_only=is_loopback(host)
+        Studio(paintings, libraries),
+        study=Study(study),
+        token=token or None,
+        loopback_only=is_loopback(host),
     )
     return run_server(app, host, port, token, "studio")

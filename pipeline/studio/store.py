@@ -89,6 +89,10 @@ class Studio:
                 self._released[folder] = load(folder)
             return self._released[folder]
 
+    def latest(self, name: str) -> Library:
+        """The newest release of library ``name`` (verified once), or NotFound."""
+        return self._ref(name)[1]
+
     def _ref(self, name: str) -> tuple[LibraryRef, Library]:
         try:
             library = self._library(latest_release(name, self.libraries_root))

@@ -19,6 +19,7 @@ EXAMPLES = {
     "painting": 1200,
     "paints": 1500,
     "images": 800,
+    "pen": 1000,
 }
 """Inputs per target: about 25 s for all five on one core (the suite's budget is 60 s)."""
 

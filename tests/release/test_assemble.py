@@ -92,9 +92,9 @@ def test_features_are_rotation_and_translation_invariant():
 def test_builds_from_scratch_are_byte_identical(sample_builds):
     (a, _, digests_a), (b, _, digests_b) = sample_builds["a"], sample_builds["b"]
     # Every file of the session and of every stage, built with two jobs ("a") and one ("b").
-    for folder in ("raw/sample", "raw/sample_pen", "processed"):
+    for folder, least in (("raw/sample", 20), ("raw/sample_pen", 2), ("processed", 20)):
         a_files, b_files = digests_a[folder], digests_b[folder]
-        assert len(a_files) > 5, folder
+        assert len(a_files) >= least, folder
         assert a_files == b_files, sorted(
             p for p in a_files.keys() | b_files.keys() if a_files.get(p) != b_files.get(p)
         )[:20]

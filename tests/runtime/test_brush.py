@@ -168,8 +168,8 @@ def test_a_mouse_stroke_is_painted_with_the_pen_librarys_pressure(libraries):
         f"{b.std() / b.mean():.2f}, synthesised {a.std() / a.mean():.2f}"
     )
     assert r > 0.6 and a.std() / a.mean() > 2 * b.std() / b.mean()
-    ends = _width_along(with_hand, loops[[2, -3]]).mean()
-    assert ends < 0.6 * _width_along(constant, loops[[2, -3]]).mean()  # the pen lifts lightly
+    ends = _width_along(with_hand, loops[[0, -1]]).mean()
+    assert ends < 0.5 * _width_along(constant, loops[[0, -1]]).mean()  # the pen lifts lightly
 
 
 def test_km_glaze_beats_plain_alpha(libraries):

@@ -162,12 +162,10 @@ class Hand:
             strokes = library.pen_strokes()
         if features not in strokes.features:
             raise ValueError(f"the library holds no {features} features (re-release it)")
-        self.library, self.design, self.weights = library, features, weights
-        self.strokes = strokes
+        self.design, self.weights, self.strokes = features, weights, strokes
         self.spacing = strokes.spacing
         self.pose_values = strokes.pose
-        self.positions = strokes.positions
-        bounds = list(zip(strokes.offsets[:-1], strokes.offsets[1:], strict=True))
+        bounds = list(pairwise(strokes.offsets))
         F = strokes.features[features] * weights.feature_weight
         velocity = np.diff(strokes.positions, axis=0, prepend=strokes.positions[:1])
         for a, _ in bounds:

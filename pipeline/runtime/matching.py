@@ -36,7 +36,8 @@ from pipeline.library.features import TAPS
 
 DENSE_DISTANCES = 1 << 22
 """Query × library samples up to which all feature distances are computed at once (for a
-library of at most 8192 samples: a larger one is gathered per step, candidates only)."""
+library of at most 4096 samples: in a larger one the candidates' are gathered per step,
+cheaper than every distance)."""
 ANGLE = slice(0, 2 * TAPS + 1)
 THICKNESS = slice(2 * TAPS + 1, 2 * (2 * TAPS + 1))
 ENDS = slice(2 * (2 * TAPS + 1), None)
@@ -117,14 +118,15 @@ class LibraryIndex:
         """Distances and flat indices of the ``k`` nearest library samples per query row.
 
         Exact with the full features. With a ``basis``, approximate (as §2.5.2 allows): the
-        ``4k`` nearest in the principal subspace, re-ranked by their full distances — a
-        k-d tree loses its speed in 32 dimensions, not in 8.
+        ``3k`` nearest in the principal subspace, re-ranked by their full distances — a
+        k-d tree loses its speed in 32 dimensions, not in 8 (recall 0.98 of the exact 24
+        nearest on a pen library: docs/pen.md).
         """
         k = min(k, len(self.features))
         if self.basis is None:
             d, i = self.tree.query(query, k=k)
             return d.reshape(len(query), k), i.reshape(len(query), k)
-        pool = min(len(self.features), 4 * k)
+        pool = min(len(self.features), 3 * k)
         _, i = self.tree.query(query @ self.basis, k=pool)
         i = i.reshape(len(query), pool)
         diff = self.features[i] - query[:, None, :]
@@ -238,7 +240,7 @@ class _Problem:
         # Every query sample's distance to every library sample at once, where that is
         # small enough (one matrix product instead of a gather per step).
         self.distances = None
-        if len(query) * len(index.features) <= DENSE_DISTANCES and len(index.features) <= 8192:
+        if len(query) * len(index.features) <= DENSE_DISTANCES and len(index.features) <= 4096:
             F = index.features
             squared = (F * F).sum(axis=1)[None, :] + (query * query).sum(axis=1)[:, None]
             self.distances = np.sqrt(np.maximum(squared - 2.0 * query @ F.T, 0.0))

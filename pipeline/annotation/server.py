@@ -335,11 +335,12 @@ def serve(
         print(refusal, file=sys.stderr)
         return 2
     if not Path(masks).is_dir():
+        # The pen page needs no exemplars: an artist may record before anything is built.
         print(
-            f"error: {masks}: no mask folder; run `dvc repro` (or `./run demo`) first",
+            f"note: {masks}: no mask folder yet, so no exemplars to annotate (run `dvc repro` "
+            "or `./run demo`); the pen page /pen/ works",
             file=sys.stderr,
         )
-        return 2
     Path(annotations).mkdir(parents=True, exist_ok=True)
     app = create_app(
         ExemplarIndex(masks),

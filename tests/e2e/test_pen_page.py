@@ -19,7 +19,7 @@ pytestmark = pytest.mark.e2e
 
 @pytest.fixture
 def served(tmp_path):
-    (tmp_path / "masks").mkdir()
+    # No mask folder: an artist may record pen pages before anything is built.
     server = ServerProcess(tmp_path / "masks", tmp_path / "annotations", "--pen", tmp_path / "pen")
     yield server, tmp_path / "pen"
     server.stop()

@@ -10,7 +10,7 @@ const picture = $("picture");
 const ink = $("ink");
 const status = $("status");
 const KINDS = { brush: ["shape", "decorative"], glaze: ["shape", "decorative"],
-  smear: ["shape", "decorative"], smudge: ["smudge"] };
+  smear: ["shape", "decorative"], smudge: ["smudge"], eraser: ["shape", "decorative"] };
 
 let libraries = [];
 let handChosen = false; // the user picked a hand (or the taper) themselves

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,9 +31,16 @@ MAX_STROKES = 20000
 MAX_POINTS = 20000
 """Points one stroke may hold (a 10-second pen stroke at 240 Hz holds 2400)."""
 STROKE_KINDS = ("shape", "decorative")
-TOOLS = {"brush": STROKE_KINDS, "glaze": STROKE_KINDS, "smear": STROKE_KINDS, "smudge": ("smudge",)}
+TOOLS = {
+    "brush": STROKE_KINDS,
+    "glaze": STROKE_KINDS,
+    "smear": STROKE_KINDS,
+    "smudge": ("smudge",),
+    "eraser": STROKE_KINDS,
+}
 """Tool → the kinds of library its ``library`` may be; a glaze's ``pigment`` is a pigment
-library, a smear's ``smear`` a smear library."""
+library, a smear's ``smear`` a smear library; an eraser lays the paper's colour inside the
+outline of a stroke of its library (:func:`eraser_coverage`)."""
 PIGMENT_METHODS = ("km", "rbf", "alpha")
 POINTERS = ("pen", "mouse", "touch")
 """What drew a stroke (Pointer Events' pointerType): a mouse's or finger's pressure is a
@@ -266,10 +273,11 @@ class Painter:
                 canvas.smudge(stroke["points"], smudge, stroke["width"], pressure)
                 return _path_window(stroke, canvas)
             brush = self._tool("brush", key, Brush)
-            shading = "flat" if tool == "glaze" else stroke["shading"]
-            painted = brush.stroke(
-                stroke["points"], pressure, stroke["width"], stroke["color"], shading
-            )
+            shading = "flat" if tool in ("glaze", "eraser") else stroke["shading"]
+            color = ("lab", *canvas.paper) if tool == "eraser" else stroke["color"]
+            painted = brush.stroke(stroke["points"], pressure, stroke["width"], color, shading)
+            if tool == "eraser":
+                painted = replace(painted, coverage=eraser_coverage(painted))
             pigment = smear = None
             if tool == "glaze":
                 self._check_kind(stroke["pigment"], ("pigment",), "glaze's pigment")
@@ -284,6 +292,21 @@ class Painter:
             raise PaintingError(str(exc)) from None
         (ys, xs), _ = canvas.window(painted)
         return xs.start, ys.start, xs.stop, ys.stop
+
+
+ERASER_EDGE = 0.25
+"""The eraser's soft edge: the outer quarter of its half-width fades to nothing."""
+
+
+def eraser_coverage(stroke) -> np.ndarray:
+    """Full coverage inside the stroke's outline, fading over its outer ``ERASER_EDGE``
+    (from the stroke's v, the signed distance across over the half-thickness): an eraser
+    wipes the paint away whatever the grain of the medium it follows."""
+    v = np.abs(stroke.uv[..., 1])
+    known = np.isfinite(v)
+    faded = np.clip((1.0 - np.where(known, v, 1.0)) / ERASER_EDGE, 0, 1)
+    # Pixels the stroke covers without a v (where ribs fold at a tight bend): inside.
+    return np.where(known, faded, (stroke.coverage > 0.05).astype(np.float64))
 
 
 def _path_window(stroke: dict, canvas: Canvas) -> tuple[int, int, int, int]:

@@ -187,8 +187,9 @@ def _wave(x0: float, y: float, n: int = 40, length: float = 700.0) -> list[list[
 
 
 def test_every_tool_on_one_painting(browser, studio):
-    """Strokes from two media, a decorative stroke, a glaze, a smear and a smudge: each
-    changes the canvas where it goes; the page shows them all (a picture for the eye)."""
+    """Strokes from two media, a decorative stroke, a glaze, a smear, a smudge and an
+    eraser: each changes the canvas where it goes; the page shows them all (a picture for
+    the eye)."""
     _create(studio.url, "tools", 900, 700)
     strokes = [
         {
@@ -235,6 +236,12 @@ def test_every_tool_on_one_painting(browser, studio):
             "points": [[700, 90], [720, 260], [730, 420]],
             "width": 60,
         },
+        {
+            "tool": "eraser",
+            "library": "charcoal",
+            "points": [[560, 90], [640, 100], [680, 140]],
+            "width": 90,
+        },
     ]
     before = _grey(_canvas(studio.url, "tools"))
     for stroke in strokes:
@@ -248,6 +255,10 @@ def test_every_tool_on_one_painting(browser, studio):
         assert changed.any() and not changed[:y0].any() and not changed[y1:].any()
         assert not changed[:, :x0].any() and not changed[:, x1:].any()  # inside its window
         before = after
+    # The eraser gave the first wave's paint back to the paper along its middle.
+    paper = _grey(_canvas(studio.url, "tools"))[100:108, 636:644]
+    print(f"erased: grey {paper.mean():.1f} (paper {_grey(_canvas(studio.url, 'tools'))[690, 10]})")
+    assert np.abs(paper.astype(int) - int(_grey(_canvas(studio.url, "tools"))[690, 10])).max() <= 3
     page, errors = _open(browser, studio.url)
     _painted(page, len(strokes))
     page.screenshot(path=str(SHOTS / "studio-every-tool.png"))

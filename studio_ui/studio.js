@@ -112,10 +112,17 @@ function inkSegment(from, to, p) {
   g.stroke();
 }
 
+// A pen's tilt and twist, recorded with the stroke (no brush uses them yet).
+function pose(e) {
+  const clamp = (v, lo, hi) => Math.min(Math.max(v || 0, lo), hi);
+  return [clamp(e.tiltX, -90, 90), clamp(e.tiltY, -90, 90), clamp(e.twist, 0, 359.999)];
+}
+
 ink.addEventListener("pointerdown", (event) => {
   if (!name || event.button !== 0) return;
   ink.setPointerCapture(event.pointerId);
-  drawing = { points: [position(event)], pressure: [event.pressure], pointerType: event.pointerType };
+  drawing = { points: [position(event)], pressure: [event.pressure], pointerType: event.pointerType,
+    pose: [pose(event)] };
 });
 
 ink.addEventListener("pointermove", (event) => {
@@ -128,12 +135,13 @@ ink.addEventListener("pointermove", (event) => {
     inkSegment(last, at, drawing.pointerType === "pen" ? e.pressure : 0.8);
     drawing.points.push(at);
     drawing.pressure.push(e.pressure);
+    drawing.pose.push(pose(e));
   }
 });
 
 function finish(event) {
   if (!drawing) return;
-  const { points, pressure, pointerType } = drawing;
+  const { points, pressure, pointerType, pose: poses } = drawing;
   drawing = null;
   if (points.length < 2) {
     ink.getContext("2d").clearRect(0, 0, ink.width, ink.height);
@@ -151,7 +159,10 @@ function finish(event) {
   };
   // A pen's own pressure; a mouse's or finger's from the chosen pen library's artist
   // (HelpingHand, synthesised on the server), else a taper.
-  if (pointerType === "pen") stroke.pressure = pressure.map((p) => Math.min(Math.max(p, 0), 1));
+  if (pointerType === "pen") {
+    stroke.pressure = pressure.map((p) => Math.min(Math.max(p, 0), 1));
+    [stroke.tilt_x, stroke.tilt_y, stroke.twist] = [0, 1, 2].map((k) => poses.map((q) => q[k]));
+  }
   else if ($("hand").value) stroke.hand = $("hand").value;
   else stroke.pressure = taper(points);
   if (t === "glaze") { stroke.pigment = $("pigment").value; stroke.method = $("method").value; }

@@ -167,7 +167,8 @@ def _painting_seeds() -> list[bytes]:
                 "strokes": [
                     {"id": "a1", "tool": "brush", "library": "ink", "pointer": "pen",
                      "points": [[10, 10], [200, 120]], "pressure": [0.2, 0.9], "width": 20,
-                     "color": "#203060"},
+                     "color": "#203060", "tilt_x": [-20, -22], "tilt_y": [30, 31],
+                     "twist": [10, 14]},
                     {"tool": "glaze", "library": "ink", "pigment": "acrylic", "method": "km",
                      "points": [[50, 10], [60, 250]], "width": 80, "color": ["lab", 80, 5, 60]},
                     {"tool": "brush", "library": "ink", "hand": "ada", "pointer": "mouse",

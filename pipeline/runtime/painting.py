@@ -45,6 +45,9 @@ PIGMENT_METHODS = ("km", "rbf", "alpha")
 POINTERS = ("pen", "mouse", "touch")
 """What drew a stroke (Pointer Events' pointerType): a mouse's or finger's pressure is a
 taper the page chose, a pen's its own."""
+POSE_RANGES = {"tilt_x": (-90.0, 90.0), "tilt_y": (-90.0, 90.0), "twist": (0.0, 360.0)}
+"""A pen stroke's tilt and twist per point (Pointer Events' tiltX, tiltY, twist, degrees):
+recorded, not yet used by any brush."""
 NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 VERSION = re.compile(r"^\d{1,4}\.\d{1,4}\.\d{1,4}$")
 SHA256 = re.compile(r"^[0-9a-f]{64}$")
@@ -189,6 +192,22 @@ def check_painted_stroke(stroke: object, painting: Painting, where: str) -> dict
         raise PaintingError(f"{where}: method must be one of {', '.join(PIGMENT_METHODS)}")
     if tool == "smudge" and checked["width"] is None:
         raise PaintingError(f"{where}: a smudge needs a width in px")
+    pose = {}
+    for key, (lo, hi) in POSE_RANGES.items():
+        if stroke.get(key) is None:
+            continue
+        values = stroke[key]
+        if (
+            pointer != "pen"
+            or not isinstance(values, list)
+            or len(values) != len(checked["points"])
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+            or not all(lo <= v <= hi for v in values)
+        ):
+            raise PaintingError(
+                f"{where}: {key} must be a pen stroke's one value per point in {lo:g}..{hi:g}"
+            )
+        pose[key] = np.asarray(values, np.float64)
     return {
         **({"id": stroke_id} if stroke_id is not None else {}),
         **({"pointer": pointer} if pointer is not None else {}),
@@ -198,13 +217,17 @@ def check_painted_stroke(stroke: object, painting: Painting, where: str) -> dict
         **({"smear": stroke["smear"]} if tool == "smear" else {}),
         **({"hand": stroke["hand"]} if "hand" in stroke else {}),
         **checked,
+        **pose,
     }
 
 
 def _stroke_json(stroke: dict) -> dict:
     """A checked stroke as it is written: arrays as lists, nothing the tool does not use."""
-    out = {k: v for k, v in stroke.items() if k not in ("points", "pressure")}
+    out = {k: v for k, v in stroke.items() if k not in ("points", "pressure", *POSE_RANGES)}
     out["points"] = stroke["points"].tolist()
+    for key in POSE_RANGES:
+        if key in stroke:
+            out[key] = stroke[key].tolist()
     if not np.all(stroke["pressure"] == 1.0):
         out["pressure"] = stroke["pressure"].tolist()
     if out.get("width") is None:

@@ -61,21 +61,22 @@ def _open(browser, url: str):
     return page, errors
 
 
-def _draw(page, points, forces, pointer: str) -> None:
-    """A stroke as the browser sees a device's (DevTools' Input.dispatchMouseEvent)."""
+def _draw(page, points, forces, pointer: str, tilts=None) -> None:
+    """A stroke as the browser sees a device's (DevTools' Input.dispatchMouseEvent);
+    ``tilts``: a pen's (tiltX, tiltY, twist) per point."""
     cdp = page.context.new_cdp_session(page)
     box = "e => { const r = e.getBoundingClientRect(); return [r.left, r.top]; }"
     left, top = page.eval_on_selector("#ink", box)
     events = ["mousePressed"] + ["mouseMoved"] * (len(points) - 2) + ["mouseReleased"]
-    for kind, (x, y), force in zip(events, points, forces, strict=True):
-        cdp.send(
-            "Input.dispatchMouseEvent",
-            {
-                "type": kind, "x": left + x, "y": top + y, "button": "left",
-                "buttons": 0 if kind == "mouseReleased" else 1, "clickCount": 1,
-                "pointerType": pointer, "force": force,
-            },
-        )  # fmt: skip
+    for k, (kind, (x, y), force) in enumerate(zip(events, points, forces, strict=True)):
+        event = {
+            "type": kind, "x": left + x, "y": top + y, "button": "left",
+            "buttons": 0 if kind == "mouseReleased" else 1, "clickCount": 1,
+            "pointerType": pointer, "force": force,
+        }  # fmt: skip
+        if tilts is not None:
+            event.update(zip(("tiltX", "tiltY", "twist"), tilts[k], strict=True))
+        cdp.send("Input.dispatchMouseEvent", event)
     cdp.detach()
 
 
@@ -113,7 +114,8 @@ def test_pen_and_mouse_strokes_undo_reload_and_export(browser, studio, libraries
     _painted(page, 0)
     n = 80
     pen = [(60 + 10 * i, 130 + 30 * math.sin(i / 12)) for i in range(n)]
-    _draw(page, pen, [0.15 + 0.85 * i / (n - 1) for i in range(n)], "pen")
+    tilts = [(-30 + i // 2, 20, (7 * i) % 360) for i in range(n)]
+    _draw(page, pen, [0.15 + 0.85 * i / (n - 1) for i in range(n)], "pen", tilts)
     _painted(page, 1)
     after_pen = _canvas(studio.url, "first")
     mouse = [(60 + 10 * i, 360.0) for i in range(n)]
@@ -159,6 +161,11 @@ def test_pen_and_mouse_strokes_undo_reload_and_export(browser, studio, libraries
     assert record["strokes"][1]["hand"] == "pen_ada" and "pressure" not in record["strokes"][1]
     pen_stroke = record["strokes"][0]
     assert "hand" not in pen_stroke and len(pen_stroke["pressure"]) == len(pen_stroke["points"])
+    # The pen's tilt and twist are recorded with it, one value per point as injected.
+    assert len(pen_stroke["tilt_x"]) == len(pen_stroke["points"])
+    assert set(pen_stroke["tilt_y"]) == {20} and min(pen_stroke["tilt_x"]) == -30
+    assert max(pen_stroke["tilt_x"]) == -30 + (n - 1) // 2 and max(pen_stroke["twist"]) > 300
+    assert "tilt_x" not in record["strokes"][1]  # a mouse has none
     assert record["libraries"]["pen_ada"]["version"] == "0.1.0"
     page.screenshot(path=str(SHOTS / "studio-pen-and-mouse.png"))
     page.select_option("#hand", "")  # the taper instead

@@ -23,11 +23,17 @@ def _painting(**changes) -> dict:
 
 
 def test_a_painting_is_written_back_as_it_was_read():
-    obj = _painting(strokes=[{**STROKE, "pressure": [0.2, 0.9], "pointer": "pen", "id": "s-1"}])
+    obj = _painting(
+        strokes=[
+            {**STROKE, "pressure": [0.2, 0.9], "pointer": "pen", "id": "s-1",
+             "tilt_x": [-20, -21.5], "tilt_y": [30, 31], "twist": [10, 12]}
+        ]
+    )  # fmt: skip
     painting = parse_painting(obj, "p.json")
     again = parse_painting(json.loads(json.dumps(painting.to_json())), "again")
     assert again.to_json() == painting.to_json()
     assert painting.to_json()["strokes"][0]["pressure"] == [0.2, 0.9]
+    assert painting.to_json()["strokes"][0]["tilt_x"] == [-20, -21.5]
 
 
 @pytest.mark.parametrize(
@@ -48,6 +54,9 @@ def test_a_painting_is_written_back_as_it_was_read():
         ({"strokes": [{**STROKE, "tool": "smudge", "width": None}]}, "smudge needs a width"),
         ({"strokes": [{**STROKE, "id": "../x"}]}, "id must be"),
         ({"strokes": [{**STROKE, "hand": "nobody"}]}, "hand must name one of"),
+        ({"strokes": [{**STROKE, "tilt_x": [0, 10]}]}, "tilt_x must be a pen stroke's"),
+        ({"strokes": [{**STROKE, "pointer": "pen", "twist": [0, 400]}]}, "twist must be"),
+        ({"strokes": [{**STROKE, "pointer": "pen", "tilt_y": [0]}]}, "tilt_y must be"),
         ({"strokes": [{**STROKE, "hand": "ink", "pressure": [0.2, 0.4]}]}, "not both"),
     ],
 )

@@ -11,7 +11,7 @@ from pathlib import Path
 from pipeline.errors import InputError
 from pipeline.fuzz.targets import TARGETS
 
-HELP = "fuzz a reader (annotation, manifest, path, paints, images) with atheris"
+HELP = f"fuzz a reader ({', '.join(sorted(TARGETS))}) with atheris"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -221,9 +221,10 @@ def evaluate_pen(sample_pen: dict, pen: dict, max_queries: int = 60) -> dict:
                 entry[f"end_pressure_{method}"] = end_pressure(pose, offsets)
             synthesis[f"{a}<-{b}"] = entry
             shaky = [_shaky(p, rng) for p in positions]
-            outputs, anchor_error = [], 0.0
+            outputs, resampled_queries, anchor_error = [], [], 0.0
             for s in shaky:
                 resampled, _ = resample(s, hand.spacing)
+                resampled_queries.append(resampled)
                 out = hand.stylize(s)
                 anchors = anchor_points(resampled, hand.weights, hand.spacing)
                 anchor_error = max(
@@ -231,7 +232,6 @@ def evaluate_pen(sample_pen: dict, pen: dict, max_queries: int = 60) -> dict:
                     float(np.linalg.norm(out[anchors] - resampled[anchors], axis=1).max()),
                 )
                 outputs.append(out)
-            resampled_queries = [resample(s, hand.spacing)[0] for s in shaky]
             out_stats = curvature_statistics(*_concatenated(outputs))
             query_stats = curvature_statistics(*_concatenated(resampled_queries))
             scale = np.maximum(library_stats, 1e-9)

@@ -16,6 +16,7 @@ give the same bytes.
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -119,12 +120,13 @@ def assemble_pen_library(
     if not npz.is_file() or not summary_file.is_file():
         raise InputError(stage_dir, "no pen stage output", f"run dvc repro pen@{name} first")
     summary = json.loads(summary_file.read_text())
-    with np.load(npz, allow_pickle=False) as arrays:
+    data = npz.read_bytes()
+    with np.load(io.BytesIO(data), allow_pickle=False) as arrays:
         positions, pose, offsets = arrays["positions"], arrays["pose"], arrays["offsets"]
         page = arrays["page"]
     with immutable_release(target) as tmp:
         folder = ReleaseFolder(tmp)
-        folder.put("pen/strokes.npz", npz.read_bytes())
+        folder.put("pen/strokes.npz", data)
         library = library_picture(positions.astype(np.float64), pose, offsets, page)
         folder.put("pictures/library.png", png_bytes(library[..., ::-1]))
         pen = {

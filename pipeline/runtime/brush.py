@@ -190,7 +190,7 @@ class Brush:
             An empty path, a single point, NaN coordinates, bad pressure, width or colour.
         """
         if hand is not None and pressure is None:
-            pressure = np.clip(hand.pose(points).pressure, 0.0, 1.0)
+            pressure = hand.pressure(points)
         points, pressure = check_path(points, pressure)
         width = self.median_thickness if width is None else float(width)
         if not np.isfinite(width) or width <= 0:

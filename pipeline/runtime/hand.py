@@ -250,6 +250,11 @@ class Hand:
         s = arc_length(p)
         return Pose.of(np.stack([np.interp(s, at, values[:, c]) for c in range(4)], axis=1))
 
+    def pressure(self, points) -> np.ndarray:
+        """The artist's pressure at each of ``points`` (optimal sequence), within 0–1: what
+        a brush is given for a stroke drawn without pressure."""
+        return np.clip(self.pose(points).pressure, 0.0, 1.0)
+
     def sample_pose(self, positions: np.ndarray, method: str = "optimal") -> np.ndarray:
         """``(m, 4)`` pose of a stroke already resampled at the library's spacing."""
         return self._select(self.features(positions), self.pose_values, self.pose_index, method)

@@ -290,7 +290,7 @@ class Painter:
             if "hand" in stroke:  # a mouse or finger: the pen library's artist's pressure
                 self._check_kind(stroke["hand"], ("pen",), "hand")
                 hand = self._tool("hand", stroke["hand"], Hand)
-                pressure = np.clip(hand.pose(stroke["points"]).pressure, 0.0, 1.0)
+                pressure = hand.pressure(stroke["points"])
             if tool == "smudge":
                 smudge = self._tool("interaction", key, Interaction)
                 canvas.smudge(stroke["points"], smudge, stroke["width"], pressure)

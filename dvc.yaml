@@ -237,6 +237,7 @@ stages:
         - pipeline/runtime/brush.py
         - pipeline/runtime/canvas.py
         - pipeline/runtime/colour.py
+        - pipeline/runtime/deco.py
         - pipeline/runtime/hand.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
@@ -330,6 +331,7 @@ stages:
         - pipeline/runtime/brush.py
         - pipeline/runtime/canvas.py
         - pipeline/runtime/colour.py
+        - pipeline/runtime/deco.py
         - pipeline/runtime/hand.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
@@ -488,6 +490,7 @@ stages:
         - pipeline/runtime/brush.py
         - pipeline/runtime/canvas.py
         - pipeline/runtime/colour.py
+        - pipeline/runtime/deco.py
         - pipeline/runtime/hand.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
@@ -542,6 +545,7 @@ stages:
         - pipeline/runtime/brush.py
         - pipeline/runtime/canvas.py
         - pipeline/runtime/colour.py
+        - pipeline/runtime/deco.py
         - pipeline/runtime/hand.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py
@@ -644,6 +648,7 @@ stages:
         - pipeline/runtime/brush.py
         - pipeline/runtime/canvas.py
         - pipeline/runtime/colour.py
+        - pipeline/runtime/deco.py
         - pipeline/runtime/hand.py
         - pipeline/runtime/interaction.py
         - pipeline/runtime/matching.py

@@ -5,8 +5,10 @@ sample:
   illuminant: D65
   tilt_max_deg: 20.0
   media: [dry_brush, watercolour, charcoal]
-  # Decorative pattern sheets (ink: a main branch with leaves and curls, §4.4).
-  decorative_sheets: 1
+  # Decorative pattern sheets (ink, §4.4), one per style (pipeline/simulate/decorative.py:
+  # vine, scroll, chain), each painting its first decorative_cells cells.
+  decorative: [vine, scroll, chain]
+  decorative_cells: 10
   # Colour-compositing charts (§5.4), by layer thickness: thin (h = 0.25) | thick (0.75),
   # painted from measured paints (the Golden acrylic K/S table shipped with pipeline/pigment/).
   charts: [thin]
@@ -42,7 +44,9 @@ libraries:
   dry_brush: {session: sample, captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
   watercolour: {session: sample, captures: shape-watercolour, matte: glaze, kind: shape, version: 0.2.1, sdf: false}
   charcoal: {session: sample, captures: shape-charcoal, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
-  decorative: {session: sample, captures: decorative-ink, matte: opaque, kind: decorative, version: 0.2.1, sdf: true}
+  vine: {session: sample, captures: decorative-vine, matte: opaque, kind: decorative, version: 0.3.0, sdf: true}
+  scroll: {session: sample, captures: decorative-scroll, matte: opaque, kind: decorative, version: 0.3.0, sdf: true}
+  chain: {session: sample, captures: decorative-chain, matte: opaque, kind: decorative, version: 0.3.0, sdf: true}
   real_dry_brush: {session: real_scan, captures: brushstroke, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
 
 # Pigment libraries (kind pigment): the chart capture (session, file-name prefix) they are

@@ -178,15 +178,15 @@ def dvc(*args: str, cwd: Path, fails: bool = False) -> str:
 def fresh_clone(target: Path) -> Path:
     """The repo's tracked and unignored files in a new git repo, with a small sample session.
 
-    Two shape-like libraries (charcoal, decorative), two pairs per smear and smudge sheet
-    and one pen library of one page keep the build short; every stage still runs.
+    Two shape-like libraries (charcoal, the decorative vine), two pairs per smear and smudge
+    sheet and one pen library of one page keep the build short; every stage still runs.
     """
 
     def smaller_sample(params: dict) -> None:
         params["sample"]["media"] = ["charcoal"]
-        params["sample"]["decorative_sheets"] = 1
+        params["sample"]["decorative"] = ["vine"]
         params["sample"]["pairs_per_sheet"] = PAIRS_IN_CLONES
-        params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "decorative")}
+        params["libraries"] = {k: params["libraries"][k] for k in ("charcoal", "vine")}
         params["sample_pen"].update(artists=["ada"], pages=["pangram"])
         params["pens"] = {"pen_ada": params["pens"]["pen_ada"]}
         for section in ("libraries", "smears", "smudges", "pigments", "pens"):

@@ -7,6 +7,7 @@ NAME`` runs :data:`BENCHMARKS`' module ``NAME``.
 BENCHMARKS = (
     "annotation",
     "charts",
+    "deco",
     "decode",
     "interactions",
     "library",

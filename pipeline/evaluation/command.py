@@ -37,8 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--library",
         type=Path,
         nargs="+",
-        help="runtime: released stroke libraries (default: the latest release of every one "
-        "under processed/libraries)",
+        help="runtime, deco: released stroke (deco: decorative) libraries (default: the "
+        "latest release of every one under processed/libraries)",
     )
     p.add_argument(
         "--queries", type=int, default=60, help="pen: strokes of each other artist per library"
@@ -119,6 +119,25 @@ def _runtime(args: argparse.Namespace) -> int:
     return 0
 
 
+def _deco(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.deco_eval import deco_report, evaluate_deco
+
+    libraries = [
+        lib for lib in _stroke_libraries(args.library) if lib.kind == "decorative" or args.library
+    ]
+    for library in libraries:
+        if library.kind != "decorative":
+            raise InputError(library.path, "not a decorative library", "give --library one")
+    results = []
+    for library in libraries:
+        results.append(evaluate_deco(library))
+        if not args.json:
+            print(deco_report(results[-1]), flush=True)
+    if args.json:
+        print(json.dumps(results, indent=2, sort_keys=True))
+    return 0
+
+
 def _pen(args: argparse.Namespace) -> int:
     from pipeline.evaluation.pen_eval import evaluate_pen, pen_report
     from pipeline.params import load_params
@@ -133,6 +152,7 @@ EVALUATIONS: dict[str, Callable[[argparse.Namespace], int]] = {
     "charts": _charts,
     "runtime": _runtime,
     "pen": _pen,
+    "deco": _deco,
 }
 """What ``eval`` measures → how."""
 

@@ -33,7 +33,8 @@ from pipeline.image_io import FIXED_DATETIME, read_grey, read_rgb8
 from pipeline.library.reader import KINDS, load
 from pipeline.png import png_bytes
 from pipeline.release.folder import ReleaseFolder, immutable_release
-from pipeline.runtime.brush import STROKE_KINDS, Brush
+from pipeline.runtime.brush import STROKE_KINDS
+from pipeline.runtime.deco import open_brush
 from pipeline.runtime.preview import preview_picture
 
 SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$")
@@ -163,7 +164,7 @@ def assemble_library(
         manifest = (name, version, kind, params, [sources[k] for k in sorted(sources)], entries)
         folder.write_manifest(*manifest)
         if kind in STROKE_KINDS:  # painted by the runtime from the release as written
-            picture = preview_picture(Brush(load(tmp))).srgb8()
+            picture = preview_picture(open_brush(load(tmp))).srgb8()
             put("preview_strokes.png", png_bytes(picture))
             folder.write_manifest(*manifest)
     return target

@@ -1,6 +1,7 @@
 """The thin synthesis runtime: paint new strokes from released libraries (docs/architecture.md §10).
 
-What a painting app embeds. It imports the library reader, numpy and scipy — no OpenCV,
+What a painting app embeds. It imports the library reader, numpy and scipy (and PyMaxflow
+for DecoBrush's graph cuts, :mod:`pipeline.runtime.deco`) — no OpenCV,
 rawpy, OpenImageIO, pycolmap, scikit-image or DVC (a test checks it); pigment models are
 evaluated by :class:`pipeline.pigment.prediction.PigmentModel`, which is numpy and scipy too.
 
@@ -18,6 +19,7 @@ EXPORTS = {
     "Brush": "pipeline.runtime.brush",
     "Stroke": "pipeline.runtime.brush",
     "Canvas": "pipeline.runtime.canvas",
+    "DecoBrush": "pipeline.runtime.deco",
     "Pigment": "pipeline.runtime.canvas",
     "Interaction": "pipeline.runtime.interaction",
     "MatchingWeights": "pipeline.runtime.matching",

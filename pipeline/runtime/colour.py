@@ -66,3 +66,13 @@ def parse_colour(colour) -> np.ndarray:
     raise ValueError(
         f"colour {colour!r}: give '#rrggbb', an sRGB triple in [0, 1] or ('lab', L, a, b)"
     )
+
+
+def lab_to_hex(Lab) -> str:
+    """``#rrggbb`` of a CIELAB colour (clipped into sRGB).
+
+    >>> lab_to_hex(parse_colour("#a02020"))
+    '#a02020'
+    """
+    rgb = np.round(np.clip(Lab_to_srgb(np.asarray(Lab, np.float64)), 0, 1) * 255).astype(int)
+    return "#" + "".join(f"{v:02x}" for v in rgb)

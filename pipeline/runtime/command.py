@@ -10,6 +10,8 @@ HELP = "paint strokes from a released library (the runtime)"
 
 DEMO_BRUSHES = ("dry_brush", "watercolour")
 """The stroke libraries of the demo picture (the real scan's joins them when released)."""
+DEMO_DECORATIVE = ("vine", "scroll", "chain")
+"""The decorative libraries whose patterns run along the demo's bottom row (DecoBrush)."""
 DEMO_PEN = "pen_ada"
 """The pen library whose artist's pressure paints the demo's mouse-drawn stroke."""
 
@@ -18,6 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--library", type=Path, help="a release folder (holding library.json)")
     parser.add_argument("--path", type=Path, help="JSON path file (points, pressure, width, color)")
     parser.add_argument("--out", type=Path, help="PNG to write")
+    parser.add_argument(
+        "--svg", type=Path, help="with --library and --path: also write the strokes as SVG"
+    )
     parser.add_argument("--demo", type=Path, metavar="OUT", help="paint the demo picture into OUT")
     parser.add_argument(
         "--painting", type=Path, help="replay a studio painting (processed/paintings/NAME.json)"
@@ -42,7 +47,12 @@ def _demo_canvas():
     pigment = load(latest_release("acrylic_thin"))
     smear, smudge = (load(latest_release(name)) for name in ("smear", "smudge"))
     pen = load(latest_release(DEMO_PEN)) if Path("processed/libraries", DEMO_PEN).is_dir() else None
-    return demo_picture(brushes, pigment, smear, smudge, pen)
+    decorative = tuple(
+        load(latest_release(name))
+        for name in DEMO_DECORATIVE
+        if Path("processed/libraries", name).is_dir()
+    )
+    return demo_picture(brushes, pigment, smear, smudge, pen, decorative)
 
 
 def _painting_canvas(path: Path, libraries: Path):
@@ -60,8 +70,9 @@ def _painting_canvas(path: Path, libraries: Path):
 
 
 def main(args: argparse.Namespace) -> int:
+    from pipeline.atomic import write_bytes_atomic
     from pipeline.library import LibraryError, load
-    from pipeline.runtime.render import read_path_file, render_paths
+    from pipeline.runtime.render import read_path_file, render_paths, strokes_svg
 
     if not args.demo and not (args.painting and args.out):
         if not (args.library and args.path and args.out):
@@ -77,11 +88,15 @@ def main(args: argparse.Namespace) -> int:
         elif args.painting:
             canvas, out = _painting_canvas(args.painting, args.libraries), args.out
         else:
-            canvas = render_paths(load(args.library), read_path_file(args.path))
+            canvas, strokes = render_paths(load(args.library), read_path_file(args.path))
             out = args.out
+            svg = strokes_svg(strokes, canvas) if args.svg else None
     except (ValueError, LibraryError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     canvas.save(out)
     print(f"rendered {out}")
+    if args.svg and not (args.demo or args.painting):
+        write_bytes_atomic(args.svg, svg.encode())
+        print(f"wrote {args.svg}")
     return 0

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.library.reader import Library, load
-from pipeline.runtime.brush import Brush
 from pipeline.runtime.canvas import Canvas, Pigment
 from pipeline.runtime.colour import parse_colour
+from pipeline.runtime.deco import open_brush
 from pipeline.runtime.hand import Hand
 from pipeline.runtime.interaction import Interaction
 from pipeline.runtime.render import check_stroke
@@ -295,7 +295,7 @@ class Painter:
                 smudge = self._tool("interaction", key, Interaction)
                 canvas.smudge(stroke["points"], smudge, stroke["width"], pressure)
                 return _path_window(stroke, canvas)
-            brush = self._tool("brush", key, Brush)
+            brush = self._tool("brush", key, open_brush)
             shading = "flat" if tool in ("glaze", "eraser") else stroke["shading"]
             color = ("lab", *canvas.paper) if tool == "eraser" else stroke["color"]
             painted = brush.stroke(stroke["points"], pressure, stroke["width"], color, shading)

@@ -16,11 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.library.reader import Library
-from pipeline.runtime.brush import SHADINGS, Brush
+from pipeline.runtime.brush import SHADINGS, Brush, Stroke
 from pipeline.runtime.canvas import Canvas, Pigment
-from pipeline.runtime.colour import parse_colour
+from pipeline.runtime.colour import lab_to_hex, parse_colour
+from pipeline.runtime.deco import DecoBrush, DecoStroke, open_brush
 from pipeline.runtime.interaction import Interaction
 from pipeline.runtime.query import check_path
+from pipeline.runtime.svg import level_set, path_data, svg_document
 
 MARGIN = 40
 """px of paper left around the strokes when a path file names no canvas."""
@@ -105,9 +107,10 @@ def check_stroke(stroke: object, where: str) -> dict:
     }
 
 
-def render_paths(library: Library, spec: dict) -> Canvas:
-    """Paint every stroke of a path spec (:func:`read_path_file`) with one library's brush."""
-    brush = Brush(library)
+def render_paths(library: Library, spec: dict) -> tuple[Canvas, list[Stroke]]:
+    """Paint every stroke of a path spec (:func:`read_path_file`) with one library's brush
+    (a decorative library's with DecoBrush, §4.5); the canvas and the strokes painted."""
+    brush = open_brush(library)
     if spec["canvas"] is None:
         points = np.concatenate([s["points"] for s in spec["strokes"]])
         reach = MARGIN + brush.median_thickness
@@ -115,9 +118,27 @@ def render_paths(library: Library, spec: dict) -> Canvas:
     else:
         width, height = spec["canvas"]
     canvas = Canvas(width, height, spec["paper"])
+    strokes = []
     for s in spec["strokes"]:
-        canvas.paint(brush.stroke(s["points"], s["pressure"], s["width"], s["color"], s["shading"]))
-    return canvas
+        strokes.append(
+            brush.stroke(s["points"], s["pressure"], s["width"], s["color"], s["shading"])
+        )
+        canvas.paint(strokes[-1])
+    return canvas, strokes
+
+
+def strokes_svg(strokes: list[Stroke], canvas: Canvas) -> str:
+    """The strokes as an SVG of the canvas's size: each one's outline (a decorative
+    stroke's SDF level set, any other's coverage at one half) filled with the median of
+    its solid colour."""
+    layers = []
+    for stroke in strokes:
+        field = stroke.sdf if isinstance(stroke, DecoStroke) else 0.5 - stroke.coverage
+        solid = stroke.pixel_solid if len(stroke.pixel_solid) else stroke.solid_elsewhere[None]
+        colour = lab_to_hex(np.median(np.asarray(solid), axis=0))
+        layers.append((path_data(level_set(field), stroke.origin), colour))
+    height, width = canvas.Lab.shape[:2]
+    return svg_document(layers, width, height, lab_to_hex(canvas.paper))
 
 
 def _wave(x0: float, x1: float, y: float, amplitude: float, turns: float, n: int = 120):
@@ -133,6 +154,7 @@ def demo_picture(
     smear: Library | None = None,
     smudge: Library | None = None,
     pen: Library | None = None,
+    decorative: tuple[Library, ...] = (),
 ) -> Canvas:
     """A small picture: strokes from two or three media, a glaze composited by the KM
     model, a stroke smeared across the others and a smudge; with a pen library, a row
@@ -141,8 +163,11 @@ def demo_picture(
 
     ``brushes`` maps a name to a stroke library: the first paints the two upper waves, the
     second the two lower ones, a third (the real scan's library) the third upper wave.
+    Each ``decorative`` library paints one pattern (DecoBrush, §4.5) in a row at the
+    bottom.
     """
-    canvas = Canvas(1200, 800 if pen is None else 920, "#fbfaf6")
+    height = 800 + (120 if pen is not None else 0) + (150 if decorative else 0)
+    canvas = Canvas(1200, height, "#fbfaf6")
     libraries = list(brushes.values())
     a, b = Brush(libraries[0]), Brush(libraries[1])
     third = Brush(libraries[2]) if len(libraries) > 2 else a
@@ -181,4 +206,11 @@ def demo_picture(
                 axis=1,
             )
             canvas.paint(a.stroke(loops, width=26, color="#1e1e1e", hand=given))
+    colours = ("#2e5b2a", "#6a2c1a", "#1d3557")
+    for k, library in enumerate(decorative):
+        x0 = 80 + k * 1040 / max(len(decorative), 1)
+        t = np.linspace(0.0, 1.0, 80)
+        points = np.stack([x0 + 300 * t, height - 75 + 22 * np.sin(2 * np.pi * t)], axis=1)
+        deco = DecoBrush(library)
+        canvas.paint(deco.stroke(points, width=0.9 * deco.median_thickness, color=colours[k % 3]))
     return canvas

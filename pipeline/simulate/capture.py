@@ -99,7 +99,9 @@ class SimulatedExemplar:
     medium: Medium
     seed: int
     extras: tuple[StrokeGeometry, ...] = ()
-    """Side elements drawn with the stroke (decorative leaves and curls), not spine truth."""
+    """Ornaments drawn with the stroke (decorative leaves, curls, rings), not spine truth."""
+    ornaments: tuple[dict, ...] = ()
+    """Their truth (:data:`pipeline.simulate.decorative.Ornament`)."""
 
     def render(self, px_per_mm: float) -> StrokeRaster:
         """The exemplar rendered into its cell at ``px_per_mm``."""
@@ -126,15 +128,20 @@ def _shape_exemplars(
 
 
 def _decorative_exemplars(
-    sheet: SheetLayout, medium: Medium, rng: np.random.Generator
+    sheet: SheetLayout,
+    medium: Medium,
+    rng: np.random.Generator,
+    style: str = "vine",
+    cells: int | None = None,
 ) -> list[SimulatedExemplar]:
-    """Decorative patterns, one per cell: a main branch with leaves and curls (§4.4)."""
+    """Decorative patterns of one ``style``, one per cell of the first ``cells`` (§4.4)."""
     exemplars = []
-    for k, cell in enumerate(sheet.cells):
-        main, extras = decorative_stroke(rng, cell, medium.width_range_mm)
+    for k, cell in enumerate(sheet.cells[:cells]):
+        main, extras, ornaments = decorative_stroke(rng, cell, medium.width_range_mm, style)
+        seed = int(rng.integers(2**31))
         exemplars.append(
             SimulatedExemplar(
-                f"cell{k + 1:02d}", k + 1, cell, main, medium, int(rng.integers(2**31)), extras
+                f"cell{k + 1:02d}", k + 1, cell, main, medium, seed, extras, tuple(ornaments)
             )
         )
     return exemplars
@@ -181,6 +188,8 @@ def simulate_capture(
     exposure: float = EXPOSURE,
     pairs_painted: int | None = None,
     paper_colour: str = "bright",
+    style: str = "vine",
+    cells: int | None = None,
 ) -> Path:
     """Render, photograph and write one simulated capture; return the DNG path.
 
@@ -222,6 +231,10 @@ def simulate_capture(
     paper_colour
         :data:`pipeline.simulate.scene.PAPER_COLOURS`: the sheet printed on bright or on
         cream paper (the stem carries a colour other than bright).
+    style, cells
+        For ``kind="decorative"``: the design (:data:`pipeline.simulate.decorative.STYLES`;
+        the stem carries it in place of the medium, always ink) and how many of the sheet's
+        cells are painted (default all).
     """
     if kind not in KINDS:
         raise ValueError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
@@ -248,7 +261,8 @@ def simulate_capture(
         _, pose, noise, _ = np.random.SeedSequence(pose_seed).spawn(4)
         rng_pose, rng_noise = np.random.default_rng(pose), np.random.default_rng(noise)
 
-    exemplars = make_exemplars(sheet, MEDIA.get(medium), rng_strokes)
+    options = {"style": style, "cells": cells} if kind == "decorative" else {}
+    exemplars = make_exemplars(sheet, MEDIA.get(medium), rng_strokes, **options)
     painted, chart_truth, pairs = [], None, []
     if kind == "smear":
         pairs = smear_pairs(sheet.cells[:pairs_painted], rng_strokes, *smear_paints)
@@ -312,7 +326,8 @@ def simulate_capture(
     as_shot = neutral / neutral.max() * (1.0 + rng_pose.normal(0.0, 0.02, 3))
 
     out_dir = Path(out_dir)
-    on_paper = medium if paper_colour == "bright" else f"{medium}-{paper_colour}"
+    label = style if kind == "decorative" else medium
+    on_paper = label if paper_colour == "bright" else f"{label}-{paper_colour}"
     stem = capture_stem(kind, on_paper, camera, illuminant, seed)
     if kind == "smudge":
         stem = f"{stem}-{smudge_state}"
@@ -353,12 +368,14 @@ def simulate_capture(
                 "pressure": np.round(pressure, 6).tolist(),
                 "mask": f"{stem}.truth/{e.exemplar_id}.mask.png",
                 "alpha": f"{stem}.truth/{e.exemplar_id}.alpha.png",
+                **({"ornaments": list(e.ornaments)} if kind == "decorative" else {}),
             }
         )
     truth = {
         "pipeline_version": __version__,
         "kind": kind,
         "medium": medium,
+        **({"style": style} if kind == "decorative" else {}),
         "seed": seed,
         "camera": camera,
         "illuminant": illuminant,

@@ -36,8 +36,12 @@ def sample_requests(sample: dict, out: Path, truth_px_per_mm: float, chart_n: in
     for medium in sample["media"]:
         requests.append({**common, "kind": "shape", "medium": medium, "seed": seed})
         seed += 1
-    for _ in range(int(sample.get("decorative_sheets", 0))):
-        requests.append({**common, "kind": "decorative", "medium": "ink", "seed": seed})
+    for style in sample.get("decorative", []):
+        cells = sample.get("decorative_cells")
+        requests.append(
+            {**common, "kind": "decorative", "medium": "ink", "seed": seed, "style": style}
+            | ({"cells": int(cells)} if cells else {})
+        )
         seed += 1
     if sample.get("charts"):
         from pipeline.pigment.paints import read_paints

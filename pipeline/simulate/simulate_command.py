@@ -48,6 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--pairs", type=int, help="smear / smudge: paint only the first N cells (default all)"
     )
+    p.add_argument("--style", default="vine", help="decorative: the design (vine, scroll, chain)")
+    p.add_argument("--cells", type=int, help="decorative: paint only the first N cells")
     p.add_argument("--out", type=Path, required=True)
 
 
@@ -94,6 +96,8 @@ def main(args: argparse.Namespace) -> int:
             pose_seed=args.pose_seed,
             exposure=args.exposure,
             pairs_painted=args.pairs,
+            style=args.style,
+            cells=args.cells,
         )
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -30,9 +30,10 @@ import numpy as np
 from pipeline.atomic import dumps_json, folder_lock, write_bytes_atomic
 from pipeline.library.reader import Library
 from pipeline.png import png_bytes
-from pipeline.runtime.brush import STROKE_KINDS, Brush
+from pipeline.runtime.brush import STROKE_KINDS
 from pipeline.runtime.canvas import Canvas
 from pipeline.runtime.colour import Lab_to_srgb
+from pipeline.runtime.deco import open_brush
 
 CONDITIONS = ("ours", "naive")
 SIDES = ("left", "right")
@@ -76,7 +77,7 @@ def synthetic_picture(library: Library, exemplar_id: str, condition: str) -> byt
     e = library.exemplar(exemplar_id)
     samples = e.samples
     width = float(samples.thickness.max())
-    brush = Brush(library, exclude=(exemplar_id,))
+    brush = open_brush(library, exclude=(exemplar_id,))
     stroke = brush.stroke(
         samples.x,
         np.clip(samples.thickness / width, 0.0, 1.0),

@@ -42,7 +42,7 @@ def test_dvc_repro_in_a_fresh_clone(sample_builds):
         "vectorize@charcoal",
         "precompute@charcoal",
         "release@charcoal",
-        "release@decorative",
+        "release@vine",
         "charts@acrylic_thin",
         "release_pigment@acrylic_thin",
         "interactions@smear",
@@ -51,7 +51,7 @@ def test_dvc_repro_in_a_fresh_clone(sample_builds):
         "release_smudge@smudge",
     ):
         assert f"Running stage '{stage}'" in first, stage
-    # charcoal, decorative, the chart, the smear sheet, the smudge sheet before and after
+    # charcoal, the vine, the chart, the smear sheet, the smudge sheet before and after
     assert len(list((clone / "processed" / "decode" / "sample").glob("*.exr"))) == 6
     vectors = list((clone / "processed" / "vectorize" / "charcoal").glob("*/vector.json"))
     assert len(vectors) == 16

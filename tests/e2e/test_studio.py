@@ -208,7 +208,7 @@ def test_every_tool_on_one_painting(browser, studio):
         },
         {
             "tool": "brush",
-            "library": "decorative",
+            "library": "vine",
             "points": _wave(100, 240),
             "width": 50,
             "color": "#2e6b34",
@@ -313,15 +313,15 @@ def test_bad_input_leaves_the_painting_as_it_was(studio, libraries, tmp_path):
     )  # fmt: skip
     assert result.returncode == 2 and not out.exists()
     assert result.stderr.startswith("error: ") and len(result.stderr.strip().splitlines()) == 1
-    tampered = libraries / "decorative" / "0.1.0"
+    tampered = libraries / "vine" / "0.1.0"
     target = next(tampered.glob("exemplars/*.npz"))
     original = target.read_bytes()
     try:
         target.write_bytes(original[:-1] + bytes([original[-1] ^ 1]))
         record = json.loads(saved)
         manifest = json.loads((tampered / "library.json").read_text())
-        record["libraries"]["decorative"] = {
-            "name": "decorative", "version": "0.1.0",
+        record["libraries"]["vine"] = {
+            "name": "vine", "version": "0.1.0",
             "manifest_sha256": manifest["manifest_sha256"],
         }  # fmt: skip
         (studio.paintings / "tampered.json").write_text(json.dumps(record))

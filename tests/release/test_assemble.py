@@ -99,7 +99,7 @@ def test_builds_from_scratch_are_byte_identical(sample_builds):
             p for p in a_files.keys() | b_files.keys() if a_files.get(p) != b_files.get(p)
         )[:20]
     assert any(p.startswith("decode/") for p in digests_a["processed"])
-    for name in ("charcoal", "decorative"):
+    for name in ("charcoal", "vine"):
         files_a, files_b = sha256_tree(_release(a, name)), sha256_tree(_release(b, name))
         # The manifest, 5 files per exemplar, the contact sheet and the preview strokes.
         assert len(files_a) == 1 + 5 * 16 + 2
@@ -128,7 +128,7 @@ def test_builds_from_scratch_are_byte_identical(sample_builds):
 def test_manifest_follows_the_schema(sample_builds):
     jsonschema = pytest.importorskip("jsonschema")
     schema = json.loads(LIBRARY_SCHEMA.read_text())
-    for name in ("charcoal", "decorative", "acrylic_thin", "smear", "smudge", "pen_ada"):
+    for name in ("charcoal", "vine", "acrylic_thin", "smear", "smudge", "pen_ada"):
         jsonschema.validate(
             json.loads((_release(sample_builds["a"][0], name) / "library.json").read_text()), schema
         )
@@ -174,7 +174,7 @@ def test_reader_refuses_tampered_incomplete_or_unknown_libraries(sample_builds, 
 
 
 def test_reader_imports_no_build_side_library(sample_builds):
-    release = _release(sample_builds["a"][0], "decorative")
+    release = _release(sample_builds["a"][0], "vine")
     code = (
         f"import pipeline.library as L\nlib = L.load({str(release)!r})\n"
         "e = lib.exemplars[0]; e.features; e.array('sdf_0'); e.uv"
@@ -239,7 +239,7 @@ def test_editing_one_annotation_rebuilds_only_that_exemplar(sample_builds):
     out = dvc("repro", cwd=clone, fails=True)
     print(f"\nincremental repro after one annotation: {time.perf_counter() - began:.1f} s")
     assert "Running stage 'vectorize@charcoal'" in out
-    assert "Running stage 'vectorize@decorative'" not in out
+    assert "Running stage 'vectorize@vine'" not in out
     changed = sorted(p.parent.name for p, t in before.items() if p.stat().st_mtime_ns != t)
     assert changed == [target, target]
     assert "precomputed 1 exemplars (15 unchanged" in out

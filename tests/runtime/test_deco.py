@@ -1,0 +1,210 @@
+"""DecoBrush (§4.5): its parts on constructed inputs, and the vine library of a real build."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.evaluation.deco_eval import evaluate_deco, long_queries, shape_stats
+from pipeline.library import load
+from pipeline.runtime.deco import DecoBrush, _arap, _graph_cut
+from pipeline.runtime.svg import level_set
+
+CHROMIUM = "/usr/bin/chromium"
+
+
+def test_level_set_traces_a_disc_and_its_hole():
+    """A ring of radii 10 and 20: two closed paths whose enclosed areas are the circles'."""
+    rows, cols = np.mgrid[0:60, 0:60]
+    r = np.hypot(rows - 30.0, cols - 30.0)
+    field = np.maximum(r - 20.0, 10.0 - r)  # negative inside the ring
+    paths = level_set(field)
+    assert len(paths) == 2
+    areas = sorted(
+        abs(0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+        for p in paths
+    )
+    assert areas[0] == pytest.approx(np.pi * 100, rel=0.02)
+    assert areas[1] == pytest.approx(np.pi * 400, rel=0.02)
+    for p in paths:  # on the zero level: every vertex 10 or 20 px from the centre
+        d = np.hypot(p[:, 0] - 30, p[:, 1] - 30)
+        assert np.min(np.abs(d[:, None] - [10.0, 20.0]), axis=1).max() < 0.15
+
+
+def test_graph_cut_goes_round_the_ink():
+    """A black line crosses the overlap: the cut keeps it from one side (no seam across it)
+    and runs through paper where both sides are paper."""
+    IA = np.ones((20, 40))
+    IB = np.ones((20, 40))
+    IA[8:12, :] = 0.0  # A has a horizontal line, B has it too but shifted by 3 rows
+    IB[11:15, :] = 0.0
+    only_a = np.zeros_like(IA, bool)
+    only_b = np.zeros_like(IA, bool)
+    only_a[:, 0], only_b[:, -1] = True, True
+    label_b = _graph_cut(IA, IB, only_a, only_b)
+    assert not label_b[:, 0].any() and label_b[:, -1].all()
+    # Where the labels change along a row, both images agree there (paper) or the jump
+    # costs; the cut's columns on the lines' rows must not be where A and B differ most.
+    changes = np.argwhere(np.diff(label_b.astype(int), axis=1) != 0)
+    assert len(changes) > 0
+    mismatch = [abs(IA[r, c] - IB[r, c + 1]) + abs(IA[r, c + 1] - IB[r, c]) for r, c in changes]
+    assert np.mean(mismatch) < 1.0
+
+
+def test_arap_keeps_a_rigid_shape_rigid():
+    """A rotated grid whose start is jittered: ARAP restores its edge lengths (§4.5.2)."""
+    ys, xs = np.mgrid[0:6, 0:20]
+    rest = np.stack([xs.ravel(), ys.ravel()], axis=1).astype(float)
+    idx = np.arange(len(rest)).reshape(6, 20)
+    tri = np.concatenate(
+        [
+            np.stack([idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel()], 1),
+            np.stack([idx[:-1, :-1].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()], 1),
+        ]
+    )
+    angle = 0.3
+    R = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    moved = rest @ R.T + [5.0, 2.0]
+    fixed = {int(v): moved[v] for v in idx[2, ::4]}
+    start = moved + np.random.default_rng(1).normal(0.0, 0.4, moved.shape)
+    out = _arap(rest, tri, start, fixed)
+    edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+
+    def error(p):
+        length = np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1)
+        return np.abs(length - np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1))
+
+    print(f"\nARAP edge-length error: start {error(start).mean():.3f}, out {error(out).mean():.3f}")
+    assert error(out).mean() < 0.2 * error(start).mean()
+    assert np.abs(out - moved).max() < 0.3
+
+
+def test_shape_stats_count_leaves_rings_and_curls():
+    """Ornaments of constructed patterns: two branches, one ring, nothing on a bar."""
+    bar = np.zeros((60, 200), bool)
+    bar[28:33, 10:190] = True
+    assert shape_stats(bar, 5)["ornaments"] == 0
+    leaves = bar.copy()
+    leaves[8:30, 60:65] = True
+    leaves[31:52, 120:125] = True
+    assert shape_stats(leaves, 5)["ornaments"] == 2
+    rows, cols = np.mgrid[0:60, 0:200]
+    r = np.hypot(rows - 30, cols - 100)
+    ring = bar | ((r > 12) & (r < 17))
+    assert shape_stats(ring, 5)["ornaments"] == 2  # the bar cuts the ring into two loops
+
+
+@pytest.fixture(scope="module")
+def vine(sample_builds):
+    return load(sample_builds["a"][0] / "processed" / "libraries" / "vine" / "0.1.0")
+
+
+@pytest.mark.xdist_group("builds")
+def test_deco_patterns_match_the_exemplars(vine):
+    """Long queries and two held-out spines: DecoBrush's neighbourhoods are as near the
+    exemplars' as the exemplars are to each other (≤ 1.5×), nearer than the warp's, and its
+    patterns carry the exemplars' ornaments (0.6-1.5× per 1000 px), no detached hairline."""
+    result = evaluate_deco(vine, hold_out=2)
+    s = result["summary"]
+    print(
+        f"\nvine: energy deco {s['deco_all']['neighbourhood_energy_ratio']:.2f} "
+        f"warp {s['warp_all']['neighbourhood_energy_ratio']:.2f}; ornaments "
+        f"{s['deco_all']['ornaments_per_1000px_ratio']:.2f}; broken ends "
+        f"{s['deco_all']['broken_ends_per_1000px_ratio']:.2f}"
+    )
+    assert s["deco_all"]["neighbourhood_energy_ratio"] <= 1.5
+    assert s["energy_vs_warp"] < 1.0
+    assert 0.6 <= s["deco_long"]["ornaments_per_1000px_ratio"] <= 1.5
+    assert s["deco_all"]["detached_hairlines"] == 0
+
+
+@pytest.mark.xdist_group("builds")
+def test_refine_smooths_a_scribble_and_locks_the_rest(vine):
+    """§4.5.5: a jagged scribble added beside the stem comes out with smoother outlines
+    (lower spread of the outline's turning), and no pixel away from it changes."""
+    brush = DecoBrush(vine)
+    path = long_queries(500.0)["line"] + [40.0, 120.0]
+    stroke = brush.stroke(path, width=brush.median_thickness)
+    h, w = stroke.shape
+    rng = np.random.default_rng(3)
+    rows, cols = np.mgrid[0:h, 0:w]
+    # A blob with a jagged outline, above the stem's middle.
+    cy = 120 - stroke.origin[1] - 40
+    cx = 290 - stroke.origin[0]
+    angle = np.arctan2(rows - cy, cols - cx)
+    radius = 14 + 4 * np.sin(9 * angle) + rng.uniform(-1.5, 1.5, (h, w))
+    add = np.hypot(rows - cy, cols - cx) < radius
+    refined = brush.refine(stroke, add=add)
+    away = ~_dilate(add, int(np.ceil((3 + 2) * stroke.scale)))
+    assert np.array_equal(refined.coverage[away], stroke.coverage[away])
+    inside = ~away
+    gained = (refined.coverage >= 0.5) & inside & (stroke.coverage < 0.5)
+    assert gained.sum() > 0.3 * add.sum()  # the scribble did add ink
+    spread_scribble = _turning_spread(add)
+    spread_result = _turning_spread((refined.coverage >= 0.5) & inside)
+    print(f"\nrefine: outline turning spread {spread_scribble:.3f} -> {spread_result:.3f} rad")
+    assert spread_result < spread_scribble
+
+
+def _dilate(mask: np.ndarray, px: int) -> np.ndarray:
+    from scipy import ndimage
+
+    return ndimage.binary_dilation(mask, iterations=max(px, 1))
+
+
+def _turning_spread(mask: np.ndarray) -> float:
+    """Standard deviation of the turning angle along a mask's outlines (chords of 3 px)."""
+    from pipeline.runtime.svg import level_set
+
+    turns = []
+    for p in level_set(0.5 - mask.astype(float)):
+        q = p[::3]
+        if len(q) < 8:
+            continue
+        steps = np.diff(np.vstack([q, q[:1]]), axis=0)
+        angle = np.unwrap(np.arctan2(steps[:, 1], steps[:, 0]))
+        turns.append(np.diff(angle))
+    return float(np.std(np.concatenate(turns)))
+
+
+@pytest.mark.xdist_group("builds")
+def test_svg_in_chromium_matches_the_png(vine, tmp_path):
+    """`render --svg`: the SVG drawn by real Chromium covers what the PNG covers (IoU)."""
+    import json
+    from pathlib import Path
+
+    from playwright.sync_api import sync_playwright
+
+    from pipeline.image_io import read_rgb8
+    from tests.conftest import run_pipeline
+
+    if not Path(CHROMIUM).exists():
+        pytest.fail("/usr/bin/chromium is missing: ./run test installs Debian's chromium")
+    points = long_queries(600.0)["wave"] + np.array([50.0, 130.0])
+    stroke = {"points": points.tolist(), "width": 40, "color": "#203060"}
+    spec = {"canvas": [700, 260], "paper": "#ffffff", "strokes": [stroke]}
+    (tmp_path / "p.json").write_text(json.dumps(spec))
+    run_pipeline(
+        "render",
+        "--library",
+        vine.path,
+        "--path",
+        tmp_path / "p.json",
+        "--out",
+        tmp_path / "p.png",
+        "--svg",
+        tmp_path / "p.svg",
+    )
+    svg = (tmp_path / "p.svg").read_text()
+    assert svg.startswith("<?xml") and 'fill-rule="evenodd"' in svg
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 700, "height": 260})
+        page.goto((tmp_path / "p.svg").as_uri())
+        page.screenshot(path=str(tmp_path / "svg.png"))
+        browser.close()
+    ink_png = read_rgb8(tmp_path / "p.png").mean(axis=2) < 128
+    ink_svg = read_rgb8(tmp_path / "svg.png")[..., :3].mean(axis=2) < 128
+    iou = (ink_png & ink_svg).sum() / (ink_png | ink_svg).sum()
+    print(f"\nSVG in Chromium vs PNG: IoU {iou:.3f}")
+    assert ink_png.sum() > 2000 and iou > 0.95

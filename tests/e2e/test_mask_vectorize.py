@@ -41,7 +41,7 @@ def vectorized(simulated_matrix, tmp_path_factory) -> dict:
     assert result.returncode == 0, result.stderr
     masks = root / "mask"
     for exr in sorted(decoded.glob("*.exr")):
-        medium = exr.stem.split("-")[1]
+        medium = "ink" if exr.stem.startswith("decorative-") else exr.stem.split("-")[1]
         result = run_pipeline("mask", exr, "--matte", MATTE[medium], "--out", masks)
         assert result.returncode == 0, result.stderr
     result = run_pipeline("vectorize", masks, "--out", root / "auto")

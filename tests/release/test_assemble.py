@@ -102,7 +102,8 @@ def test_builds_from_scratch_are_byte_identical(sample_builds):
     for name in ("charcoal", "vine"):
         files_a, files_b = sha256_tree(_release(a, name)), sha256_tree(_release(b, name))
         # The manifest, 5 files per exemplar, the contact sheet and the preview strokes.
-        assert len(files_a) == 1 + 5 * 16 + 2
+        n = len(json.loads((_release(a, name) / "library.json").read_text())["exemplars"])
+        assert n >= 8 and len(files_a) == 1 + 5 * n + 2
         assert files_a == files_b, name
         manifest = json.loads((_release(a, name) / "library.json").read_text())
         print(

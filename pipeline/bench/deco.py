@@ -12,13 +12,13 @@ def run(repeats: int = 5) -> int:
     of the same library (§3.6.2) in the same run; and the brush's set-up."""
     import numpy as np
 
-    from pipeline.evaluation.deco_eval import long_queries
     from pipeline.library import LibraryError, latest_release, load
+    from pipeline.runtime.preview import long_queries
 
     measured = 0
-    path = long_queries()["wave"] + 100.0
+    path = dict(long_queries())["sine"] + 100.0
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-    print(f"deco (median of {repeats}), a 1000-px wave at each library's median thickness:")
+    print(f"deco (median of {repeats}), a 1000-px sine wave at each library's median thickness:")
     for name in DEMO_DECORATIVE:
         try:
             library = load(latest_release(name))

@@ -1,9 +1,9 @@
 """``eval deco``: DecoBrush's patterns against the exemplars' (dissertation §4.5, Fig. 4.9).
 
-Per decorative library, on long queries (a 1000-px wave, zigzag and line at the library's
-median thickness) and hold-one-out along each exemplar's own spine (the library without
-it), for DecoBrush and for the warp-only path (:class:`pipeline.runtime.brush.Brush`, §3.6.2)
-in the same run:
+Per decorative library, on long queries (the preview pictures' 1000-px line, sine wave
+and zigzag at the library's median thickness) and hold-one-out along each exemplar's own
+spine (the library without it), for DecoBrush and for the warp-only path
+(:class:`pipeline.runtime.brush.Brush`, §3.6.2) in the same run:
 
 - ``neighbourhood_energy_ratio``: the mean distance (SDF px) from an output pixel's oriented
   5×5 neighbourhood to the nearest exemplar neighbourhood, ÷ the same for each exemplar's
@@ -34,21 +34,18 @@ from pipeline.library.reader import Library
 from pipeline.precompute.fields import oriented_neighbourhoods, signed_distance
 from pipeline.runtime.brush import Brush, Stroke
 from pipeline.runtime.deco import CLIP, DecoBrush
+from pipeline.runtime.preview import long_queries as preview_queries
 
 SAMPLES_PER_STROKE = 4000
 """Output pixels whose neighbourhoods are measured per stroke (seeded, evenly spread)."""
 CURL_TURN = 1.5 * np.pi
+LONG = ("line", "sine", "zigzag_sparse")
+"""The long queries (:func:`pipeline.runtime.preview.long_queries`) measured."""
 
 
-def long_queries(length: float = 1000.0) -> dict[str, np.ndarray]:
-    """The wave, zigzag and line of ``length`` px (starting at the origin)."""
-    t = np.linspace(0.0, 1.0, 300)
-    x = length * t
-    return {
-        "wave": np.stack([x, 90 * np.sin(2 * np.pi * 2 * t)], axis=1),
-        "zigzag": np.stack([x, 90 * (2 * np.abs((4 * t) % 2 - 1) - 1)], axis=1),
-        "line": np.stack([x, np.zeros_like(x)], axis=1),
-    }
+def long_queries() -> dict[str, np.ndarray]:
+    """The line, sine wave and zigzag of the preview pictures (1000 px wide)."""
+    return {name: path for name, path in preview_queries() if name in LONG}
 
 
 # -- skeleton statistics ---------------------------------------------------------------

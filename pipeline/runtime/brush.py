@@ -99,7 +99,7 @@ class Stroke:
         return image
 
 
-def _interp_rows(points: np.ndarray, at: np.ndarray) -> np.ndarray:
+def interp_rows(points: np.ndarray, at: np.ndarray) -> np.ndarray:
     """Points ``(n, 2)`` linearly interpolated at fractional indices ``at``."""
     k = np.arange(len(points))
     return np.stack([np.interp(at, k, points[:, c]) for c in range(2)], axis=1)
@@ -189,19 +189,10 @@ class Brush:
         ValueError
             An empty path, a single point, NaN coordinates, bad pressure, width or colour.
         """
-        if hand is not None and pressure is None:
-            pressure = hand.pressure(points)
-        points, pressure = check_path(points, pressure)
-        width = self.median_thickness if width is None else float(width)
-        if not np.isfinite(width) or width <= 0:
-            raise ValueError(f"width must be a positive number of px, not {width!r}")
+        points, pressure, width, scale = self._inputs(points, pressure, width, hand)
         if shading not in SHADINGS:
             raise ValueError(f"shading must be one of {', '.join(SHADINGS)}")
         target = parse_colour(color)
-        # Texture scales with the stroke's typical thickness, along the stroke as across
-        # it: a query twice the library's thickness takes one exemplar sample per two
-        # spacings.
-        scale = max(typical_thickness(points, pressure, width), 1.0) / self.median_thickness
         query = make_query(points, pressure, width, self.spacing * scale)
         if naive:
             match = self._stretched(len(query))
@@ -242,6 +233,20 @@ class Brush:
         )
         return Stroke((x0, y0), cov, uv, segments, match, query, (rows, cols), on, top, elsewhere)
 
+    def _inputs(self, points, pressure, width, hand) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """The checked path, pressure (a ``hand``'s where none is given) and width, and the
+        texture scale: the stroke's typical thickness over the library's median. Texture
+        scales with it along the stroke as across it (a query twice the library's
+        thickness takes one exemplar sample per two spacings)."""
+        if hand is not None and pressure is None:
+            pressure = hand.pressure(points)
+        points, pressure = check_path(points, pressure)
+        width = self.median_thickness if width is None else float(width)
+        if not np.isfinite(width) or width <= 0:
+            raise ValueError(f"width must be a positive number of px, not {width!r}")
+        scale = max(typical_thickness(points, pressure, width), 1.0) / self.median_thickness
+        return points, pressure, width, scale
+
     def _stretched(self, n: int) -> Match:
         """The longest exemplar's samples spread evenly over ``n`` query samples."""
         longest = int(np.argmax([len(e.samples.x) for e in self.exemplars]))
@@ -278,13 +283,13 @@ class Brush:
             if len(use) == 0:
                 continue
             at = np.interp(s_span[positive], idx, beta)
-            x = _interp_rows(samples.x, at)
+            x = interp_rows(samples.x, at)
             v = pixels.v[use][:, None]
-            left, right = _interp_rows(samples.l, at) - x, _interp_rows(samples.r, at) - x
+            left, right = interp_rows(samples.l, at) - x, interp_rows(samples.r, at) - x
             pos = x + np.abs(v) * np.where(v >= 0, left, right)
             beyond = pixels.beyond[use]
             if beyond.any():  # end caps continue past the exemplar sample along its spine
-                tangent = _interp_rows(np.gradient(samples.x, axis=0), at)
+                tangent = interp_rows(np.gradient(samples.x, axis=0), at)
                 tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
                 half_e = 0.5 * (np.linalg.norm(left, axis=1) + np.linalg.norm(right, axis=1))
                 pos += (beyond * half_e)[:, None] * tangent

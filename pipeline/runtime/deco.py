@@ -41,14 +41,14 @@ from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from pipeline.library.reader import Library, LibraryError
-from pipeline.runtime.brush import Brush, Stroke
+from pipeline.runtime.brush import Brush, Stroke, interp_rows
 from pipeline.runtime.colour import parse_colour
 from pipeline.runtime.matching import (
     MatchingWeights,
     normalise,
     optimal_sequence,
 )
-from pipeline.runtime.query import Query, check_path, make_query, typical_thickness
+from pipeline.runtime.query import Query, make_query
 
 DECO_WEIGHTS = MatchingWeights(C_e=30.0, C_t=80.0, appearance=120.0, thickness=60.0)
 """§4.5.1: ends matched to middles (and middles to ends, through the end features) cost
@@ -88,9 +88,10 @@ class _Exemplar:
     lookup: tuple[np.ndarray, ...]  # (H, W) row of each stroke pixel's neighbourhood, or -1
     neighbourhoods: tuple[np.ndarray, ...]  # (N, 25) float32
     orientation: np.ndarray  # (H, W, 2) level 0
-    sigma: np.ndarray  # (H, W) fractional spine sample nearest each pixel
     coverage: np.ndarray  # (H, W) level 0 coverage (SDF thresholded, or alpha)
-    near: np.ndarray  # (H, W) within MARGIN px of ink: what a segment's mesh covers
+    grid: tuple[np.ndarray, np.ndarray]  # (rows, cols) of the mesh grid's vertices
+    sigma: np.ndarray  # per grid vertex: the fractional spine sample nearest it
+    near: np.ndarray  # per grid vertex: within MARGIN px of ink (what a mesh covers)
 
 
 @dataclass(frozen=True)
@@ -155,7 +156,6 @@ class DecoStroke(Stroke):
     field: Field
     work_origin: tuple[float, float]
     scale: float
-    colour: tuple[float, float, float]
 
 
 def _rotation(c: np.ndarray, s: np.ndarray, vectors: np.ndarray) -> np.ndarray:
@@ -164,11 +164,6 @@ def _rotation(c: np.ndarray, s: np.ndarray, vectors: np.ndarray) -> np.ndarray:
         [c * vectors[..., 0] - s * vectors[..., 1], s * vectors[..., 0] + c * vectors[..., 1]],
         axis=-1,
     )
-
-
-def _interp(points: np.ndarray, at: np.ndarray) -> np.ndarray:
-    k = np.arange(len(points))
-    return np.stack([np.interp(at, k, points[:, c]) for c in range(2)], axis=-1)
 
 
 def _tangents(points: np.ndarray) -> np.ndarray:
@@ -208,16 +203,23 @@ class DecoBrush(Brush):
             source.append(np.clip(image, -CLIP, CLIP) if self.sdf else image)
             lookup.append(table)
             hoods.append(raw / 10.0 if self.sdf else raw / 255.0)
-        s = e.samples
-        dense = _interp(s.x, np.linspace(0, len(s.x) - 1, 8 * len(s.x)))
-        h, w = source[0].shape
-        rows, cols = np.mgrid[0:h, 0:w]
-        _, nearest = cKDTree(dense).query(np.stack([cols.ravel(), rows.ravel()], axis=1))
-        sigma = (nearest / 8.0).reshape(h, w)
         coverage = np.clip(0.5 - source[0], 0, 1) if self.sdf else e.alpha
-        near = ndimage.binary_dilation(coverage > 0.02, iterations=MARGIN)
+        h, w = coverage.shape
+        rows, cols = np.mgrid[0:h:GRID, 0:w:GRID]
+        near = ndimage.binary_dilation(coverage > 0.02, iterations=MARGIN)[rows, cols]
+        s = e.samples
+        dense = interp_rows(s.x, np.linspace(0, len(s.x) - 1, 8 * len(s.x)))
+        _, nearest = cKDTree(dense).query(np.stack([cols.ravel(), rows.ravel()], axis=1))
+        sigma = (nearest / 8.0).reshape(rows.shape)
         return _Exemplar(
-            tuple(source), tuple(lookup), tuple(hoods), e.orientation, sigma, coverage, near
+            tuple(source),
+            tuple(lookup),
+            tuple(hoods),
+            e.orientation,
+            coverage,
+            (rows, cols),
+            sigma,
+            near,
         )
 
     @cached_property
@@ -258,14 +260,8 @@ class DecoBrush(Brush):
         """
         if naive:
             return super().stroke(points, pressure, width, color, "flat", hand, naive)
-        if hand is not None and pressure is None:
-            pressure = hand.pressure(points)
-        points, pressure = check_path(points, pressure)
-        width = self.median_thickness if width is None else float(width)
-        if not np.isfinite(width) or width <= 0:
-            raise ValueError(f"width must be a positive number of px, not {width!r}")
+        points, pressure, width, scale = self._inputs(points, pressure, width, hand)
         colour = parse_colour(color)
-        scale = max(typical_thickness(points, pressure, width), 1.0) / self.median_thickness
         query = make_query(points / scale, pressure, width / scale, self.spacing)
         features = normalise(query.features, float(np.median(query.thickness)), self.weights)
         match = optimal_sequence(self.index, features, query.features[:, 7], self.weights)
@@ -309,11 +305,9 @@ class DecoBrush(Brush):
             beta_lo, beta_hi = beta_hi, beta_lo
         # The exemplar's grid vertices whose nearest spine sample lies in the segment; the
         # pattern beyond the spine's first / last sample goes with a segment reaching it.
-        h, w = data.sigma.shape
-        ys, xs = np.mgrid[0:h:GRID, 0:w:GRID]
-        sig = data.sigma[ys, xs]
-        near = data.near[ys, xs]
-        take = (sig >= beta_lo - 0.5) & (sig <= beta_hi + 0.5) & near
+        ys, xs = data.grid
+        sig = data.sigma
+        take = (sig >= beta_lo - 0.5) & (sig <= beta_hi + 0.5) & data.near
         index = np.full(take.shape, -1, np.int64)
         index[take] = np.arange(int(take.sum()))
         rest = np.stack([xs[take], ys[take]], axis=1).astype(np.float64)
@@ -328,8 +322,8 @@ class DecoBrush(Brush):
         # Frame map: the vertex's offset in the exemplar's spine frame at its sigma, laid
         # in the query's frame at the matching query sample.
         t = np.clip(a + (sigma - first) / rate, 0, n - 1)
-        spine_e, tan_e = _interp(samples.x, sigma), _interp(_tangents(samples.x), sigma)
-        spine_q, tan_q = _interp(query.x, t), _interp(_tangents(query.x), t)
+        spine_e, tan_e = interp_rows(samples.x, sigma), interp_rows(_tangents(samples.x), sigma)
+        spine_q, tan_q = interp_rows(query.x, t), interp_rows(_tangents(query.x), t)
         d = rest - spine_e
         along = (d * tan_e).sum(1)
         across = d[:, 0] * -tan_e[:, 1] + d[:, 1] * tan_e[:, 0]
@@ -338,7 +332,7 @@ class DecoBrush(Brush):
         # The spine: each vertex nearest a query sample's exemplar point stays on it.
         qs = np.arange(lo, hi + 1)
         beta = np.clip(first + rate * (qs - a), 0, m - 1)
-        anchors = cKDTree(rest).query(_interp(samples.x, beta))[1]
+        anchors = cKDTree(rest).query(interp_rows(samples.x, beta))[1]
         fixed = {int(v): query.x[q] for v, q in zip(anchors, qs, strict=True)}
         mesh = _arap(rest, triangles, start, fixed)
         return mesh, (triangles, rest, e)
@@ -646,7 +640,6 @@ class DecoBrush(Brush):
             field,
             work_origin,
             scale,
-            tuple(target),
         )
 
     def refine(self, stroke: DecoStroke, add=None, erase=None, dilate: int = 3) -> DecoStroke:
@@ -683,7 +676,6 @@ class DecoBrush(Brush):
         if not (add_w.any() or erase_w.any()):
             return stroke
         active = ndimage.binary_dilation(add_w | erase_w, iterations=dilate)
-        values = self._values(field, 0)
         target = np.full((h, w), np.nan)
         ink = -2.0 if self.sdf else 0.0
         target[add_w] = ink
@@ -695,14 +687,13 @@ class DecoBrush(Brush):
             has = np.linalg.norm(omega, axis=-1) >= 0.5
             _, (ri, ci) = ndimage.distance_transform_edt(~has, return_indices=True)
             omega[lacking] = omega[ri[lacking], ci[lacking]]
-        del values
         start = replace(field, omega=omega, seam=field.seam | active)
         refined = self._synthesise(start, levels=2, active=active, target=target)
         return self._painted(
             refined,
             stroke.work_origin,
             scale,
-            stroke.colour,
+            stroke.solid_elsewhere,
             stroke.segments,
             stroke.match,
             stroke.query,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.evaluation.deco_eval import evaluate_deco, long_queries, shape_stats
+from pipeline.evaluation.deco_eval import evaluate_deco, shape_stats
 from pipeline.library import load
 from pipeline.runtime.deco import DecoBrush, _arap, _graph_cut
 from pipeline.runtime.svg import level_set
@@ -123,7 +123,7 @@ def test_refine_smooths_a_scribble_and_locks_the_rest(vine):
     """§4.5.5: a jagged scribble added beside the stem comes out with smoother outlines
     (lower spread of the outline's turning), and no pixel away from it changes."""
     brush = DecoBrush(vine)
-    path = long_queries(500.0)["line"] + [40.0, 120.0]
+    path = np.stack([np.linspace(40.0, 540.0, 50), np.full(50, 120.0)], axis=1)
     stroke = brush.stroke(path, width=brush.median_thickness)
     h, w = stroke.shape
     rng = np.random.default_rng(3)
@@ -180,7 +180,8 @@ def test_svg_in_chromium_matches_the_png(vine, tmp_path):
 
     if not Path(CHROMIUM).exists():
         pytest.fail("/usr/bin/chromium is missing: ./run test installs Debian's chromium")
-    points = long_queries(600.0)["wave"] + np.array([50.0, 130.0])
+    x = np.linspace(0.0, 600.0, 200)
+    points = np.stack([50 + x, 130 + 60 * np.sin(2 * np.pi * 2 * x / 600)], axis=1)
     stroke = {"points": points.tolist(), "width": 40, "color": "#203060"}
     spec = {"canvas": [700, 260], "paper": "#ffffff", "strokes": [stroke]}
     (tmp_path / "p.json").write_text(json.dumps(spec))

@@ -191,6 +191,7 @@ class DecoBrush(Brush):
         self.sdf = "sdf_0" in first._npz.files
         self.data = [self._prepare(e) for e in self.exemplars]
         self.paper = CLIP if self.sdf else 1.0
+        self.smallest_piece = min(_smallest_piece(d.coverage >= 0.5) for d in self.data)
 
     def _prepare(self, e) -> _Exemplar:
         source, lookup, hoods = [], [], []
@@ -304,10 +305,16 @@ class DecoBrush(Brush):
         if beta_lo > beta_hi:
             beta_lo, beta_hi = beta_hi, beta_lo
         # The exemplar's grid vertices whose nearest spine sample lies in the segment; the
-        # pattern beyond the spine's first / last sample goes with a segment reaching it.
+        # pattern beyond the spine's first / last sample (an end curl) goes with a segment
+        # that paints the query's own first / last sample, and with no other (§4.5.1: an
+        # exemplar's end belongs at the query's ends).
         ys, xs = data.grid
         sig = data.sigma
         take = (sig >= beta_lo - 0.5) & (sig <= beta_hi + 0.5) & data.near
+        if lo > 0:
+            take &= sig > 0
+        if hi < n - 1:
+            take &= sig < data.sigma.max()
         index = np.full(take.shape, -1, np.int64)
         index[take] = np.arange(int(take.sum()))
         rest = np.stack([xs[take], ys[take]], axis=1).astype(np.float64)
@@ -603,8 +610,13 @@ class DecoBrush(Brush):
 
     # -- output ----------------------------------------------------------------------
 
-    def _painted(self, field, work_origin, scale, colour, segments, match, query) -> DecoStroke:
-        values = self._values(field, 0)
+    def _painted(
+        self, field, work_origin, scale, colour, segments, match, query, keep=None
+    ) -> DecoStroke:
+        level = 0.0 if self.sdf else 0.5
+        values = without_specks(
+            self._values(field, 0), level, 0.5 * self.smallest_piece, self.paper, keep
+        )
         lo = np.array(work_origin) * scale
         x0, y0 = int(np.floor(lo[0])), int(np.floor(lo[1]))
         h = int(np.ceil(field.shape[0] * scale)) + 1
@@ -697,7 +709,38 @@ class DecoBrush(Brush):
             stroke.segments,
             stroke.match,
             stroke.query,
+            keep=add_w,
         )
+
+
+def without_specks(
+    values: np.ndarray, level: float, smallest: float, paper: float, keep=None
+) -> np.ndarray:
+    """``values`` (ink below ``level``) with ``paper`` in place of every separate piece of
+    ink smaller than ``smallest`` px, and of the paper ring around it: a speck a seam's
+    synthesis left where no exemplar has one. Pieces touching ``keep`` (ink a refinement
+    asked for) stay; with fewer than two pieces nothing changes."""
+    ink = values < level
+    labels, count = ndimage.label(ink, structure=np.ones((3, 3)))
+    if count < 2:
+        return values
+    small = np.bincount(labels.ravel(), minlength=count + 1) < smallest
+    small[0] = False
+    if keep is not None:
+        small[np.unique(labels[keep])] = False
+    specks = small[labels]
+    if not specks.any():
+        return values
+    around = ndimage.binary_dilation(specks, iterations=2)
+    around &= ~ndimage.binary_dilation(ink & ~specks, iterations=2)
+    return np.where(around | specks, paper, values)
+
+
+def _smallest_piece(ink: np.ndarray) -> int:
+    """Pixels of the smallest separate piece of ink of an exemplar."""
+    labels, count = ndimage.label(ink, structure=np.ones((3, 3)))
+    sizes = np.bincount(labels.ravel())[1:]
+    return int(sizes.min()) if count else 0
 
 
 def _triangle_rotation(rest: np.ndarray, out: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ import pytest
 
 from pipeline.evaluation.deco_eval import evaluate_deco, shape_stats
 from pipeline.library import load
-from pipeline.runtime.deco import DecoBrush, _arap, _graph_cut
+from pipeline.runtime.deco import DecoBrush, _arap, _graph_cut, without_specks
 from pipeline.runtime.svg import level_set
 
 CHROMIUM = "/usr/bin/chromium"
@@ -92,6 +92,21 @@ def test_shape_stats_count_leaves_rings_and_curls():
     r = np.hypot(rows - 30, cols - 100)
     ring = bar | ((r > 12) & (r < 17))
     assert shape_stats(ring, 5)["ornaments"] == 2  # the bar cuts the ring into two loops
+
+
+def test_specks_go_and_asked_for_ink_stays():
+    """A 9-px speck beside a large piece becomes paper (with its ring); the large piece's
+    values do not change; the same speck inside ``keep`` stays."""
+    rows, cols = np.mgrid[0:60, 0:80]
+    values = np.hypot(rows - 30.0, cols - 25.0) - 12.0  # a disc of radius 12
+    values = np.minimum(values, np.hypot(rows - 30.0, cols - 65.0) - 1.6)  # a speck
+    out = without_specks(values, 0.0, 50, 12.7)
+    assert (out[25:36, 60:71] >= 0).all()
+    assert (out[28:33, 63:68][values[28:33, 63:68] < 0] == 12.7).all()
+    assert np.array_equal(out[:, :45], values[:, :45])
+    keep = np.zeros_like(values, bool)
+    keep[30, 65] = True
+    assert np.array_equal(without_specks(values, 0.0, 50, 12.7, keep), values)
 
 
 @pytest.fixture(scope="module")

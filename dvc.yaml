@@ -87,7 +87,7 @@ stages:
     do:
       cmd: >-
         python -m pipeline mask processed/decode/${item.session}/${item.captures}*.exr
-        --matte ${item.matte} --out processed/mask/${key}
+        --matte ${item.matte} --library ${key} --out processed/mask/${key}
       deps:
         - processed/decode/${item.session}
         - pipeline/masking
@@ -121,7 +121,7 @@ stages:
     foreach: ${libraries}
     do:
       cmd: >-
-        python -m pipeline vectorize processed/mask/${key}
+        python -m pipeline vectorize processed/mask/${key} --library ${key}
         --annotations raw/annotations/${key} --out processed/vectorize/${key}
       deps:
         - processed/mask/${key}
@@ -156,6 +156,7 @@ stages:
         - pipeline/vectorize/uv.py
       params:
         - vectorize
+        - libraries.${key}
       outs:
         # Kept between runs: unchanged exemplars are skipped by content hash, so editing
         # one annotation rebuilds only that exemplar.

@@ -39,14 +39,16 @@ sessions:
 # Libraries: the session and the decoded captures (file-name prefix) each is built from,
 # and its matte (opaque paint or charcoal; glaze for watercolour). dvc.yaml loops over
 # these. kind and version go into the release; sdf switches the signed distance field on
-# (§4.4.1).
+# (§4.4.1). An entry's mask: / vectorize: mapping sets those sections' keys differently
+# for it: ink patterns have crisp edges (no bristle gaps to close, no pores to fill) and
+# lines thinner than a brush stroke.
 libraries:
   dry_brush: {session: sample, captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
   watercolour: {session: sample, captures: shape-watercolour, matte: glaze, kind: shape, version: 0.2.1, sdf: false}
   charcoal: {session: sample, captures: shape-charcoal, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
-  vine: {session: sample, captures: decorative-vine, matte: opaque, kind: decorative, version: 0.3.0, sdf: true}
-  scroll: {session: sample, captures: decorative-scroll, matte: opaque, kind: decorative, version: 0.3.0, sdf: true}
-  chain: {session: sample, captures: decorative-chain, matte: opaque, kind: decorative, version: 0.3.0, sdf: true}
+  vine: {session: sample, captures: decorative-vine, matte: opaque, kind: decorative, version: 0.3.0, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}}
+  scroll: {session: sample, captures: decorative-scroll, matte: opaque, kind: decorative, version: 0.3.0, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}}
+  chain: {session: sample, captures: decorative-chain, matte: opaque, kind: decorative, version: 0.3.0, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}}
   real_dry_brush: {session: real_scan, captures: brushstroke, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
 
 # Pigment libraries (kind pigment): the chart capture (session, file-name prefix) they are

@@ -19,17 +19,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="opaque paint or charcoal (default), or a transparent glaze (watercolour)",
     )
     parser.add_argument("--px-per-mm", type=float, help="resolution of captures that declare none")
+    parser.add_argument(
+        "--library", help="a params.yaml library whose own mask: values apply (e.g. thin lines)"
+    )
 
 
 def main(args: argparse.Namespace) -> int:
     from pipeline.inputs import expand_inputs
     from pipeline.masking.stage import run_mask
-    from pipeline.params import load_params
+    from pipeline.params import library_params
 
     return run_mask(
         expand_inputs(args.inputs, ".exr"),
         Path(args.out),
-        load_params("mask"),
+        library_params("mask", args.library),
         matte=args.matte,
         px_per_mm=args.px_per_mm,
     )

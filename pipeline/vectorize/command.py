@@ -15,12 +15,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--annotations", type=Path, help="raw/annotations/<library>: annotations override"
     )
+    parser.add_argument("--library", help="a params.yaml library whose own vectorize: values apply")
 
 
 def main(args: argparse.Namespace) -> int:
-    from pipeline.params import load_params
+    from pipeline.params import library_params
     from pipeline.vectorize.stage import run_vectorize
 
     return run_vectorize(
-        Path(args.mask_dir), Path(args.out), load_params("vectorize"), args.annotations
+        Path(args.mask_dir),
+        Path(args.out),
+        library_params("vectorize", args.library),
+        args.annotations,
     )

@@ -167,8 +167,12 @@ def test_ribs_never_cross_and_uv_is_consistent(vectorized):
             [[0.0], np.cumsum(np.linalg.norm(np.diff(visible, axis=0), axis=1))]
         )
         d_true = np.linalg.norm(pts[:, None, :] - visible[None, ::2, :], axis=2)
+        k = np.argmin(d_true, axis=1)
+        # Pixels past the spine's ends (a cap, a spiral hanging off an end) have no
+        # arc-length order: each is nearest to the end point, whatever its u.
+        along = (k > 0) & (k < d_true.shape[1] - 1)
         spearman.append(
-            stats.spearmanr(s_true[np.argmin(d_true, axis=1) * 2], uv[ys, xs, 0]).statistic
+            stats.spearmanr(s_true[k[along] * 2], uv[ys[along], xs[along], 0]).statistic
         )
         # v's sign against the side of the spine (ours) the pixel lies on.
         d_ours = np.linalg.norm(pts[:, None, :] - samples[None, :, :], axis=2)

@@ -1,46 +1,22 @@
 stages:
+  code:
+    # The source files each command below runs, with their hashes (pipeline/code_fingerprint.py):
+    # a stage depends on processed/code/<its command>.json, so editing a module reruns exactly
+    # the stages whose commands import it.
+    cmd: >-
+      python -m pipeline code --out processed/code
+      sample decode mask vectorize precompute release charts interactions smudges pen
+    deps:
+      - pipeline
+    outs:
+      - processed/code
   sample:
     # The sample session is generated, not committed: deterministic per params.yaml seed.
     # ${sample.paints} and ${charts.paints}: the measured paint table the charts are mixed from.
     cmd: python -m pipeline sample --out raw/sample
     deps:
+      - processed/code/sample.json
       - ${sample.paints}
-      - pipeline/__init__.py
-      - pipeline/__main__.py
-      - pipeline/atomic.py
-      - pipeline/capture/__init__.py
-      - pipeline/capture/chart_grid.py
-      - pipeline/capture/sheet.py
-      - pipeline/cli.py
-      - pipeline/cluster.py
-      - pipeline/colorimetry/__init__.py
-      - pipeline/colorimetry/cielab.py
-      - pipeline/colorimetry/colour_science.py
-      - pipeline/colorimetry/spectra.py
-      - pipeline/colorimetry/srgb.py
-      - pipeline/errors.py
-      - pipeline/geometry.py
-      - pipeline/morphology.py
-      - pipeline/parallel.py
-      - pipeline/params.py
-      - pipeline/pigment/__init__.py
-      - pipeline/pigment/km.py
-      - pipeline/pigment/paints.py
-      - pipeline/png.py
-      - pipeline/progress.py
-      - pipeline/simulate/__init__.py
-      - pipeline/simulate/camera.py
-      - pipeline/simulate/capture.py
-      - pipeline/simulate/chart.py
-      - pipeline/simulate/decorative.py
-      - pipeline/simulate/dng.py
-      - pipeline/simulate/media.py
-      - pipeline/simulate/sample.py
-      - pipeline/simulate/sample_command.py
-      - pipeline/simulate/scene.py
-      - pipeline/simulate/smear.py
-      - pipeline/simulate/smudge.py
-      - pipeline/simulate/strokes.py
     params:
       - sample
       - decode.px_per_mm
@@ -54,29 +30,8 @@ stages:
         python -m pipeline decode raw/${key} --session ${key}
         --out processed/decode/${key}
       deps:
+        - processed/code/decode.json
         - raw/${key}
-        - pipeline/decode
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/capture/__init__.py
-        - pipeline/capture/sheet.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/colour_science.py
-        - pipeline/colorimetry/correction.py
-        - pipeline/colorimetry/spectra.py
-        - pipeline/colorimetry/srgb.py
-        - pipeline/contact_sheet.py
-        - pipeline/errors.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/png.py
-        - pipeline/progress.py
       params:
         - decode
         - sessions.${key}
@@ -89,29 +44,8 @@ stages:
         python -m pipeline mask processed/decode/${item.session}/${item.captures}*.exr
         --matte ${item.matte} --library ${key} --out processed/mask/${key}
       deps:
+        - processed/code/mask.json
         - processed/decode/${item.session}
-        - pipeline/masking
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/capture/__init__.py
-        - pipeline/capture/sheet.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/cielab.py
-        - pipeline/colorimetry/srgb.py
-        - pipeline/contact_sheet.py
-        - pipeline/errors.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/inputs.py
-        - pipeline/morphology.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/png.py
-        - pipeline/progress.py
       params:
         - mask
         - libraries.${key}
@@ -124,36 +58,9 @@ stages:
         python -m pipeline vectorize processed/mask/${key} --library ${key}
         --annotations raw/annotations/${key} --out processed/vectorize/${key}
       deps:
+        - processed/code/vectorize.json
         - processed/mask/${key}
         - raw/annotations/${key}
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/srgb.py
-        - pipeline/contact_sheet.py
-        - pipeline/errors.py
-        - pipeline/formats/__init__.py
-        - pipeline/formats/annotation.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/inputs.py
-        - pipeline/morphology.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/png.py
-        - pipeline/progress.py
-        - pipeline/vectorize/__init__.py
-        - pipeline/vectorize/command.py
-        - pipeline/vectorize/endpoints.py
-        - pipeline/vectorize/etf.py
-        - pipeline/vectorize/ribs.py
-        - pipeline/vectorize/spine.py
-        - pipeline/vectorize/stage.py
-        - pipeline/vectorize/uv.py
       params:
         - vectorize
         - libraries.${key}
@@ -169,28 +76,9 @@ stages:
         python -m pipeline precompute processed/mask/${key} processed/vectorize/${key}
         --library ${key} --out processed/precompute/${key}
       deps:
+        - processed/code/precompute.json
         - processed/mask/${key}
         - processed/vectorize/${key}
-        - pipeline/precompute
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/srgb.py
-        - pipeline/errors.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/inputs.py
-        - pipeline/library/__init__.py
-        - pipeline/library/features.py
-        - pipeline/library/reader.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/progress.py
-        - pipeline/vectorize/__init__.py
-        - pipeline/vectorize/uv.py
       params:
         - precompute
         - libraries.${key}.sdf
@@ -203,47 +91,10 @@ stages:
     do:
       cmd: python -m pipeline release --name ${key} --version ${item.version}
       deps:
+        - processed/code/release.json
         - processed/mask/${key}
         - processed/vectorize/${key}
         - processed/precompute/${key}
-        - pipeline/library
-        - pipeline/pigment
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/cielab.py
-        - pipeline/colorimetry/colour_science.py
-        - pipeline/colorimetry/srgb.py
-        - pipeline/contact_sheet.py
-        - pipeline/errors.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/morphology.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/png.py
-        - pipeline/progress.py
-        - pipeline/release/__init__.py
-        - pipeline/release/assemble.py
-        - pipeline/release/command.py
-        - pipeline/release/folder.py
-        - pipeline/release/interaction.py
-        - pipeline/release/pen.py
-        - pipeline/release/pigment.py
-        - pipeline/runtime/__init__.py
-        - pipeline/runtime/brush.py
-        - pipeline/runtime/canvas.py
-        - pipeline/runtime/colour.py
-        - pipeline/runtime/deco.py
-        - pipeline/runtime/hand.py
-        - pipeline/runtime/interaction.py
-        - pipeline/runtime/matching.py
-        - pipeline/runtime/preview.py
-        - pipeline/runtime/query.py
       params:
         - libraries.${key}
         - decode
@@ -262,32 +113,9 @@ stages:
         python -m pipeline charts processed/decode/${item.session}/${item.captures}*.exr
         --params --out processed/charts/${key}
       deps:
+        - processed/code/charts.json
         - ${charts.paints}
         - processed/decode/${item.session}
-        - pipeline/charts
-        - pipeline/colorimetry
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/capture/__init__.py
-        - pipeline/capture/chart_grid.py
-        - pipeline/capture/sheet.py
-        - pipeline/cli.py
-        - pipeline/contact_sheet.py
-        - pipeline/decode/__init__.py
-        - pipeline/decode/calibration.py
-        - pipeline/decode/colorchecker.py
-        - pipeline/errors.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/inputs.py
-        - pipeline/params.py
-        - pipeline/pigment/__init__.py
-        - pipeline/pigment/km.py
-        - pipeline/pigment/paints.py
-        - pipeline/png.py
-        - pipeline/progress.py
       params:
         - charts.n
         - charts.paints
@@ -299,45 +127,8 @@ stages:
     do:
       cmd: python -m pipeline release --kind pigment --name ${key} --version ${item.version}
       deps:
+        - processed/code/release.json
         - processed/charts/${key}
-        - pipeline/library
-        - pipeline/pigment
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/cielab.py
-        - pipeline/colorimetry/colour_science.py
-        - pipeline/colorimetry/srgb.py
-        - pipeline/contact_sheet.py
-        - pipeline/errors.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/morphology.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/png.py
-        - pipeline/progress.py
-        - pipeline/release/__init__.py
-        - pipeline/release/assemble.py
-        - pipeline/release/command.py
-        - pipeline/release/folder.py
-        - pipeline/release/interaction.py
-        - pipeline/release/pen.py
-        - pipeline/release/pigment.py
-        - pipeline/runtime/__init__.py
-        - pipeline/runtime/brush.py
-        - pipeline/runtime/canvas.py
-        - pipeline/runtime/colour.py
-        - pipeline/runtime/deco.py
-        - pipeline/runtime/hand.py
-        - pipeline/runtime/interaction.py
-        - pipeline/runtime/matching.py
-        - pipeline/runtime/preview.py
-        - pipeline/runtime/query.py
       params:
         - pigments.${key}
         - charts
@@ -353,43 +144,8 @@ stages:
         python -m pipeline interactions processed/decode/${item.session}/${item.captures}*.exr
         --out processed/interactions/${key}
       deps:
+        - processed/code/interactions.json
         - processed/decode/${item.session}
-        - pipeline/colorimetry
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/capture/__init__.py
-        - pipeline/capture/sheet.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/contact_sheet.py
-        - pipeline/decode/__init__.py
-        - pipeline/decode/calibration.py
-        - pipeline/errors.py
-        - pipeline/formats/__init__.py
-        - pipeline/formats/annotation.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/inputs.py
-        - pipeline/interactions/__init__.py
-        - pipeline/interactions/command.py
-        - pipeline/interactions/exemplar.py
-        - pipeline/interactions/region.py
-        - pipeline/interactions/separate.py
-        - pipeline/interactions/stage.py
-        - pipeline/morphology.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/png.py
-        - pipeline/progress.py
-        - pipeline/vectorize/__init__.py
-        - pipeline/vectorize/endpoints.py
-        - pipeline/vectorize/etf.py
-        - pipeline/vectorize/ribs.py
-        - pipeline/vectorize/spine.py
-        - pipeline/vectorize/stage.py
-        - pipeline/vectorize/uv.py
       params:
         - vectorize
         - mask.cell_inset_mm
@@ -404,47 +160,9 @@ stages:
         python -m pipeline smudges raw/${item.session}/${item.captures}*-before.dng
         --decoded processed/decode/${item.session} --out processed/smudges/${key}
       deps:
+        - processed/code/smudges.json
         - raw/${item.session}
         - processed/decode/${item.session}
-        - pipeline/colorimetry
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/capture/__init__.py
-        - pipeline/capture/sheet.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/contact_sheet.py
-        - pipeline/decode/__init__.py
-        - pipeline/decode/calibration.py
-        - pipeline/decode/raw_input.py
-        - pipeline/errors.py
-        - pipeline/formats/__init__.py
-        - pipeline/formats/annotation.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/inputs.py
-        - pipeline/interactions/__init__.py
-        - pipeline/interactions/exemplar.py
-        - pipeline/interactions/region.py
-        - pipeline/interactions/registration.py
-        - pipeline/interactions/separate.py
-        - pipeline/interactions/smudge.py
-        - pipeline/interactions/smudge_command.py
-        - pipeline/interactions/stage.py
-        - pipeline/morphology.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/png.py
-        - pipeline/progress.py
-        - pipeline/vectorize/__init__.py
-        - pipeline/vectorize/endpoints.py
-        - pipeline/vectorize/etf.py
-        - pipeline/vectorize/ribs.py
-        - pipeline/vectorize/spine.py
-        - pipeline/vectorize/stage.py
-        - pipeline/vectorize/uv.py
       params:
         - vectorize
         - interactions
@@ -458,45 +176,8 @@ stages:
     do:
       cmd: python -m pipeline release --kind smear --name ${key} --version ${item.version}
       deps:
+        - processed/code/release.json
         - processed/interactions/${key}
-        - pipeline/library
-        - pipeline/pigment
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/cielab.py
-        - pipeline/colorimetry/colour_science.py
-        - pipeline/colorimetry/srgb.py
-        - pipeline/contact_sheet.py
-        - pipeline/errors.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/morphology.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/png.py
-        - pipeline/progress.py
-        - pipeline/release/__init__.py
-        - pipeline/release/assemble.py
-        - pipeline/release/command.py
-        - pipeline/release/folder.py
-        - pipeline/release/interaction.py
-        - pipeline/release/pen.py
-        - pipeline/release/pigment.py
-        - pipeline/runtime/__init__.py
-        - pipeline/runtime/brush.py
-        - pipeline/runtime/canvas.py
-        - pipeline/runtime/colour.py
-        - pipeline/runtime/deco.py
-        - pipeline/runtime/hand.py
-        - pipeline/runtime/interaction.py
-        - pipeline/runtime/matching.py
-        - pipeline/runtime/preview.py
-        - pipeline/runtime/query.py
       params:
         - smears.${key}
         - decode
@@ -513,45 +194,8 @@ stages:
     do:
       cmd: python -m pipeline release --kind smudge --name ${key} --version ${item.version}
       deps:
+        - processed/code/release.json
         - processed/smudges/${key}
-        - pipeline/library
-        - pipeline/pigment
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/cielab.py
-        - pipeline/colorimetry/colour_science.py
-        - pipeline/colorimetry/srgb.py
-        - pipeline/contact_sheet.py
-        - pipeline/errors.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/morphology.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/png.py
-        - pipeline/progress.py
-        - pipeline/release/__init__.py
-        - pipeline/release/assemble.py
-        - pipeline/release/command.py
-        - pipeline/release/folder.py
-        - pipeline/release/interaction.py
-        - pipeline/release/pen.py
-        - pipeline/release/pigment.py
-        - pipeline/runtime/__init__.py
-        - pipeline/runtime/brush.py
-        - pipeline/runtime/canvas.py
-        - pipeline/runtime/colour.py
-        - pipeline/runtime/deco.py
-        - pipeline/runtime/hand.py
-        - pipeline/runtime/interaction.py
-        - pipeline/runtime/matching.py
-        - pipeline/runtime/preview.py
-        - pipeline/runtime/query.py
       params:
         - smudges.${key}
         - decode
@@ -568,19 +212,7 @@ stages:
     # deterministic per params.yaml.
     cmd: python -m pipeline pen simulate --out raw/sample_pen
     deps:
-      - pipeline/formats
-      - pipeline/library
-      - pipeline/pen
-      - pipeline/__init__.py
-      - pipeline/__main__.py
-      - pipeline/atomic.py
-      - pipeline/cli.py
-      - pipeline/errors.py
-      - pipeline/geometry.py
-      - pipeline/hashing.py
-      - pipeline/params.py
-      - pipeline/simulate/__init__.py
-      - pipeline/simulate/pen.py
+      - processed/code/pen.json
     params:
       - sample_pen
     outs:
@@ -592,20 +224,8 @@ stages:
         python -m pipeline pen strokes ${item.recordings} --name ${key}
         --out processed/pen/${key}
       deps:
+        - processed/code/pen.json
         - ${item.recordings}
-        - pipeline/formats
-        - pipeline/library
-        - pipeline/pen
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/cli.py
-        - pipeline/errors.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/params.py
-        - pipeline/simulate/__init__.py
-        - pipeline/simulate/pen.py
       params:
         - pen
         - pens.${key}
@@ -616,45 +236,8 @@ stages:
     do:
       cmd: python -m pipeline release --kind pen --name ${key} --version ${item.version}
       deps:
+        - processed/code/release.json
         - processed/pen/${key}
-        - pipeline/library
-        - pipeline/pigment
-        - pipeline/__init__.py
-        - pipeline/__main__.py
-        - pipeline/atomic.py
-        - pipeline/cli.py
-        - pipeline/cluster.py
-        - pipeline/colorimetry/__init__.py
-        - pipeline/colorimetry/cielab.py
-        - pipeline/colorimetry/colour_science.py
-        - pipeline/colorimetry/srgb.py
-        - pipeline/contact_sheet.py
-        - pipeline/errors.py
-        - pipeline/geometry.py
-        - pipeline/hashing.py
-        - pipeline/image_io.py
-        - pipeline/morphology.py
-        - pipeline/parallel.py
-        - pipeline/params.py
-        - pipeline/png.py
-        - pipeline/progress.py
-        - pipeline/release/__init__.py
-        - pipeline/release/assemble.py
-        - pipeline/release/command.py
-        - pipeline/release/folder.py
-        - pipeline/release/interaction.py
-        - pipeline/release/pen.py
-        - pipeline/release/pigment.py
-        - pipeline/runtime/__init__.py
-        - pipeline/runtime/brush.py
-        - pipeline/runtime/canvas.py
-        - pipeline/runtime/colour.py
-        - pipeline/runtime/deco.py
-        - pipeline/runtime/hand.py
-        - pipeline/runtime/interaction.py
-        - pipeline/runtime/matching.py
-        - pipeline/runtime/preview.py
-        - pipeline/runtime/query.py
       params:
         - pen
         - pens.${key}

@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "sample": "pipeline.simulate.sample_command",
     "session": "pipeline.session_command",
     "library": "pipeline.library_command",
+    "code": "pipeline.code_command",
     "decode": "pipeline.decode.command",
     "mask": "pipeline.masking.command",
     "vectorize": "pipeline.vectorize.command",
@@ -32,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "smudges": "pipeline.interactions.smudge_command",
     "precompute": "pipeline.precompute.command",
     "release": "pipeline.release.command",
+    "repro": "pipeline.repro_command",
     "render": "pipeline.runtime.command",
     "studio": "pipeline.studio.command",
     "study": "pipeline.studio.study_command",
@@ -42,8 +44,9 @@ COMMANDS: dict[str, str] = {
 }
 """Command name → the module that implements it, in the order ``--help`` lists them."""
 
-HIDDEN = {"demo-summary"}
-"""Commands ``./run demo`` calls that a user has no reason to: runnable, not listed."""
+HIDDEN = {"demo-summary", "code"}
+"""Commands ``./run demo`` or a DVC stage calls that a user has no reason to: runnable, not
+listed."""
 
 
 def command_module(name: str) -> ModuleType:

@@ -199,8 +199,9 @@ def fresh_clone(target: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str, dict[str, dict[str, str]]]]:
-    """Two independent fresh clones, each built from scratch by ``dvc repro`` (in parallel):
-    "a" with two jobs per stage, "b" with one.
+    """Two independent fresh clones, each built from scratch (the two at once): "a" by
+    ``python -m pipeline repro --jobs 2`` (independent stages at the same time, each with its
+    share of two jobs), "b" by ``dvc repro`` with one job per stage.
 
     Returns ``{"a": (clone, repro stdout, digests), "b": (...)}``, ``digests`` the sha256
     of every file of the sample session and of the stage outputs (by folder, then path),
@@ -208,16 +209,17 @@ def sample_builds(tmp_path_factory) -> dict[str, tuple[Path, str, dict[str, dict
     """
     root = tmp_path_factory.mktemp("builds")
     clones = {k: fresh_clone(root / k) for k in ("a", "b")}
+    commands = {"a": ["-m", "pipeline", "repro", "--jobs", "2"], "b": ["-m", "dvc", "repro"]}
     runs = {
         k: subprocess.Popen(
-            [sys.executable, "-m", "dvc", "repro"],
+            [sys.executable, *commands[k]],
             cwd=c,
-            env=dvc_environment(PIPELINE_JOBS=n_jobs),
+            env=dvc_environment(PIPELINE_JOBS="1") if k == "b" else dvc_environment(),
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
         )
-        for (k, c), n_jobs in zip(clones.items(), ("2", "1"), strict=True)
+        for k, c in clones.items()
     }
     start = time.perf_counter()
     outputs = {k: p.communicate(timeout=900)[0] for k, p in runs.items()}

@@ -101,8 +101,8 @@ def test_the_readme_walk_through_releases_and_paints_a_library(tmp_path):
         assert result.returncode == 0, f"{command}\n{result.stdout}\n{result.stderr}"
         outputs[command] = result.stdout
     assert (clone / "raw" / "my_session.dvc").is_file()  # versioned by dvc add
-    repro = next(out for c, out in outputs.items() if "dvc repro release@my_brush" in c)
-    assert _stages_run(repro) == _own("my_session", "my_brush")
+    repro = next(out for c, out in outputs.items() if "repro release@my_brush" in c)
+    assert _stages_run(repro) == sorted(["code", *_own("my_session", "my_brush")])
     assert "up to date" in dvc("status", "release@my_brush", cwd=clone)
     released = load(clone / "processed" / "libraries" / "my_brush" / "0.1.0")
     assert len(released.exemplars) == 20

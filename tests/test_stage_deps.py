@@ -1,105 +1,103 @@
-"""``dvc.yaml`` lists every module a stage runs: else editing one leaves stale outputs that
-``dvc repro`` calls up to date, and a release no longer follows from its code."""
+"""Every DVC stage depends on the code it runs: else editing one module leaves stale outputs
+that ``dvc repro`` calls up to date, and a release no longer follows from its code. Stage
+``code`` records each command's source files (:mod:`pipeline.code_fingerprint`); a stage
+depends on its command's record."""
 
 from __future__ import annotations
 
-import ast
+import json
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import yaml
 
+from pipeline.cli import COMMANDS
+from pipeline.code_fingerprint import command_files, fingerprint
+
 REPO = Path(__file__).resolve().parent.parent
 
 
-def _module_file(name: str) -> Path | None:
-    path = REPO.joinpath(*name.split("."))
-    for candidate in (path / "__init__.py", path.with_suffix(".py")):
-        if candidate.is_file():
-            return candidate
-    return None
-
-
-def _imports(tree: ast.AST) -> set[str]:
-    """``pipeline`` modules imported anywhere in ``tree`` (lazy imports in functions too)."""
-    found = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            found |= {a.name for a in node.names if a.name.split(".")[0] == "pipeline"}
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            if node.module.split(".")[0] == "pipeline":
-                found.add(node.module)
-                found |= {
-                    f"{node.module}.{a.name}"
-                    for a in node.names
-                    if _module_file(f"{node.module}.{a.name}")
-                }
-    return found
-
-
-def _closure(modules: set[str]) -> set[str]:
-    """Repo-relative files of ``modules``, their packages and everything they import."""
-    seen: set[str] = set()
-    todo = list(modules)
-    while todo:
-        name = todo.pop()
-        if name in seen or _module_file(name) is None:
-            continue
-        seen.add(name)
-        parts = name.split(".")
-        todo += [".".join(parts[:k]) for k in range(1, len(parts))]
-        todo += _imports(ast.parse(_module_file(name).read_text()))
-    return {_module_file(m).relative_to(REPO).as_posix() for m in seen}
-
-
-def needed_code(command: str) -> set[str]:
-    """Repo-relative files ``python -m pipeline COMMAND`` runs: the entry point, the
-    registry and the closure of the command's own module."""
-    from pipeline.cli import COMMANDS
-
-    runs = {COMMANDS[command], "pipeline", "pipeline.cli", "pipeline.__main__"}
-    return _closure(runs)
+def _stages() -> dict[str, dict]:
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    return {name: stage.get("do", stage) for name, stage in stages.items()}
 
 
 def stage_command(stage: dict) -> str:
-    body = stage.get("do", stage)
-    words = body["cmd"].split()
+    words = stage["cmd"].split()
     return words[words.index("pipeline") + 1]
 
 
-def test_every_stage_depends_on_the_code_it_runs():
-    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
-    missing = {}
+def test_every_stage_depends_on_its_commands_code_and_no_source_file():
+    stages = _stages()
+    recorded = stages.pop("code")["cmd"].split()[6:]  # python -m pipeline code --out DIR ...
+    assert len(stages) >= 12
     for name, stage in stages.items():
-        deps = [str(d).rstrip("/") for d in stage.get("do", stage)["deps"]]
-        needed = needed_code(stage_command(stage))
-        gaps = sorted(f for f in needed if not any(f == d or f.startswith(d + "/") for d in deps))
-        if gaps:
-            missing[name] = gaps
-    assert len(stages) >= 12 and not missing, f"add to dvc.yaml's deps: {missing}"
+        command = stage_command(stage)
+        assert command in recorded, f"add {command} to the code stage's commands"
+        assert f"processed/code/{command}.json" in stage["deps"], name
+        assert not [d for d in stage["deps"] if str(d).startswith("pipeline")], name
+    assert _stages()["code"]["deps"] == ["pipeline"]
 
 
-def test_a_stage_depends_on_no_other_command():
-    """Editing one command's options reruns its stages only: no stage lists a command
-    module it does not run (the shared registry ``pipeline/cli.py`` aside)."""
-    from pipeline.cli import COMMANDS
+def test_a_command_runs_its_imports_lazy_ones_and_package_data_but_no_other_command():
+    mask = command_files("mask")
+    # The command module imports its stage inside main(); the stage imports the matte.
+    for needed in ("pipeline/masking/stage.py", "pipeline/masking/matte.py", "pipeline/cli.py"):
+        assert needed in mask, needed
+    assert "pipeline/runtime/brush.py" not in mask
+    assert "pipeline/pigment/data/golden_acrylic_KS.csv" in command_files("sample")
+    own = {c: f"{m.replace('.', '/')}.py" for c, m in COMMANDS.items()}
+    for command in {stage_command(s) for n, s in _stages().items() if n != "code"}:
+        others = {f for c, f in own.items() if c != command} & set(command_files(command))
+        assert not others, f"{command} runs other commands' modules: {sorted(others)}"
 
-    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
-    command_files = {_module_file(m).relative_to(REPO).as_posix() for m in COMMANDS.values()}
-    for name, stage in stages.items():
-        own = _module_file(COMMANDS[stage_command(stage)]).relative_to(REPO).as_posix()
-        deps = [str(d).rstrip("/") for d in stage.get("do", stage)["deps"]]
-        others = {
-            f for f in command_files - {own} if any(f == d or f.startswith(d + "/") for d in deps)
-        }
-        assert not others, f"{name} depends on other commands: {sorted(others)}"
+
+def test_editing_a_module_changes_the_record_of_the_commands_that_import_it(tmp_path):
+    shutil.copytree(
+        REPO / "pipeline", tmp_path / "pipeline", ignore=shutil.ignore_patterns("__pycache__")
+    )
+    before = {c: fingerprint(c, tmp_path) for c in ("mask", "release")}
+    with open(tmp_path / "pipeline" / "runtime" / "brush.py", "a") as f:
+        f.write("\n# an edit\n")
+    after = {c: fingerprint(c, tmp_path) for c in ("mask", "release")}
+    assert after["mask"] == before["mask"]  # the mask stage does not paint
+    assert after["release"] != before["release"]  # the release paints its preview strokes
+    changed = [
+        f
+        for f in after["release"]["files"]
+        if after["release"]["files"][f] != before["release"]["files"][f]
+    ]
+    assert changed == ["pipeline/runtime/brush.py"]
+
+
+def test_the_code_stage_writes_one_record_per_command(tmp_path):
+    out = tmp_path / "code"
+    run = subprocess.run(
+        [sys.executable, "-m", "pipeline", "code", "--out", str(out), "mask", "sample"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["mask.json", "sample.json"]
+    assert json.loads((out / "mask.json").read_text()) == fingerprint("mask")
+    bad = subprocess.run(
+        [sys.executable, "-m", "pipeline", "code", "--out", str(out), "paint"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and bad.stderr.startswith("error: ") and bad.stderr.count("\n") == 1
+    assert sorted(p.name for p in out.iterdir()) == ["mask.json", "sample.json"]  # kept
 
 
 def test_the_stages_that_read_the_measured_paints_depend_on_them():
     """A stage that reads the paint table names it (through its params path) among its
     deps, so editing the table, or pointing params at another, reruns the stage."""
-    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    stages = _stages()
     params = yaml.safe_load((REPO / "params.yaml").read_text())
     for name in ("sample", "charts"):
         assert "paints" in params[name], name
-        stage = stages[name].get("do", stages[name])
-        assert f"${{{name}.paints}}" in stage["deps"], name
+        assert f"${{{name}.paints}}" in stages[name]["deps"], name

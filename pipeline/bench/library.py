@@ -92,28 +92,31 @@ def run(repeats: int = 5) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         builds = {}
-        for label, n_jobs in (("all cores", jobs()), ("one job", 1)):
-            clone = clone_checkout(Path.cwd(), Path(tmp) / f"build-{len(builds)}")
-            builds[label] = (clone, n_jobs, *_timed_repro(clone, {"PIPELINE_JOBS": str(n_jobs)}))
-            if builds[label][2] is None:
+        for label, command, n_jobs in (
+            ("concurrent", ["-m", "pipeline", "repro", "--jobs", str(jobs())], jobs()),
+            ("serial", ["-m", "dvc", "repro"], 1),
+        ):
+            clone = clone_checkout(Path.cwd(), Path(tmp) / label)
+            env = {"PIPELINE_JOBS": str(n_jobs)}
+            builds[label] = (clone, *_timed_repro(clone, command, env))
+            if builds[label][1] is None:
                 return 2
-        (clone, n_jobs, total, stages), (serial_clone, _, serial_total, serial_stages) = (
-            builds.values()
-        )
+        (clone, total, stages), (serial_clone, serial_total, serial_stages) = builds.values()
         count = len(list((clone / "processed" / "libraries").glob("*/*/exemplars/*.npz")))
         identical = all(
             sha256_tree(clone / d) == sha256_tree(serial_clone / d)
-            for d in ("raw/sample", "processed")
+            for d in ("raw/sample", "raw/sample_pen", "processed")
         )
     print(
         f"  whole sample build, RAW simulation to released libraries: {total:.0f} s for "
-        f"{count} exemplars with {n_jobs} jobs (goal <= 60 s for ~25); one job "
+        f"{count} exemplars, {len(stages)} stages, by python -m pipeline repro --jobs {jobs()} "
+        f"(goal <= 60 s); baseline dvc repro, one stage and one job at a time, "
         f"{serial_total:.0f} s ({serial_total / total:.2f}x); outputs byte-identical: "
         f"{'yes' if identical else 'NO'}"
     )
-    print("  slowest stages (all cores / one job):")
+    print("  slowest stages (concurrent / serial), s:")
     for stage in sorted(stages, key=stages.get, reverse=True)[:8]:
-        print(f"    {stage:32s} {stages[stage]:6.1f} s  {serial_stages.get(stage, 0):6.1f} s")
+        print(f"    {stage:32s} {stages[stage]:6.1f}  {serial_stages.get(stage, 0):6.1f}")
     return 0 if identical else 1
 
 
@@ -148,8 +151,13 @@ def _print_import_times(repeats: int) -> None:
     print(f"  import time per stage, s (beyond Python's own {bare:.2f} s): {said}")
 
 
-def _timed_repro(clone: Path, env: dict[str, str]) -> tuple[float | None, dict[str, float]]:
-    """``dvc repro`` in ``clone``: total seconds (None if it failed) and seconds per stage."""
+def _timed_repro(
+    clone: Path, command: list[str], env: dict[str, str]
+) -> tuple[float | None, dict[str, float]]:
+    """A build in ``clone`` (``python`` + ``command``): total seconds (None if it failed) and
+    seconds per stage (from ``repro``'s "STAGE: done in S s" lines, or between ``dvc
+    repro``'s "Running stage" lines)."""
+    import re
     import subprocess
     import sys
 
@@ -157,22 +165,27 @@ def _timed_repro(clone: Path, env: dict[str, str]) -> tuple[float | None, dict[s
 
     start = time.perf_counter()
     run = subprocess.Popen(
-        [sys.executable, "-m", "dvc", "repro"],
+        [sys.executable, *command],
         cwd=clone,
         env=dvc_environment(**env),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
     )
-    starts, tail = [], []
+    starts, reported, tail = [], {}, []
     for line in run.stdout:
         tail = [*tail[-40:], line]
         if line.startswith("Running stage '"):
             starts.append((line.split("'")[1], time.perf_counter()))
+        done = re.match(r"\[\s*\d+/\d+\] (\S+): done in ([\d.]+) s", line)
+        if done:
+            reported[done[1]] = float(done[2])
     run.wait()
     end = time.perf_counter()
     if run.returncode != 0:
         print("".join(tail))
         return None, {}
+    if reported:
+        return end - start, reported
     ends = [t for _, t in starts[1:]] + [end]
     return end - start, {name: e - t for (name, t), e in zip(starts, ends, strict=True)}

@@ -1,0 +1,53 @@
+"""``python -m pipeline repro [TARGET...] [--jobs N]``: ``dvc repro`` with independent stages
+running at the same time (:mod:`pipeline.repro`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pipeline.errors import InputError
+
+HELP = "bring the DVC pipeline up to date, independent stages at the same time"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "targets", nargs="*", metavar="TARGET", help="stages (e.g. release@charcoal); default all"
+    )
+    parser.add_argument(
+        "--jobs", type=int, help="stages at a time (default: PIPELINE_JOBS, else the cores)"
+    )
+
+
+def main(args: argparse.Namespace) -> int:
+    from pipeline.parallel import jobs
+    from pipeline.repro import repro
+
+    root = Path.cwd()
+    if not (root / "dvc.yaml").is_file():
+        raise InputError(root / "dvc.yaml", "no DVC pipeline here", "run it in the project's root")
+    n = jobs() if args.jobs is None else args.jobs
+    if n < 1:
+        raise InputError("--jobs", f"{n} stages at a time", "give a whole number >= 1")
+    say = lambda line: print(line, flush=True)  # noqa: E731
+    try:
+        outcome = repro(root, args.targets, n, say)
+    except KeyError as exc:
+        raise InputError(
+            root / "dvc.yaml", f"no stage named {exc.args[0]}", "list them with dvc stage list"
+        ) from None
+    if outcome.failed:
+        print(
+            f"error: stage{'s' * (len(outcome.failed) > 1)} {', '.join(outcome.failed)} failed "
+            f"(output above; {len(outcome.skipped)} stages downstream not run, the others "
+            "finished): fix what it names and run python -m pipeline repro again",
+            file=sys.stderr,
+        )
+        return 2
+    slowest = sorted(outcome.seconds, key=outcome.seconds.get, reverse=True)[:3]
+    if slowest:
+        said = ", ".join(f"{s} {outcome.seconds[s]:.1f} s" for s in slowest)
+        print(f"{len(outcome.seconds)} stages run; slowest: {said}")
+    return 0

@@ -1,0 +1,108 @@
+"""The concurrent ``repro``: which stages it runs, in what order, how many at a time, and
+what a failing stage costs (:mod:`pipeline.repro`). End to end, the sample build of
+``tests/conftest.py::sample_builds`` "a" runs through it and is compared byte for byte with
+the serial ``dvc repro`` of "b"."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from pipeline.repro import chain_lengths, plan, run_plan
+
+GRAPH = {
+    "sample": [],
+    "decode": ["sample"],
+    "mask@a": ["decode"],
+    "mask@b": ["decode"],
+    "release@a": ["mask@a"],
+    "release@b": ["mask@b"],
+    "pen": [],
+}
+
+
+def _launcher(events: Path, fail: set[str] = frozenset()):
+    """Each stage a real process that records its start and end and sleeps 0.3 s."""
+
+    def launch(stage: str, jobs: int, log: Path) -> subprocess.Popen:
+        code = (
+            "import json, sys, time\n"
+            f"f = open({str(events)!r}, 'a'); stage = {stage!r}\n"
+            "f.write(json.dumps([stage, 'start', time.time()]) + '\\n'); f.flush()\n"
+            f"print('working on', stage, {jobs}); time.sleep(0.3)\n"
+            "f.write(json.dumps([stage, 'end', time.time()]) + '\\n'); f.close()\n"
+            f"sys.exit({1 if stage in fail else 0})\n"
+        )
+        with open(log, "w") as out:
+            return subprocess.Popen([sys.executable, "-c", code], stdout=out)
+
+    return launch
+
+
+def _spans(events: Path) -> dict[str, tuple[float, float]]:
+    rows = [json.loads(line) for line in events.read_text().splitlines()]
+    start = {s: t for s, kind, t in rows if kind == "start"}
+    return {s: (start[s], t) for s, kind, t in rows if kind == "end"}
+
+
+def test_plan_runs_what_changed_and_everything_downstream():
+    p = plan(GRAPH, changed=["mask@a", "pen"])
+    assert p.stages == ["mask@a", "release@a", "pen"]
+    assert p.upstream["release@a"] == {"mask@a"} and p.upstream["mask@a"] == set()
+    assert plan(GRAPH, changed=["sample"], targets=["release@b"]).stages == [
+        "sample",
+        "decode",
+        "mask@b",
+        "release@b",
+    ]
+    assert plan(GRAPH, changed=[]).stages == []
+    assert chain_lengths(plan(GRAPH, changed=["sample", "pen"]))["sample"] == 4
+
+
+def test_independent_stages_overlap_dependent_ones_wait(tmp_path):
+    events, lines = tmp_path / "events.jsonl", []
+    outcome = run_plan(
+        plan(GRAPH, changed=["sample", "pen"]), 2, _launcher(events), lines.append, tmp_path
+    )
+    spans = _spans(events)
+    assert set(spans) == set(GRAPH) and set(outcome.seconds) == set(GRAPH)
+    for stage, deps in GRAPH.items():
+        for d in deps:  # a stage starts only after every stage it depends on has ended
+            assert spans[stage][0] >= spans[d][1], (stage, d)
+    times = sorted({t for span in spans.values() for t in span})
+    busy = [sum(a <= t < b for a, b in spans.values()) for t in times]
+    assert max(busy) == 2, busy  # two at a time, never more
+    assert any("working on mask@a" in line for line in lines)  # each stage's output relayed
+    # The long arm first: 'sample' (4 stages to the end) is started before 'pen' (1).
+    started = [line.split()[1].rstrip(":") for line in lines if line.endswith("started (1 job)")]
+    assert started.index("sample") < started.index("pen"), started
+
+
+def test_a_failed_stage_costs_only_what_is_downstream(tmp_path):
+    events, lines = tmp_path / "events.jsonl", []
+    outcome = run_plan(
+        plan(GRAPH, changed=["sample", "pen"]),
+        2,
+        _launcher(events, fail={"mask@a"}),
+        lines.append,
+        tmp_path,
+    )
+    assert outcome.failed == ["mask@a"] and outcome.skipped == ["release@a"]
+    assert set(outcome.seconds) == set(GRAPH) - {"mask@a", "release@a"}
+    assert "release@a" not in _spans(events)
+    assert any("mask@a: FAILED" in line for line in lines)
+    assert not list(tmp_path.glob("*.log"))  # the captured outputs are relayed, then gone
+
+
+def test_outside_a_dvc_project_it_is_one_error_line(tmp_path):
+    run = subprocess.run(
+        [sys.executable, "-m", "pipeline", "repro"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "PATH": "/usr/bin:/bin"},
+    )
+    assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
+    assert run.stderr.startswith("error: ") and "dvc.yaml" in run.stderr

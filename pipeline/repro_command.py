@@ -31,6 +31,8 @@ def main(args: argparse.Namespace) -> int:
     n = jobs() if args.jobs is None else args.jobs
     if n < 1:
         raise InputError("--jobs", f"{n} stages at a time", "give a whole number >= 1")
+    from dvc.exceptions import DvcException
+
     say = lambda line: print(line, flush=True)  # noqa: E731
     try:
         outcome = repro(root, args.targets, n, say)
@@ -38,6 +40,18 @@ def main(args: argparse.Namespace) -> int:
         raise InputError(
             root / "dvc.yaml", f"no stage named {exc.args[0]}", "list them with dvc stage list"
         ) from None
+    except DvcException as exc:
+        problem = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(
+            root / "dvc.yaml", f"DVC cannot read the pipeline ({problem})", "fix it as DVC says"
+        ) from None
+    except KeyboardInterrupt:
+        print(
+            "error: interrupted; the stages that finished are recorded in dvc.lock: "
+            "run python -m pipeline repro again to go on",
+            file=sys.stderr,
+        )
+        return 130
     if outcome.failed:
         print(
             f"error: stage{'s' * (len(outcome.failed) > 1)} {', '.join(outcome.failed)} failed "

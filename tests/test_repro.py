@@ -96,13 +96,20 @@ def test_a_failed_stage_costs_only_what_is_downstream(tmp_path):
     assert not list(tmp_path.glob("*.log"))  # the captured outputs are relayed, then gone
 
 
-def test_outside_a_dvc_project_it_is_one_error_line(tmp_path):
-    run = subprocess.run(
-        [sys.executable, "-m", "pipeline", "repro"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        env={"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "PATH": "/usr/bin:/bin"},
-    )
-    assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
-    assert run.stderr.startswith("error: ") and "dvc.yaml" in run.stderr
+def test_outside_a_dvc_project_or_with_a_broken_dvc_yaml_it_is_one_error_line(tmp_path):
+    env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "PATH": "/usr/bin:/bin"}
+
+    def repro(*targets: str) -> subprocess.CompletedProcess:
+        command = [sys.executable, "-m", "pipeline", "repro", *targets]
+        return subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, env=env)
+
+    runs = [repro()]
+    subprocess.run(["git", "init", "-q"], cwd=tmp_path, check=True)
+    subprocess.run([sys.executable, "-m", "dvc", "init", "-q"], cwd=tmp_path, check=True, env=env)
+    (tmp_path / "dvc.yaml").write_text("stages:\n  a:\n    cmd: echo ${nothere}\n")
+    runs.append(repro())
+    (tmp_path / "dvc.yaml").write_text("stages:\n  a:\n    cmd: echo a\n")
+    runs.append(repro("b"))
+    for run, said in zip(runs, ("no DVC pipeline", "nothere", "no stage named b"), strict=True):
+        assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
+        assert run.stderr.startswith("error: ") and said in run.stderr, run.stderr

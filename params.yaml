@@ -54,7 +54,7 @@ libraries:
 # Pigment libraries (kind pigment): the chart capture (session, file-name prefix) they are
 # fitted on.
 pigments:
-  acrylic_thin: {session: sample, captures: chart-thin, version: 0.1.1}
+  acrylic_thin: {session: sample, captures: chart-thin, version: 0.2.0}
 
 # Interaction libraries (§3.5.2): smear (kind smear) and smudge (kind smudge) pairs, by
 # the session and file-name prefix of their captures.
@@ -84,8 +84,9 @@ pen:
 charts:
   # Base paints per chart: an (N + 1) × (N + 1) grid of cells.
   n: 8
-  # Primaries of the Kubelka–Munk model (§5.5.3).
-  k: 3
+  # Primaries of the Kubelka–Munk model (§5.5.3): auto chooses 3 or 4 per chart by a
+  # hold-one-out on the chart itself (pipeline/pigment/fitting.py: fit_km), or a number 1-6.
+  k: auto
   # The measured paints the charts are mixed from: the charts stage corrects the cells'
   # colours for them (pipeline/charts/paint_correction.py).
   paints: pipeline/pigment/data/golden_acrylic_KS.csv

@@ -22,9 +22,12 @@ def run(repeats: int = 3) -> int:
     weights = d65_weights(paints.wavelengths_nm)
     table = synthetic_chart(paints, 8, THICKNESS["thin"], 1, weights)
     chart = Chart(table.B, table.C, table.S)
-    t_train = median_seconds(lambda: fit(chart, "km", weights=weights), repeats)
+    t_train = median_seconds(lambda: fit(chart, "km", weights=weights, k=3), repeats)
+    start = time.perf_counter()
+    chosen = fit(chart, "km", weights=weights)
+    t_choose = time.perf_counter() - start
     models = {
-        m: PigmentModel(fit(chart, m, **({"weights": weights} if m == "km" else {})))
+        m: PigmentModel(fit(chart, m, **({"weights": weights, "k": 3} if m == "km" else {})))
         for m in ("alpha", "rbf", "km")
     }
     rng = np.random.default_rng(0)
@@ -33,7 +36,12 @@ def run(repeats: int = 3) -> int:
     fg = table.B[pick[:, 0]] * mix + table.B[pick[:, 1]] * (1 - mix)
     bg = table.B[pick[:, 1]]
     print(f"charts bench: thin synthetic chart, N = 8, median of {repeats}")
-    print(f"  KM training (4 restarts): {t_train:.1f} s (goal <= 60)")
+    print(f"  KM training, K = 3 (4 restarts): {t_train:.1f} s (goal <= 60)")
+    print(
+        f"  KM training, K chosen by validation on the chart: {t_choose:.1f} s, once "
+        f"(K = {chosen['k']}; validation ΔE76 per K "
+        f"{ {k: round(e, 2) for k, e in chosen['k_validation'].items()} })"
+    )
     for method, model in models.items():
         kwargs = {"refine": False} if method == "km" else {}
         start = time.perf_counter()

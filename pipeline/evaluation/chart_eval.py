@@ -39,12 +39,16 @@ def inside_hull(points: np.ndarray, query: np.ndarray) -> bool:
 
 
 def hold_one_out(chart: Chart, method: str, **fit_kwargs) -> dict:
-    """ΔE76 and ΔE2000 of every held-out composite, split near / outside."""
+    """ΔE76 and ΔE2000 of every held-out composite, split near / outside; for KM also the
+    primaries of each fold's model (``k_per_fold``: chosen on that fold's training chart
+    alone when ``k`` is None)."""
     n = len(chart.B)
     errors = {"de76": {"near": [], "outside": []}, "de2000": {"near": [], "outside": []}}
+    primaries = []
     for i in range(n):
         train = chart.without(i)
         model = fit(train, method, **fit_kwargs)
+        primaries.append(model.get("k"))
         others = [j for j in range(n) if j != i]
         pairs = [(i, j) for j in others] + [(j, i) for j in others] + [(i, i)]  # (bg, fg)
         bg = np.array([chart.B[a] for a, _ in pairs])
@@ -59,7 +63,7 @@ def hold_one_out(chart: Chart, method: str, **fit_kwargs) -> dict:
             where = "near" if inside_hull(points, np.concatenate([bg[k], fg[k]])) else "outside"
             errors["de76"][where].append(float(de76[k]))
             errors["de2000"][where].append(float(de00[k]))
-    return {
+    result = {
         metric: {
             "near": float(np.mean(split["near"])) if split["near"] else None,
             "outside": float(np.mean(split["outside"])) if split["outside"] else None,
@@ -69,13 +73,14 @@ def hold_one_out(chart: Chart, method: str, **fit_kwargs) -> dict:
         }
         for metric, split in errors.items()
     }
+    return {**result, "k_per_fold": primaries} if method == "km" else result
 
 
 CHART_SEEDS = (1, 2, 3)
 METHODS = ("alpha", "rbf", "km")
 
 
-def _one_chart(job: tuple[str, int, int, str, int]) -> tuple[str, int, dict]:
+def _one_chart(job: tuple[str, int, int, str, int | None]) -> tuple[str, int, dict]:
     from pipeline.pigment.paints import THICKNESS, d65_weights, read_paints, synthetic_chart
 
     name, seed, n, paints_path, k = job
@@ -90,10 +95,12 @@ def _one_chart(job: tuple[str, int, int, str, int]) -> tuple[str, int, dict]:
     return name, seed, results
 
 
-def evaluate_charts(paints_path: str | None, n: int = 8, seeds=CHART_SEEDS, k: int = 3) -> dict:
+def evaluate_charts(
+    paints_path: str | None, n: int = 8, seeds=CHART_SEEDS, k: int | None = None
+) -> dict:
     """Hold-one-out on thin and thick synthetic charts, averaged over chart seeds; the
     charts are spread over every core (:func:`pipeline.parallel.ordered_map`). ``k``: the
-    KM model's primaries.
+    KM model's primaries (None: chosen per fold, :func:`pipeline.pigment.fitting.fit_km`).
 
     Returns ``{"de76": {"thin": {"alpha": {"near", "outside", "all"}, ...}, ...},
     "de2000": {...}, "per_seed": [...]}``.
@@ -111,7 +118,13 @@ def evaluate_charts(paints_path: str | None, n: int = 8, seeds=CHART_SEEDS, k: i
                     for key in ("near", "outside", "all")
                 }
     out["per_seed"] = [
-        {"chart": c, "seed": s, **{m: r[m]["de76"]["all"] for m in METHODS}} for c, s, r in done
+        {
+            "chart": c,
+            "seed": s,
+            **{m: r[m]["de76"]["all"] for m in METHODS},
+            "km_k": r["km"]["k_per_fold"],
+        }
+        for c, s, r in done
     ]
     return out
 

@@ -28,10 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="charts: chart seeds")
     p.add_argument(
         "--k",
-        type=int,
-        choices=range(1, 7),
         metavar="K",
-        help="charts: primaries of the KM model, 1-6 (default params.yaml: charts.k)",
+        help="charts: primaries of the KM model, auto or 1-6 (default params.yaml: charts.k)",
     )
     p.add_argument(
         "--library",
@@ -69,16 +67,23 @@ def _decode(args: argparse.Namespace) -> int:
 def _charts(args: argparse.Namespace) -> int:
     from pipeline.evaluation.chart_eval import evaluate_charts, table_5_1
     from pipeline.params import load_params
+    from pipeline.pigment.fitting import km_primaries
     from pipeline.pigment.paints import read_paints
 
     read_paints(args.paints)  # a clear error when missing
-    k = int(load_params("charts")["k"]) if args.k is None else args.k
+    if args.k is None:
+        k = km_primaries(load_params("charts").get("k", "auto"))
+    else:
+        k = km_primaries(args.k, "--k")
     result = evaluate_charts(args.paints, n=args.n, seeds=tuple(args.seeds), k=k)
     if args.json:
         print(json.dumps(result, indent=2, sort_keys=True))
     else:
-        print(f"hold-one-out ΔE76, N = {args.n}, K = {k}, chart seeds {args.seeds} (mean):")
+        said = "chosen per fold by validation on its training chart" if k is None else k
+        print(f"hold-one-out ΔE76, N = {args.n}, K = {said}, chart seeds {args.seeds} (mean):")
         print(table_5_1(result))
+        for run in result["per_seed"]:
+            print(f"  {run['chart']} seed {run['seed']}: KM primaries per fold {run['km_k']}")
     return 0
 
 

@@ -24,6 +24,7 @@ from functools import partial
 import numpy as np
 from scipy.optimize import least_squares
 
+from pipeline.errors import InputError
 from pipeline.parallel import ordered_map
 from pipeline.pigment.km import SpectralWeights
 from pipeline.pigment.objectives import (
@@ -32,6 +33,7 @@ from pipeline.pigment.objectives import (
     KMLayout,
     alpha_bounds,
     alpha_residuals,
+    km_arrays,
     km_bounds,
     km_residuals,
     solve_batched,
@@ -102,10 +104,32 @@ def _km_restart(
     )
 
 
+K_CANDIDATES = (3, 4)
+"""Primaries :func:`fit_km` chooses among by validation on the chart itself: five paints
+mix a chart, three primaries cannot always fit it, and four may not be recoverable from one
+colour."""
+
+
+def km_primaries(value: object, where: str = "params.yaml: charts.k") -> int | None:
+    """A setting of the number of KM primaries: ``auto`` (None: chosen per chart, see
+    :func:`fit_km`) or a whole number 1–6.
+
+    Raises
+    ------
+    InputError
+        Anything else.
+    """
+    if value == "auto" or value is None:
+        return None
+    if isinstance(value, int | str) and str(value).isdigit() and 1 <= int(value) <= 6:
+        return int(value)
+    raise InputError(where, f"{value!r} primaries", "set auto or a whole number 1-6")
+
+
 def fit_km(
     chart: Chart,
     weights: SpectralWeights,
-    k: int = 3,
+    k: int | None = None,
     restarts: int = 4,
     seed: int = 0,
     max_nfev: int = 300,
@@ -114,7 +138,18 @@ def fit_km(
 
     The starts are drawn in order from ``seed`` and solved on every core
     (:func:`pipeline.parallel.ordered_map`); the lowest cost wins, the first on a tie.
+    ``k=None`` fits each of :data:`K_CANDIDATES` and keeps the one whose
+    :func:`validation_error` on this chart is lowest (the smaller K on a tie); the record's
+    ``k_validation`` holds every candidate's error.
     """
+    if k is None:
+        records = [fit_km(chart, weights, c, restarts, seed, max_nfev) for c in K_CANDIDATES]
+        errors = [validation_error(chart, record) for record in records]
+        best = records[int(np.argmin(errors))]
+        return {
+            **best,
+            "k_validation": {str(c): e for c, e in zip(K_CANDIDATES, errors, strict=True)},
+        }
     bands = band_weights(weights)
     layout = KMLayout(len(chart.B), k, bands.matrix.shape[0])
     rng = np.random.default_rng(seed)
@@ -133,18 +168,61 @@ def fit_km(
     for result in ordered_map(solve, starts, desc="KM restarts", unit="start"):
         if best is None or result.cost < best.cost:
             best = result
-    log_s, log_a, m, xi = layout.split(best.x)
+    return _km_record(best, chart, layout, bands)
+
+
+def _km_record(result, chart: Chart, layout: KMLayout, bands: SpectralWeights) -> dict:
+    log_s, log_a, m, xi = layout.split(result.x)
     return {
         "method": "km",
-        "k": k,
+        "k": layout.k,
         "bands": bands.to_json(),
         "log_s": log_s.tolist(),
         "log_a": log_a.tolist(),
         "m": m.tolist(),
         "xi": xi.tolist(),
-        "cost": float(best.cost),
+        "cost": float(result.cost),
         "chart": chart.to_json(),
     }
+
+
+VALIDATION_NFEV = 100
+"""Least-squares evaluations of each warm-started refit in :func:`validation_error`."""
+
+
+def validation_error(chart: Chart, record: dict) -> float:
+    """Mean ΔE76 of a KM model's hold-one-out on its own training chart (§5.6.1).
+
+    Each base pigment j in turn is left out: the model is refitted on the rest, starting
+    from ``record``'s coefficients and the other pigments' proportions, and predicts j's
+    composites (j over every other base, every other base over j, j over j) from their
+    colours, as a held-out paint is predicted. Only the chart the model was fitted on is
+    used. The folds run on every core (:func:`pipeline.parallel.ordered_map`).
+    """
+    folds = [(chart, record, j) for j in range(len(chart.B))]
+    errors = ordered_map(_validation_fold, folds, desc="KM validation", unit="fold")
+    return float(np.mean(np.concatenate(list(errors))))
+
+
+def _validation_fold(job: tuple[Chart, dict, int]) -> np.ndarray:
+    """ΔE76 of pigment j's composites predicted by ``record`` refitted without j."""
+    from pipeline.pigment.prediction import predict
+
+    chart, record, j = job
+    log_s, log_a, m, xi, bands = km_arrays(record)
+    n, k = m.shape
+    train = chart.without(j)
+    layout = KMLayout(n - 1, k, len(xi))
+    x0 = np.concatenate([log_s.ravel(), log_a.ravel(), np.delete(m, j, 0).ravel(), xi])
+    x0 = np.clip(x0, *km_bounds(layout))
+    result = _km_restart(x0, train, layout, bands, VALIDATION_NFEV)
+    inner = _km_record(result, train, layout, bands)
+    others = [i for i in range(n) if i != j]
+    pairs = [(j, i) for i in others] + [(i, j) for i in others] + [(j, j)]  # (bg, fg)
+    bg = np.array([chart.B[a] for a, _ in pairs])
+    fg = np.array([chart.B[b] for _, b in pairs])
+    truth = np.array([chart.C[a, b] for a, b in pairs])
+    return np.linalg.norm(predict(inner, fg, bg) - truth, axis=1)
 
 
 FITS: dict[str, Callable[..., dict]] = {"alpha": fit_alpha, "rbf": fit_rbf, "km": fit_km}

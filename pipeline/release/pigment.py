@@ -25,7 +25,7 @@ from pipeline.atomic import dumps_json
 from pipeline.colorimetry.colour_science import colour
 from pipeline.contact_sheet import contact_sheet
 from pipeline.errors import InputError
-from pipeline.pigment.fitting import fit
+from pipeline.pigment.fitting import fit, km_primaries
 from pipeline.pigment.objectives import Chart
 from pipeline.pigment.paints import d65_weights
 from pipeline.pigment.prediction import predict
@@ -97,7 +97,12 @@ def assemble_pigment_library(
     models = {
         "alpha": fit(chart, "alpha"),
         "rbf": fit(chart, "rbf"),
-        "km": fit(chart, "km", weights=d65_weights(KM_WAVELENGTHS_NM), k=int(params.get("k", 3))),
+        "km": fit(
+            chart,
+            "km",
+            weights=d65_weights(KM_WAVELENGTHS_NM),
+            k=km_primaries(params.get("k", "auto")),
+        ),
     }
     tiles = []
     n = len(chart.B)

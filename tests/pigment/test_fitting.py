@@ -34,9 +34,11 @@ def test_kubelka_munk_limits():
 
 @pytest.mark.slow
 def test_hold_one_out_against_table_5_1(monkeypatch):
-    """N = 8, chart seeds 1–3 (mean ΔE76): the issue's targets, printed like Table 5.1."""
+    """N = 8, chart seeds 1–3 (mean ΔE76), K = 3 (the choice of K per chart is
+    ``eval charts``' matter, ~10 min: here its honesty is tested on a small chart), printed
+    like Table 5.1."""
     monkeypatch.setenv("PIPELINE_JOBS", "2")  # six charts: the longest test, on both cores
-    result = evaluate_charts(PAINTS, n=8)
+    result = evaluate_charts(PAINTS, n=8, k=3)
     print("\nhold-one-out ΔE76, N = 8, chart seeds 1-3 (mean):\n" + table_5_1(result))
     de = {
         c: {m: result["de76"][c][m]["all"] for m in ("alpha", "rbf", "km")}
@@ -58,7 +60,7 @@ def test_km_reproduces_its_chart_and_glazes_yellow_over_blue(paints):
     measured, weights = paints
     thin = synthetic_chart(measured, 8, THICKNESS["thin"], 1, weights)
     chart = Chart(thin.B, thin.C, thin.S)
-    model = fit(chart, "km", weights=weights)
+    model = fit(chart, "km", weights=weights, k=3)
     bg, fg = np.repeat(thin.B, 8, axis=0), np.tile(thin.B, (8, 1))
     error = np.linalg.norm(predict(model, fg, bg) - thin.C.reshape(-1, 3), axis=1).mean()
     print(f"\nKM on its own thin chart: mean ΔE76 {error:.2f}")
@@ -109,7 +111,7 @@ def test_km_bulk_table_follows_the_per_query_solve(paints, monkeypatch):
 
     measured, weights = paints
     thin = synthetic_chart(measured, 8, THICKNESS["thin"], 1, weights)
-    model = fit(Chart(thin.B, thin.C, thin.S), "km", weights=weights)
+    model = fit(Chart(thin.B, thin.C, thin.S), "km", weights=weights, k=3)
     colours = np.concatenate([thin.B, thin.C.reshape(-1, 3)])
     pick = np.random.default_rng(0).integers(0, len(colours), (prediction.BULK_QUERIES + 1, 2))
     fg, bg = colours[pick[:, 0]], colours[pick[:, 1]]
@@ -127,3 +129,34 @@ def test_km_bulk_table_follows_the_per_query_solve(paints, monkeypatch):
 def test_unknown_model_is_refused():
     with pytest.raises(ValueError, match="unknown pigment model 'oil'"):
         fit(Chart(np.zeros((2, 3)), np.zeros((2, 2, 3)), np.zeros(3)), "oil")
+
+
+def test_km_primaries_are_chosen_on_the_training_chart_alone(paints):
+    """K is chosen by a hold-one-out on the chart a model is fitted on: scrambling the cells
+    of the pigment an evaluation holds out changes neither the K chosen without it nor the
+    model; the choice is the candidate with the lowest validation error, and every
+    candidate's is recorded."""
+    from pipeline.pigment.fitting import K_CANDIDATES
+    from pipeline.pigment.paints import THICKNESS, synthetic_chart
+
+    measured, weights = paints
+    table = synthetic_chart(measured, 5, THICKNESS["thin"], 4, weights)
+    chart = Chart(table.B, table.C, table.S)
+    model = fit(chart.without(0), "km", weights=weights, restarts=2)
+    errors = {int(k): e for k, e in model["k_validation"].items()}
+    print(f"\nvalidation ΔE76 per K on a 4-pigment chart: {errors}; chosen K = {model['k']}")
+    assert set(errors) == set(K_CANDIDATES) and model["k"] == min(errors, key=errors.get)
+    scrambled = chart.C.copy()
+    scrambled[0, :], scrambled[:, 0] = scrambled[0, ::-1], scrambled[::-1, 0]
+    other = Chart(chart.B, scrambled, chart.S)
+    assert fit(other.without(0), "km", weights=weights, restarts=2) == model
+
+
+def test_km_primaries_setting():
+    from pipeline.errors import InputError
+    from pipeline.pigment.fitting import km_primaries
+
+    assert km_primaries("auto") is None and km_primaries(4) == 4 and km_primaries("3") == 3
+    for bad in (0, 7, "four", 2.5, True):
+        with pytest.raises(InputError, match="set auto or a whole number 1-6"):
+            km_primaries(bad)

@@ -148,6 +148,8 @@ def run_plan(
             log = log_dir / f"{s.replace('@', '_')}.log"
             running[s] = (launch(s, share, log), time.perf_counter(), log)
             say(f"[{_count(outcome, total)}/{total}] {s}: started ({share} job{'s' * (share > 1)})")
+        if not running:  # every stage left was downstream of a failure
+            continue
         finished = _wait_any(running)
         process, start, log = running.pop(finished)
         seconds = time.perf_counter() - start

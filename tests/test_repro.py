@@ -94,6 +94,18 @@ def test_a_failed_stage_costs_only_what_is_downstream(tmp_path):
     assert "release@a" not in _spans(events)
     assert any("mask@a: FAILED" in line for line in lines)
     assert not list(tmp_path.glob("*.log"))  # the captured outputs are relayed, then gone
+    # The last stage running fails with stages still waiting on it: they are not run, and
+    # the run ends.
+    outcome = run_plan(
+        plan(GRAPH, changed=["sample"]),
+        2,
+        _launcher(events, fail={"decode"}),
+        lines.append,
+        tmp_path,
+    )
+    assert outcome.failed == ["decode"] and sorted(outcome.skipped) == sorted(
+        ["mask@a", "mask@b", "release@a", "release@b"]
+    )
 
 
 def test_outside_a_dvc_project_or_with_a_broken_dvc_yaml_it_is_one_error_line(tmp_path):

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +15,7 @@ from pipeline.colorimetry.colour_science import colour
 from pipeline.colorimetry.spectra import COLORIMETER, colorchecker_reference_Lab
 from pipeline.evaluation.chart_extraction_eval import evaluate_chart_capture
 from pipeline.pigment.paints import DEFAULT_PAINTS_CSV
-from tests.conftest import LIBRARY_SCHEMA, TEST_DATA, run_pipeline
+from tests.conftest import LIBRARY_SCHEMA, REPO, TEST_DATA, run_pipeline
 
 PAINTS = DEFAULT_PAINTS_CSV
 REAL_DNG = TEST_DATA / "colorchart_canon550d.dng"
@@ -234,19 +237,30 @@ def test_bad_charts_name_the_cells(charts, tmp_path):
 
 
 def test_pigment_library_release_is_reproducible(charts, tmp_path):
-    """chart → alpha, rbf, km in a verified pigment library; twice → the same bytes."""
+    """chart → alpha, rbf, km in a verified pigment library; twice, with two jobs and with
+    one, at the same time → the same bytes (the KM primaries chosen the same way too)."""
     import jsonschema
 
     from pipeline.library.reader import load
     from pipeline.pigment.prediction import predict
 
     chart_json = next((charts["root"] / "charts").glob("*A-s12/chart.json"))
-    for out in ("a", "b"):
-        result = run_pipeline(
-            "release", "--kind", "pigment", "--name", "acrylic", "--version", "1.0.0",
-            "--chart", chart_json, "--out", tmp_path / out,
-        )  # fmt: skip
-        assert result.returncode == 0, result.stderr
+    command = [sys.executable, "-m", "pipeline", "release", "--kind", "pigment"]
+    command += ["--name", "acrylic", "--version", "1.0.0", "--chart", str(chart_json)]
+    releases = {
+        out: subprocess.Popen(
+            [*command, "--out", str(tmp_path / out)],
+            cwd=REPO,
+            env={**os.environ, "PYTHONPATH": str(REPO), "PIPELINE_JOBS": jobs},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for out, jobs in (("a", "2"), ("b", "1"))
+    }
+    for release in releases.values():
+        _, stderr = release.communicate(timeout=600)
+        assert release.returncode == 0, stderr
     a, b = (load(tmp_path / out / "acrylic" / "1.0.0") for out in ("a", "b"))
     assert a.manifest["manifest_sha256"] == b.manifest["manifest_sha256"]
     for name in a.manifest["files"]:

@@ -11,8 +11,9 @@ one entry per stage for its code instead of one per source file.
 from __future__ import annotations
 
 import ast
-import hashlib
 from pathlib import Path
+
+from pipeline.hashing import sha256_file
 
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 """The folder holding the ``pipeline`` package (file names are relative to it)."""
@@ -84,5 +85,5 @@ def command_files(command: str, root: Path = PACKAGE_ROOT) -> list[str]:
 def fingerprint(command: str, root: Path = PACKAGE_ROOT) -> dict:
     """``{"command": command, "files": {file: sha256}}`` of :func:`command_files`."""
     files = command_files(command, root)
-    digests = {f: hashlib.sha256((root / f).read_bytes()).hexdigest() for f in files}
+    digests = {f: sha256_file(root / f) for f in files}
     return {"command": command, "files": digests}

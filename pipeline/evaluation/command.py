@@ -35,8 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--library",
         type=Path,
         nargs="+",
-        help="runtime, deco: released stroke (deco: decorative) libraries (default: the "
-        "latest release of every one under processed/libraries)",
+        help="runtime: released stroke, smear and smudge libraries; deco: decorative ones "
+        "(default: the latest release of every one under processed/libraries)",
     )
     p.add_argument(
         "--queries", type=int, default=60, help="pen: strokes of each other artist per library"
@@ -87,38 +87,71 @@ def _charts(args: argparse.Namespace) -> int:
     return 0
 
 
-def _stroke_libraries(paths: list[Path] | None) -> list:
-    """The libraries ``eval runtime`` measures: those named, else the latest release of
-    every stroke library under ``processed/libraries``."""
+INTERACTION_KINDS = ("smear", "smudge")
+
+
+def _latest_releases() -> list:
+    """The latest release of every library under ``processed/libraries``."""
     from pipeline.library import latest_release, load
-    from pipeline.runtime.brush import STROKE_KINDS
+
+    names = sorted(p.name for p in Path("processed/libraries").glob("*") if p.is_dir())
+    return [load(latest_release(name)) for name in names]
+
+
+def _runtime_libraries(paths: list[Path] | None, kinds: tuple[str, ...]) -> list:
+    """The libraries ``eval runtime`` (or ``deco``) measures: those named, each of one of
+    ``kinds``, else the latest release of every one of those kinds."""
+    from pipeline.library import load
 
     if paths:
         libraries = [load(path) for path in paths]
     else:
-        names = sorted(p.name for p in Path("processed/libraries").glob("*") if p.is_dir())
-        libraries = [load(latest_release(name)) for name in names]
-        libraries = [lib for lib in libraries if lib.kind in STROKE_KINDS]
+        libraries = [lib for lib in _latest_releases() if lib.kind in kinds]
         if not libraries:
-            raise InputError("processed/libraries", "no stroke library released", "run ./run demo")
+            said = " or ".join(kinds)
+            raise InputError("processed/libraries", f"no {said} library released", "run ./run demo")
     for library in libraries:
-        if library.kind not in STROKE_KINDS:
+        if library.kind not in kinds:
             raise InputError(
                 library.path,
-                f"a {library.kind!r} library paints no strokes",
-                f"give --library a library of kind {' or '.join(STROKE_KINDS)}",
+                f"a {library.kind!r} library is not measured here",
+                f"give --library a library of kind {' or '.join(kinds)}",
             )
     return libraries
 
 
-def _runtime(args: argparse.Namespace) -> int:
-    from pipeline.evaluation.runtime_eval import evaluate_library, report_line
+def _shape_brush(strokes: list):
+    """The stroke library that paints the bar of the smear and smudge scenes: the first
+    shape library measured, else the latest shape release."""
+    shapes = [lib for lib in strokes if lib.kind == "shape"]
+    shapes = shapes or [lib for lib in _latest_releases() if lib.kind == "shape"]
+    if not shapes:
+        raise InputError(
+            "processed/libraries",
+            "smears and smudges are measured over a shape library's paint; none is released",
+            "give --library a shape library too",
+        )
+    return shapes[0]
 
-    results = []
-    for library in _stroke_libraries(args.library):
-        results.append(evaluate_library(library, progress=not args.json))
+
+def _runtime(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.interaction_eval import evaluate_interaction, interaction_line
+    from pipeline.evaluation.runtime_eval import evaluate_library, report_line
+    from pipeline.runtime.brush import STROKE_KINDS
+
+    libraries = _runtime_libraries(args.library, (*STROKE_KINDS, *INTERACTION_KINDS))
+    strokes = [lib for lib in libraries if lib.kind in STROKE_KINDS]
+    interactions = [lib for lib in libraries if lib.kind in INTERACTION_KINDS]
+    brush = _shape_brush(strokes) if interactions else None
+    results: dict[str, list] = {"strokes": [], "smear": [], "smudge": []}
+    for library in strokes:
+        results["strokes"].append(evaluate_library(library, progress=not args.json))
         if not args.json:
-            print(report_line(results[-1]), flush=True)
+            print(report_line(results["strokes"][-1]), flush=True)
+    for library in interactions:
+        results[library.kind].append(evaluate_interaction(library, brush))
+        if not args.json:
+            print(interaction_line(results[library.kind][-1]), flush=True)
     if args.json:
         print(json.dumps(results, indent=2, sort_keys=True))
     return 0
@@ -127,12 +160,7 @@ def _runtime(args: argparse.Namespace) -> int:
 def _deco(args: argparse.Namespace) -> int:
     from pipeline.evaluation.deco_eval import deco_report, evaluate_deco
 
-    libraries = [
-        lib for lib in _stroke_libraries(args.library) if lib.kind == "decorative" or args.library
-    ]
-    for library in libraries:
-        if library.kind != "decorative":
-            raise InputError(library.path, "not a decorative library", "give --library one")
+    libraries = _runtime_libraries(args.library, ("decorative",))
     results = []
     for library in libraries:
         results.append(evaluate_deco(library))

@@ -20,7 +20,7 @@ from pipeline.png import write_png
 from pipeline.runtime.brush import Stroke
 from pipeline.runtime.colour import Lab_to_srgb, parse_colour
 from pipeline.runtime.interaction import Interaction
-from pipeline.runtime.query import check_path, make_query, pixels_uv, query_pixels
+from pipeline.runtime.query import Query, check_path, make_query, pixels_uv, query_pixels
 
 MIN_COVERAGE = 0.01
 """Pixels a stroke covers less than this are left alone."""
@@ -125,6 +125,29 @@ class Canvas:
         np.maximum(self.coverage[canvas], stroke.coverage[local], out=self.coverage[canvas])
         return used
 
+    def tool_window(
+        self, points, width: float, pressure=None
+    ) -> tuple[Query, tuple[slice, slice], np.ndarray]:
+        """A smudging tool's path as a query, the canvas (rows, cols) slices it reaches and
+        ``(h, w, 2)`` (u, v) over them (NaN off the tool).
+
+        Raises
+        ------
+        ValueError
+            A bad path, width or pressure, or a path entirely off the canvas.
+        """
+        points, pressure = check_path(points, pressure)
+        if not np.isfinite(width) or width <= 0:
+            raise ValueError(f"a smudge needs a positive width in px, not {width!r}")
+        query = make_query(points, pressure, float(width), SMUDGE_SPACING_PX)
+        pixels = query_pixels(query, self.shape)
+        if len(pixels.rows) == 0:
+            raise ValueError(f"the smudge path lies off the {self.shape[1]}×{self.shape[0]} canvas")
+        y0, x0 = int(pixels.rows.min()), int(pixels.cols.min())
+        y1, x1 = int(pixels.rows.max()) + 1, int(pixels.cols.max()) + 1
+        uv = pixels_uv(query, pixels, (x0, y0), (y1 - y0, x1 - x0), np.float64)
+        return query, (slice(y0, y1), slice(x0, x1)), uv
+
     def smudge(self, points, smudge: Interaction, width: float, pressure=None) -> list[str]:
         """Smudge the canvas along a path with a transparent tool ``width`` px wide (§3.7.6).
 
@@ -146,17 +169,8 @@ class Canvas:
             raise LibraryError(
                 smudge.path, f"a {smudge.kind!r} library cannot smudge", "open a smudge library"
             )
-        points, pressure = check_path(points, pressure)
-        if not np.isfinite(width) or width <= 0:
-            raise ValueError(f"a smudge needs a positive width in px, not {width!r}")
-        query = make_query(points, pressure, float(width), SMUDGE_SPACING_PX)
-        pixels = query_pixels(query, self.shape)
-        if len(pixels.rows) == 0:
-            raise ValueError(f"the smudge path lies off the {self.shape[1]}×{self.shape[0]} canvas")
-        y0, x0 = int(pixels.rows.min()), int(pixels.cols.min())
-        y1, x1 = int(pixels.rows.max()) + 1, int(pixels.cols.max()) + 1
-        uv = pixels_uv(query, pixels, (x0, y0), (y1 - y0, x1 - x0), np.float64)
-        canvas = (slice(y0, y1), slice(x0, x1))
+        query, canvas, uv = self.tool_window(points, width, pressure)
+        x0, y0 = canvas[1].start, canvas[0].start
         used = []
         window, cover = self.Lab[canvas], self.coverage[canvas]
         beneath, beneath_cover = self.beneath[canvas], self.beneath_coverage[canvas]

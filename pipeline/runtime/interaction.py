@@ -28,7 +28,8 @@ there (C_b is Ω's own colour), so the taken share is lifted off the last paint 
 the canvas instead, uncovering what lay beneath it (the paper under a single layer), and
 the stroke shows the wipe. And the exemplar's trace ends where its
 operator falls to the extraction's threshold (≈ 0.1): the deposit fades out over
-:data:`EDGE_FADE` at the tool's sides and Ψ's far end instead of stopping at 0.1.
+:data:`SIDE_FADE` at the tool's sides and :data:`END_FADE` at Ψ's far end instead of
+stopping at 0.1.
 """
 
 from __future__ import annotations
@@ -64,9 +65,12 @@ FEATURE_PADDING = 1.6
 """The square's half side over Ω's largest half extent."""
 MIN_EDGE_PX = 4
 """A v bin needs this many of Ω's pixels to place Ω's edges there (else Ω's u span)."""
-EDGE_FADE = 0.2
-"""Share of a smudging tool's half-width, and of its Ψ's length, over which what it moves
-fades to nothing at its sides and Ψ's far end (or the path's end, if that comes first)."""
+SIDE_FADE = 0.2
+"""Share of a smudging tool's half-width over which what it moves fades to nothing at its
+sides."""
+END_FADE = 0.1
+"""Share of a smudging tool's Ψ over which what it moves fades to nothing at Ψ's far end
+(or the path's end, if that comes first)."""
 
 
 def _binned_mean(u: np.ndarray, v: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -339,14 +343,16 @@ def trailing_end(op: InteractionOperator, crossing: Crossing) -> float:
 
 
 def tool_fade(u: np.ndarray, v: np.ndarray, op: InteractionOperator, crossing: Crossing):
-    """1 inside a smudging tool's footprint, falling linearly to 0 over :data:`EDGE_FADE`
-    of its half-width at its sides (|v| → 1) and of Ψ's length towards Ψ's end, or the
-    path's end if the path stops first (the tool lifts there). ``u``, ``v``: pixels on the
-    stroke."""
-    stop = min(trailing_end(op, crossing), 1.0)
-    tail = max(stop - crossing.u_out, 1e-9)
-    side = np.clip((1.0 - np.abs(v)) / EDGE_FADE, 0.0, 1.0)
-    return side * np.clip((stop - u) / (EDGE_FADE * tail), 0.0, 1.0)
+    """1 inside a smudging tool's footprint, falling linearly to 0 over :data:`SIDE_FADE`
+    of its half-width at its sides (|v| → 1), and over :data:`END_FADE` of Ψ's length past
+    Ψ's end (where the exemplar's trace still holds pigment below the extraction's
+    threshold), or before the path's end if the path stops first (the tool lifts there).
+    ``u``, ``v``: pixels on the stroke."""
+    end = trailing_end(op, crossing)
+    fade = END_FADE * max(end - crossing.u_out, 1e-9)
+    stop = min(end + fade, 1.0)
+    side = np.clip((1.0 - np.abs(v)) / SIDE_FADE, 0.0, 1.0)
+    return side * np.clip((stop - u) / fade, 0.0, 1.0)
 
 
 def warp_operator(
@@ -355,14 +361,16 @@ def warp_operator(
     u: np.ndarray,
     v: np.ndarray,
     crossing: Crossing,
+    beyond: float = 0.0,
 ) -> list[np.ndarray]:
-    """Exemplar grids sampled at query (u, v) through Ω's edges (0 outside Π_q)."""
+    """Exemplar grids sampled at query (u, v) through Ω's edges (0 outside Π_q), and up to
+    ``beyond`` of Ψ's length past Ψ's end, where they hold their values at Ψ's end."""
     end = trailing_end(op, crossing)
     known = np.nan_to_num(u, nan=-1.0)
     near = (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0) & (known >= crossing.entry.min())
-    near &= known <= end  # only Π_q's pixels can have 0 ≤ t ≤ 2
+    near &= known <= end + beyond * (end - crossing.entry.min())  # where 0 ≤ t ≤ 2 + beyond
     t = across_omega(u[near], v[near], crossing.entry, crossing.exit, end)
-    inside = (t >= 0.0) & (t <= 2.0)
+    inside = (t >= 0.0) & (t <= 2.0 + beyond)
     where = np.flatnonzero(near)[inside]
     at = [t[inside] / 2 * GRID_U - 0.5, (v[near][inside] + 1) / 2 * GRID_V - 0.5]
     out = []
@@ -422,7 +430,8 @@ class Interaction:
             op = self.choose(crossing)
             taken = None
             if self.kind == "smudge":
-                moved, fade = warp_operator(op, (op.grid, op.attenuation), u, v, crossing)
+                grids = (op.grid, op.attenuation)
+                moved, fade = warp_operator(op, grids, u, v, crossing, beyond=END_FADE)
                 inside = fade > 0  # Π_q's pixels: warp_operator leaves 0 elsewhere
                 fade[inside] *= tool_fade(u[inside], v[inside], op, crossing)
                 alpha = np.clip(moved, 0.0, 1.0) * fade

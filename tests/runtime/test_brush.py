@@ -9,6 +9,13 @@ import numpy as np
 import pytest
 
 from pipeline.colorimetry.colour_science import colour
+from pipeline.evaluation.interaction_eval import (
+    BLUE,
+    RED,
+    bar_canvas,
+    evaluate_interaction,
+    interaction_line,
+)
 from pipeline.evaluation.mask_eval import true_exemplar
 from pipeline.evaluation.runtime_eval import evaluate_library, report_line
 from pipeline.image_io import read_grey
@@ -199,15 +206,6 @@ def test_km_glaze_beats_plain_alpha(libraries):
     assert errors["km"] < errors["alpha"]
 
 
-BLUE, RED = "#2040c0", "#c02020"
-
-
-def _blue_bar(brush: Brush) -> Canvas:
-    canvas = Canvas(500, 400)
-    canvas.paint(brush.stroke([[250, 30], [250, 370]], width=70, color=BLUE, shading="flat"))
-    return canvas
-
-
 def _window(canvas: Canvas, stroke) -> tuple[slice, slice]:
     (x0, y0), (h, w) = stroke.origin, stroke.shape
     assert x0 >= 0 and y0 >= 0 and y0 + h <= canvas.shape[0] and x0 + w <= canvas.shape[1]
@@ -218,7 +216,7 @@ def test_smear_drags_the_crossed_paint_along(libraries):
     """A red stroke across a blue bar (§3.7.5): blue carried along the stroke's direction
     beyond the bar — its share measured from the painted colours — and not against it."""
     brush, smear = Brush(libraries["charcoal"]), Interaction(libraries["smear"])
-    plain, smeared = _blue_bar(brush), _blue_bar(brush)
+    plain, smeared = bar_canvas(brush), bar_canvas(brush)
     stroke = brush.stroke([[40, 240], [460, 120]], width=50, color=RED, shading="flat")
     window = _window(plain, stroke)
     spine = stroke.query.x - [window[1].start, window[0].start]
@@ -253,7 +251,7 @@ def test_smear_drags_the_crossed_paint_along(libraries):
     assert share[trailing].mean() > 0.05
     assert abs(share[trailing].mean() - exemplar.operator[psi].mean()) <= 0.05
     # C_p = α C_b + (1 − α) C_f (flat shading: C_f is solid), laid with the coverage.
-    before = _blue_bar(brush).Lab[window]
+    before = bar_canvas(brush).Lab[window]
     top = region.alpha[..., None] * region.colour + (1 - region.alpha[..., None]) * stroke.solid
     expected = before + stroke.coverage[..., None] * (top - before)
     assert np.abs(smeared.Lab[window][full] - expected[full]).max() < 1e-3
@@ -300,7 +298,7 @@ def test_smudge_lays_the_crossed_paint_beyond_it(libraries):
     it, faded at the tool's edges by the attenuation mask and out to nothing at its sides
     and far end (no step where the exemplar's trace was cut)."""
     brush, smudge = Brush(libraries["charcoal"]), Interaction(libraries["smudge"])
-    canvas = _blue_bar(brush)
+    canvas = bar_canvas(brush)
     paper = canvas.Lab[0, 0].copy()
     before, solid = canvas.Lab.copy(), canvas.coverage >= 0.99
     path = np.array([[60.0, 150.0], [440.0, 250.0]])
@@ -350,7 +348,7 @@ def test_smudge_uncovers_the_paint_beneath(libraries):
     blue beneath shows (the canvas keeps what each pixel held before its last paint), not
     the paper; a single layer over paper is wiped towards the paper as before."""
     brush, smudge = Brush(libraries["charcoal"]), Interaction(libraries["smudge"])
-    canvas = _blue_bar(brush)
+    canvas = bar_canvas(brush)
     blue = canvas.Lab[200, 250].copy()
     canvas.paint(brush.stroke([[250, 30], [250, 370]], width=70, color=RED, shading="flat"))
     red, paper = canvas.Lab[200, 250].copy(), canvas.paper
@@ -366,6 +364,25 @@ def test_smudge_uncovers_the_paint_beneath(libraries):
     to_blue, to_paper = np.linalg.lstsq(basis, change.mean(axis=0), rcond=None)[0]
     print(f"\nsmudge over red on blue: lifted towards the blue {to_blue:.3f}, paper {to_paper:.3f}")
     assert to_blue > 0.1 and abs(to_paper) < 0.1 * to_blue
+
+
+def test_eval_runtime_smears_and_smudges_look_like_their_exemplars(libraries):
+    """``eval runtime``'s smear and smudge keys (§3.7.5, §3.7.6), worst over five crossing
+    angles: the colour a smear carries past the bar is its exemplar's share, with no seam at
+    the bar's edge sharper than the exemplar's own; a smudge lifts what its photos lost,
+    and the pigment it lays has the exemplar's structure along and across the motion and
+    fades out at the tool's sides and far end as the exemplar's does."""
+    smear = evaluate_interaction(libraries["smear"], libraries["charcoal"])
+    smudge = evaluate_interaction(libraries["smudge"], libraries["charcoal"])
+    print(f"\n{interaction_line(smear)}\n{interaction_line(smudge)}")
+    assert smear["carried_share"] > 0.05
+    assert smear["share_error"] <= 0.05
+    assert smear["seam_step_ratio"] <= 2.0
+    assert smudge["lift_error"] <= 0.1
+    assert smudge["anisotropy_log_ratio"] <= 0.4
+    for key in ("side_falloff_ratio", "end_falloff_ratio"):
+        least, largest = smudge[key]
+        assert 0.75 <= least and largest <= 1.35, key
 
 
 def test_bad_input_is_refused_clearly(libraries):

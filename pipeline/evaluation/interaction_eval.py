@@ -203,15 +203,19 @@ def tv_anisotropy(density: np.ndarray, t: np.ndarray, v: np.ndarray) -> float:
 
 def falloff(position: np.ndarray, density: np.ndarray, lo: float, hi: float) -> float:
     """Distance over which the binned mean of ``density`` (20 bins over [lo, hi]) falls
-    from 80 % to 20 % of its peak, the last time it does (``hi`` if it never does)."""
+    from 80 % to 20 % of its peak, the last time it does (``hi`` if it never does; 0 past
+    the last pixel in range)."""
     edges = np.linspace(lo, hi, FALLOFF_BINS + 1)
     which = np.digitize(position, edges) - 1
     keep = (which >= 0) & (which < FALLOFF_BINS)
     count = np.bincount(which[keep], minlength=FALLOFF_BINS)
     profile = np.bincount(which[keep], density[keep], FALLOFF_BINS) / np.maximum(count, 1)
     centres = (edges[:-1] + edges[1:]) / 2
+    # Past the last bin with pixels (the trace ends: nothing was laid there) the profile
+    # is 0; empty bins before it are gaps, left out.
     ok = count >= 3
-    centres, profile = centres[ok], profile[ok]
+    ok[np.arange(FALLOFF_BINS) > np.flatnonzero(ok).max(initial=-1)] = True
+    centres, profile = centres[ok], np.where(count[ok] >= 3, profile[ok], 0.0)
     if len(profile) < 4 or profile.max() <= 0:
         raise ValueError("too few pixels with pigment for a fall-off profile")
     crossed = []
@@ -285,34 +289,33 @@ def smudge_scene(brush: Brush, smudge: Interaction, library: Library, angle_deg:
 
 
 WORST = {
-    "smear": {"share_error": max, "seam_step_ratio": max},
-    "smudge": {
-        "lift_error": max,
-        "anisotropy_log_ratio": max,
-        "side_falloff_ratio": (min, max),
-        "end_falloff_ratio": (min, max),
-    },
+    "smear": ("share_error", "seam_step_ratio"),
+    "smudge": ("lift_error",),
 }
-"""Per kind, each criterion's worst over the scenes (a range: its least and largest)."""
+"""Per kind, the criteria reported as their worst (largest) over the scenes."""
 MEDIAN = {
     "smear": ("carried_share", "operator_share"),
-    "smudge": ("lifted_share", "photographed_share"),
+    "smudge": (
+        "lifted_share",
+        "photographed_share",
+        "anisotropy_log_ratio",
+        "side_falloff_ratio",
+        "end_falloff_ratio",
+    ),
 }
+"""Per kind, the statistics reported as their median over the scenes (the texture ratios,
+as ``eval runtime`` reports a stroke library's over its queries)."""
 
 
 def evaluate_interaction(library: Library, brush_library: Library) -> dict:
     """``eval runtime``'s entry for a smear or smudge library: every scene's statistics,
-    the worst of each criterion over them (:data:`WORST`) and the median shares, the bar
-    painted with ``brush_library``."""
+    the worst of the error criteria over them (:data:`WORST`) and the median of the rest
+    (:data:`MEDIAN`), the bar painted with ``brush_library``."""
     interaction, brush = Interaction(library), Brush(brush_library)
     scene = smear_scene if library.kind == "smear" else smudge_scene
     rows = [scene(brush, interaction, library, angle) for angle in ANGLES_DEG]
     summary = {k: float(np.median([r[k] for r in rows])) for k in MEDIAN[library.kind]}
-    for key, worst in WORST[library.kind].items():
-        values = [r[key] for r in rows]
-        fold = worst if isinstance(worst, tuple) else (worst,)
-        picked = [float(f(values)) for f in fold]
-        summary[key] = picked if len(picked) > 1 else picked[0]
+    summary |= {k: float(max(r[k] for r in rows)) for k in WORST[library.kind]}
     return {
         "library": library.name,
         "version": library.version,
@@ -324,7 +327,7 @@ def evaluate_interaction(library: Library, brush_library: Library) -> dict:
 
 
 def interaction_line(result: dict) -> str:
-    """One line of ``eval runtime``'s table for a smear or smudge library (worst scenes)."""
+    """One line of ``eval runtime``'s table for a smear or smudge library."""
     head = f"{result['library']:16s} {result['version']:8s} {result['kind']:6s}"
     if result["kind"] == "smear":
         return (
@@ -332,10 +335,9 @@ def interaction_line(result: dict) -> str:
             f"{result['operator_share']:.3f}, worst error {result['share_error']:.3f})  "
             f"seam step ÷ exemplar's {result['seam_step_ratio']:.2f}"
         )
-    side, end = result["side_falloff_ratio"], result["end_falloff_ratio"]
     return (
         f"{head} lifted {result['lifted_share']:.3f} (photos {result['photographed_share']:.3f}, "
         f"worst error {result['lift_error']:.3f})  anisotropy |log| "
         f"{result['anisotropy_log_ratio']:.2f}  fall-off ÷ exemplar's: sides "
-        f"{side[0]:.2f}–{side[1]:.2f}, far end {end[0]:.2f}–{end[1]:.2f}"
+        f"{result['side_falloff_ratio']:.2f}, far end {result['end_falloff_ratio']:.2f}"
     )

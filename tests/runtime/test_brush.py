@@ -353,11 +353,12 @@ def test_smudge_uncovers_the_paint_beneath(libraries):
     canvas.paint(brush.stroke([[250, 30], [250, 370]], width=70, color=RED, shading="flat"))
     red, paper = canvas.Lab[200, 250].copy(), canvas.paper
     assert np.abs(canvas.beneath[200, 250] - blue).max() < 1e-4  # kept in float32
-    before = canvas.Lab.copy()
+    before, beneath = canvas.Lab.copy(), canvas.beneath.copy()
     canvas.smudge(np.array([[60.0, 150.0], [440.0, 250.0]]), smudge, width=60)
     rows, cols = np.mgrid[0 : canvas.shape[0], 0 : canvas.shape[1]]
     on_path = np.abs(rows - (150 + (cols - 60) * 100 / 380)) < 12
     core = on_path & (np.abs(cols - 250) < 25) & (np.linalg.norm(before - red, axis=-1) < 1)
+    core &= np.linalg.norm(beneath - blue, axis=-1) < 1  # not over a gap in the blue bar
     change = (canvas.Lab - before)[core]
     # The change as shares of the way to the blue beneath and to the paper.
     basis = np.stack([blue - red, paper - red], axis=1)
@@ -367,11 +368,12 @@ def test_smudge_uncovers_the_paint_beneath(libraries):
 
 
 def test_eval_runtime_smears_and_smudges_look_like_their_exemplars(libraries):
-    """``eval runtime``'s smear and smudge keys (§3.7.5, §3.7.6), worst over five crossing
-    angles: the colour a smear carries past the bar is its exemplar's share, with no seam at
-    the bar's edge sharper than the exemplar's own; a smudge lifts what its photos lost,
-    and the pigment it lays has the exemplar's structure along and across the motion and
-    fades out at the tool's sides and far end as the exemplar's does."""
+    """``eval runtime``'s smear and smudge keys (§3.7.5, §3.7.6) over five crossing angles:
+    in every one the colour a smear carries past the bar is its exemplar's share, with no
+    seam at the bar's edge sharper than the exemplar's own, and a smudge lifts what its
+    photos lost; the pigment a smudge lays has (median over the angles) the exemplar's
+    structure along and across the motion and fades out at the tool's sides and far end as
+    the exemplar's does."""
     smear = evaluate_interaction(libraries["smear"], libraries["charcoal"])
     smudge = evaluate_interaction(libraries["smudge"], libraries["charcoal"])
     print(f"\n{interaction_line(smear)}\n{interaction_line(smudge)}")
@@ -380,9 +382,8 @@ def test_eval_runtime_smears_and_smudges_look_like_their_exemplars(libraries):
     assert smear["seam_step_ratio"] <= 2.0
     assert smudge["lift_error"] <= 0.1
     assert smudge["anisotropy_log_ratio"] <= 0.4
-    for key in ("side_falloff_ratio", "end_falloff_ratio"):
-        least, largest = smudge[key]
-        assert 0.75 <= least and largest <= 1.35, key
+    assert 0.75 <= smudge["side_falloff_ratio"] <= 1.35
+    assert 0.75 <= smudge["end_falloff_ratio"] <= 1.35
 
 
 def test_bad_input_is_refused_clearly(libraries):

@@ -8,10 +8,13 @@ The number of workers is ``PIPELINE_JOBS`` (an environment variable, because it 
 how fast a stage runs, never what it writes), by default the cores this process may use.
 With ``PIPELINE_SCHEDULER`` set the same items run on a Dask cluster instead
 (:mod:`pipeline.cluster`, docs/cluster.md), with the same results in the same order.
-A stage's items run through :func:`run_items`, each in a process of its own: a native
-crash (a decoder's segfault) costs that item only, and anything else an item raises is one
-``error:`` line naming it. :func:`ordered_map` is for work that is one computation split
-in parts (KM restarts, chart folds): an exception there is raised in order.
+A stage's items run through :func:`run_items`, in worker processes that take one item at a
+time: a native crash (a decoder's segfault) ends its worker and costs that item only (a
+new worker takes the next), and anything else an item raises is one ``error:`` line
+naming it. A worker runs item after item, so what an item loads (imports, numba's
+compiled code) is loaded once per worker, not once per item. :func:`ordered_map` is for
+work that is one computation split in parts (KM restarts, chart folds): an exception
+there is raised in order.
 
 As with any multiprocessing in Python, workers import the main module: a script that
 calls a function using :func:`ordered_map` needs an ``if __name__ == "__main__":`` guard
@@ -33,6 +36,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import forkserver
+from multiprocessing.connection import Connection
 from multiprocessing.connection import wait as connection_wait
 from pathlib import Path
 from typing import Literal, TypeVar
@@ -237,13 +241,21 @@ OS_FIXES = {
 """What to do about the operating-system errors an item meets most."""
 
 
-def _child(func: Callable[[T], ItemResult], item: T, connection, stage_pid: int) -> None:
-    """Run one item in its own process and send its result back."""
+def _serve(func: Callable[[T], ItemResult], requests, answers, stage_pid: int) -> None:
+    """A worker: run the items sent on ``requests`` one after another, each result sent
+    back on ``answers``, until None (or the stage's end of the pipe) comes."""
     exit_with(stage_pid)
     try:
-        connection.send(_guarded(func, item))
+        while True:
+            try:
+                item = requests.recv()
+            except EOFError:
+                return
+            if item is None:
+                return
+            answers.send(_guarded(func, item))
     finally:
-        connection.close()
+        answers.close()
 
 
 def _crashed(item: object, exitcode: int | None) -> ItemResult:
@@ -272,16 +284,17 @@ def _module(func: Callable) -> str:
 def isolated_map(
     func: Callable[[T], ItemResult], items: Iterable[T], desc: str, unit: str, out_dir: Path
 ) -> Iterator[ItemResult]:
-    """``func`` over ``items``, each in a process of its own (at most :func:`jobs` at once,
-    or on the Dask cluster of ``PIPELINE_SCHEDULER``: :mod:`pipeline.cluster`), results in
+    """``func`` over ``items`` in :func:`jobs` worker processes, one item at a time each
+    (or on the Dask cluster of ``PIPELINE_SCHEDULER``: :mod:`pipeline.cluster`), results in
     input order.
 
-    A crash of native code (a decoder's segfault) ends that item's process only: it comes
-    back as a failed item naming the signal, and the others go on. Every other error is an
-    ``error:`` line of its item (:func:`_guarded`). Processes are forked from a server that
-    has imported ``func``'s module once; ``func`` and the items must be picklable. Once
-    every item has finished, the temporaries a dead item process left in ``out_dir`` (the
-    folder the items write into) are removed: a retried item wrote its outputs whole.
+    A crash of native code (a decoder's segfault) ends that item's worker only: the item
+    comes back as a failed item naming the signal, a new worker takes the next one, and the
+    others go on. Every other error is an ``error:`` line of its item (:func:`_guarded`).
+    Workers are forked from a server that has imported ``func``'s module once; ``func`` and
+    the items must be picklable. Once every item has finished, the temporaries a dead
+    worker left in ``out_dir`` (the folder the items write into) are removed: a retried
+    item wrote its outputs whole.
     """
     yield from _isolated(func, list(items), desc, unit)
     for swept in sweep_temporaries(out_dir):
@@ -308,38 +321,97 @@ def _isolated(
         forkserver.ensure_running()
     bar = progress_bar(len(items), f"{desc} ({n} jobs)" if n > 1 else desc, unit)
     finished: dict[int, ItemResult] = {}
-    running: dict[int, tuple] = {}  # index -> (process, the end results arrive on)
+    workers: list[_Worker] = []
     front = 0
     try:
         for turn in range(len(items)):
             while turn not in finished:
-                while front < len(items) and len(running) < n:
-                    reader, writer = context.Pipe(duplex=False)
-                    process = context.Process(
-                        target=_child, args=(func, items[front], writer, os.getpid())
-                    )
-                    process.start()
-                    writer.close()
-                    running[front] = (process, reader)
-                    front += 1
-                ready = connection_wait([reader for _, reader in running.values()])
-                for i in [i for i, (_, reader) in running.items() if reader in ready]:
-                    process, reader = running.pop(i)
-                    try:
-                        finished[i] = reader.recv()
-                    except EOFError:  # the process died before it could answer
-                        process.join()
-                        finished[i] = _crashed(items[i], process.exitcode)
-                    reader.close()
-                    process.join()
+                for worker in [w for w in workers if w.item is None]:
+                    if front < len(items) and worker.hand(front, items[front]):
+                        front += 1
+                workers = [w for w in workers if w.item is not None or w.process.is_alive()]
+                while front < len(items) and len(workers) < n:
+                    workers.append(_Worker.start(context, func))
+                    if workers[-1].hand(front, items[front]):
+                        front += 1
+                busy = [w for w in workers if w.item is not None]
+                if not busy:  # every hand-out met a dead worker: start others
+                    continue
+                for worker in _answered(busy):
+                    i = worker.item
+                    finished[i] = worker.answer()
+                    if finished[i] is None:  # the process died before it could answer
+                        finished[i] = _crashed(items[i], worker.process.exitcode)
+                        workers.remove(worker)
                     bar.update()
             yield finished.pop(turn)
     finally:
-        for process, reader in running.values():
-            process.kill()
-            process.join()
-            reader.close()
+        for worker in workers:
+            worker.stop()
         bar.close()
+
+
+def _answered(busy: list[_Worker]) -> list[_Worker]:
+    """The busy workers that have answered (or died), once one has."""
+    ready = connection_wait([w.answers for w in busy])
+    return [w for w in busy if w.answers in ready]
+
+
+@dataclass
+class _Worker:
+    """A worker process of :func:`isolated_map`: it runs the items it is handed one at a
+    time (:func:`_serve`), so the imports and compiled code an item needs are loaded once
+    per worker, not once per item; ``item`` is the index of the one it runs, None if idle.
+    A native crash ends it and costs that item only; a new worker takes the next one."""
+
+    process: multiprocessing.process.BaseProcess
+    requests: Connection
+    answers: Connection
+    item: int | None = None
+
+    @classmethod
+    def start(cls, context, func: Callable[[T], ItemResult]) -> _Worker:
+        take, requests = context.Pipe(duplex=False)
+        answers, give = context.Pipe(duplex=False)
+        process = context.Process(target=_serve, args=(func, take, give, os.getpid()))
+        process.start()
+        take.close()
+        give.close()
+        return cls(process, requests, answers)
+
+    def hand(self, index: int, item: object) -> bool:
+        """Give the worker an item; False if it has died meanwhile (it is stopped)."""
+        try:
+            self.requests.send(item)
+        except OSError:  # a broken pipe: the process has gone
+            self.stop()
+            return False
+        self.item = index
+        return True
+
+    def answer(self) -> ItemResult | None:
+        """The result of its item, or None if the process died (it is stopped then)."""
+        try:
+            result = self.answers.recv()
+        except EOFError:
+            self.stop()
+            return None
+        self.item = None
+        return result
+
+    def stop(self) -> None:
+        """End the process: let an idle one finish, kill one still running an item."""
+        if self.item is None and self.process.is_alive():
+            try:
+                self.requests.send(None)
+            except OSError:
+                pass
+            self.process.join(timeout=5)
+        if self.process.is_alive():
+            self.process.kill()
+        self.process.join()
+        self.requests.close()
+        self.answers.close()
 
 
 def run_items(

@@ -131,7 +131,7 @@ CRASHED = {
 
 @pytest.mark.parametrize("n_jobs", ["1", "3", "local:2"])
 def test_a_crash_or_an_error_costs_its_item_only(monkeypatch, capsys, tmp_path, n_jobs):
-    """Each item runs in its own process: a segfault, a MemoryError, a full disk and a bug
+    """A segfault ends its worker only, and it, a MemoryError, a full disk and a bug
     each give one ``error:`` line naming the item, in input order, and every other item
     is done — with one job as with three, and on a Dask cluster of two worker processes
     (where the segfaulting item is retried on restarted workers, then given up)."""
@@ -155,6 +155,27 @@ def test_a_crash_or_an_error_costs_its_item_only(monkeypatch, capsys, tmp_path, 
         "note: item 6",
         "note: item 7",
     ]
+
+
+def _pid_or_crash(x: int) -> ItemResult:
+    """The worker's pid as the item's note; item 3 segfaults its worker."""
+    if x == 3:
+        os.kill(os.getpid(), signal.SIGSEGV)
+    time.sleep(0.02)
+    return ItemResult("done", [str(os.getpid())])
+
+
+def test_workers_take_item_after_item_and_a_crash_replaces_one(monkeypatch, tmp_path):
+    """Two jobs, ten items: two worker processes run them all (what an item loads is loaded
+    once per worker); the segfault of item 3 ends its worker, a third takes over."""
+    monkeypatch.setenv("PIPELINE_JOBS", "2")
+    results = list(isolated_map(_pid_or_crash, range(10), "pids", "item", tmp_path))
+    pids = [int(r.messages[0]) for i, r in enumerate(results) if i != 3]
+    assert results[3].outcome == "failed" and "SIGSEGV" in results[3].messages[0]
+    assert len(set(pids)) == 3, pids
+    assert os.getpid() not in pids
+    before, after = set(pids[:3]), set(pids[3:])
+    assert len(before) <= 2 and len(after) <= 2 and after - before  # a new worker after it
 
 
 def _note_pids_and_wait(path: str) -> ItemResult:

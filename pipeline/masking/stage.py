@@ -371,8 +371,8 @@ def mask_one(
 def run_mask(
     inputs: list[Path], out_dir: Path, params: dict, matte: str, px_per_mm: float | None = None
 ) -> int:
-    """Mask every decoded capture, each in a process of its own; one line per failure, the
-    others go on; exit status."""
+    """Mask every decoded capture in worker processes; one line per failure, the others go
+    on; exit status."""
     sweep_stopped_run(out_dir, "mask")
     failed, tiles, overviews = 0, [], []
     work = partial(mask_one, out_dir=out_dir, params=params, matte=matte, px_per_mm=px_per_mm)

@@ -53,7 +53,11 @@ uses one (directly or through another fixture) gets these markers."""
 
 def pytest_configure(config: pytest.Config) -> None:
     for name, meaning in (
-        ("slow", "simulates, decodes or builds whole sessions (./run test -m 'not slow')"),
+        (
+            "slow",
+            "simulates, decodes or builds whole sessions, or fits for half a minute"
+            " (./run test -m 'not slow')",
+        ),
         ("e2e", "runs the pipeline end to end: dvc repro in a fresh clone, a real scan"),
         ("browser", "drives the annotation UI in headless Chromium"),
     ):

@@ -76,7 +76,8 @@ def test_km_reproduces_its_chart_and_glazes_yellow_over_blue(paints):
     others = Chart(thick.B, thick.C, thick.S)
     hue_error = {}
     for method in ("km", "alpha"):
-        kwargs = {"weights": weights} if method == "km" else {}
+        # K fixed: the choice of K is test_km_primaries_are_chosen_on_the_training_chart_alone's.
+        kwargs = {"weights": weights, "k": 3} if method == "km" else {}
         guess = predict(fit(others, method, **kwargs), thick.B[yellow], thick.B[blue])
         hue_error[method] = abs((_hue(guess) - _hue(truth) + 180) % 360 - 180)
     print(
@@ -131,6 +132,7 @@ def test_unknown_model_is_refused():
         fit(Chart(np.zeros((2, 3)), np.zeros((2, 2, 3)), np.zeros(3)), "oil")
 
 
+@pytest.mark.slow  # two fits with the K choice's hold-one-out: ≈ 30 s
 def test_km_primaries_are_chosen_on_the_training_chart_alone(paints):
     """K is chosen by a hold-one-out on the chart a model is fitted on: scrambling the cells
     of the pigment an evaluation holds out changes neither the K chosen without it nor the

@@ -4,9 +4,10 @@ exemplars (docs/stages/decode.md, docs/stages/charts.md, docs/runtime.md, docs/p
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from pipeline.errors import InputError
@@ -90,12 +91,13 @@ def _charts(args: argparse.Namespace) -> int:
 INTERACTION_KINDS = ("smear", "smudge")
 
 
-def _latest_releases() -> list:
-    """The latest release of every library under ``processed/libraries``."""
+def _latest_releases() -> Iterator:
+    """The latest release of every library under ``processed/libraries``, loaded one by one
+    as they are asked for."""
     from pipeline.library import latest_release, load
 
     names = sorted(p.name for p in Path("processed/libraries").glob("*") if p.is_dir())
-    return [load(latest_release(name)) for name in names]
+    return (load(latest_release(name)) for name in names)
 
 
 def _runtime_libraries(paths: list[Path] | None, kinds: tuple[str, ...]) -> list:
@@ -123,15 +125,14 @@ def _runtime_libraries(paths: list[Path] | None, kinds: tuple[str, ...]) -> list
 def _shape_brush(strokes: list):
     """The stroke library that paints the bar of the smear and smudge scenes: the first
     shape library measured, else the latest shape release."""
-    shapes = [lib for lib in strokes if lib.kind == "shape"]
-    shapes = shapes or [lib for lib in _latest_releases() if lib.kind == "shape"]
-    if not shapes:
-        raise InputError(
-            "processed/libraries",
-            "smears and smudges are measured over a shape library's paint; none is released",
-            "give --library a shape library too",
-        )
-    return shapes[0]
+    for library in itertools.chain(strokes, _latest_releases()):
+        if library.kind == "shape":
+            return library
+    raise InputError(
+        "processed/libraries",
+        "smears and smudges are measured over a shape library's paint; none is released",
+        "give --library a shape library too",
+    )
 
 
 def _runtime(args: argparse.Namespace) -> int:

@@ -155,7 +155,7 @@ def smear_scene(brush: Brush, smear: Interaction, library: Library, angle_deg: f
     plain.paint(stroke)
     smeared.paint(stroke, smear=smear)
     share = share_towards(smeared.Lab[canvas], plain.Lab[canvas], bar)
-    op = next(o for o in smear.operators if o.id == region.exemplar)
+    op = smear.choose(region.crossing)
     u, v = (stroke.uv[local][..., k].astype(np.float64) for k in (0, 1))
     full = stroke.coverage[local] >= SOLID
     t = across_omega(u, v, c.entry, c.exit, trailing_end(op, c))
@@ -254,7 +254,7 @@ def smudge_scene(brush: Brush, smudge: Interaction, library: Library, angle_deg:
     if region.exemplar not in used:
         raise ValueError(f"the smudge used {used}, not the region's {region.exemplar}")
     c: Crossing = region.crossing
-    op = next(o for o in smudge.operators if o.id == region.exemplar)
+    op = smudge.choose(region.crossing)
     u, v = uv[..., 0], uv[..., 1]
     t = across_omega(u, v, c.entry, c.exit, trailing_end(op, c))
     after = canvas.Lab[window]

@@ -368,7 +368,8 @@ def warp_operator(
     end = trailing_end(op, crossing)
     known = np.nan_to_num(u, nan=-1.0)
     near = (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0) & (known >= crossing.entry.min())
-    near &= known <= end + beyond * (end - crossing.entry.min())  # where 0 ≤ t ≤ 2 + beyond
+    # Every pixel with t ≤ 2 + beyond, and a few more (Ω's exit lies past its earliest entry).
+    near &= known <= end + beyond * (end - crossing.entry.min())
     t = across_omega(u[near], v[near], crossing.entry, crossing.exit, end)
     inside = (t >= 0.0) & (t <= 2.0 + beyond)
     where = np.flatnonzero(near)[inside]

@@ -15,6 +15,7 @@ from pipeline.evaluation.interaction_eval import (
     bar_canvas,
     evaluate_interaction,
     interaction_line,
+    share_towards,
 )
 from pipeline.evaluation.mask_eval import true_exemplar
 from pipeline.evaluation.runtime_eval import evaluate_library, report_line
@@ -229,8 +230,7 @@ def test_smear_drags_the_crossed_paint_along(libraries):
     full = stroke.coverage >= 0.99
     red = plain.Lab[window]
     # The share of blue in each painted pixel: where its colour lies from red towards blue.
-    towards = blue - red
-    share = ((smeared.Lab[window] - red) * towards).sum(-1) / (towards * towards).sum(-1)
+    share = share_towards(smeared.Lab[window], red, blue)
     c = region.crossing
     operator = next(o for o in smear.operators if o.id == region.exemplar)
     t = across_omega(u, stroke.uv[..., 1], c.entry, c.exit, trailing_end(operator, c))

@@ -1,9 +1,11 @@
 // The painting studio (pipeline/studio/server.py). While a stroke is drawn its raw path
 // shows at once on the ink layer; on pointer-up the server synthesises it from the chosen
 // library, lays it on the painting and answers the changed window, which replaces the
-// raw path. Strokes are sent one at a time, in the order they were drawn.
+// raw path. Strokes are sent one at a time, in the order they were drawn. Space + drag
+// or the middle button pans, Ctrl + wheel zooms at the cursor (zoom.js).
 
 import { request, call } from "/common/http.js";
+import { Zoom } from "./zoom.js";
 
 const $ = (id) => document.getElementById(id);
 const picture = $("picture");
@@ -16,9 +18,15 @@ let libraries = [];
 let handChosen = false; // the user picked a hand (or the taper) themselves
 let name = null;
 let drawing = null; // {points, pressure, pointerType} while the pointer is down
+let panning = null; // the last client point while the view is dragged
+let spaceHeld = false;
 let queue = Promise.resolve(); // the strokes and history calls, one after another
 let pending = 0;
 document.body.dataset.pending = "0";
+const zoom = new Zoom($("stage"), $("sheet"), [picture, ink], (scale) => {
+  $("zoom-value").textContent = `${Math.round(scale * 100)} %`;
+  document.body.dataset.zoom = String(scale);
+});
 
 function say(text, error = false) {
   status.textContent = text;
@@ -61,6 +69,7 @@ async function open(painting) {
   const doc = await call("GET", `/api/paintings/${encodeURIComponent(name)}`);
   const [w, h] = doc.canvas;
   for (const c of [picture, ink]) { c.width = w; c.height = h; }
+  zoom.reset(w, h);
   await drawPng(await call("GET", `/api/paintings/${encodeURIComponent(name)}/canvas.png`));
   $("export").href = `/api/paintings/${encodeURIComponent(name)}/canvas.png`;
   $("export").download = `${name}.png`;
@@ -100,10 +109,14 @@ function position(event) {
   return [Math.round(x * 100) / 100, Math.round(y * 100) / 100];
 }
 
+function opacity() {
+  return Number($("opacity").value) / 100;
+}
+
 function inkSegment(from, to, p) {
   const g = ink.getContext("2d");
   g.strokeStyle = $("colour").value;
-  g.globalAlpha = 0.5;
+  g.globalAlpha = 0.5 * opacity();
   g.lineCap = "round";
   g.lineWidth = Math.max(1, Number($("width").value) * p);
   g.beginPath();
@@ -119,6 +132,12 @@ function pose(e) {
 }
 
 ink.addEventListener("pointerdown", (event) => {
+  if (event.button === 1 || (spaceHeld && event.button === 0)) {
+    event.preventDefault();
+    ink.setPointerCapture(event.pointerId);
+    panning = [event.clientX, event.clientY];
+    return;
+  }
   if (!name || event.button !== 0) return;
   ink.setPointerCapture(event.pointerId);
   drawing = { points: [position(event)], pressure: [event.pressure], pointerType: event.pointerType,
@@ -126,6 +145,14 @@ ink.addEventListener("pointerdown", (event) => {
 });
 
 ink.addEventListener("pointermove", (event) => {
+  if (panning) {
+    // Whole px only (a scroll offset is whole px): the rest waits for the next move.
+    const dx = Math.round(event.clientX - panning[0]);
+    const dy = Math.round(event.clientY - panning[1]);
+    zoom.pan(dx, dy);
+    panning = [panning[0] + dx, panning[1] + dy];
+    return;
+  }
   if (!drawing) return;
   const samples = event.getCoalescedEvents ? event.getCoalescedEvents() : [event];
   for (const e of samples.length ? samples : [event]) {
@@ -139,7 +166,8 @@ ink.addEventListener("pointermove", (event) => {
   }
 });
 
-function finish(event) {
+function finish() {
+  panning = null;
   if (!drawing) return;
   const { points, pressure, pointerType, pose: poses } = drawing;
   drawing = null;
@@ -165,6 +193,7 @@ function finish(event) {
   }
   else if ($("hand").value) stroke.hand = $("hand").value;
   else stroke.pressure = taper(points);
+  if (opacity() < 1) stroke.opacity = opacity();
   if (t === "glaze") { stroke.pigment = $("pigment").value; stroke.method = $("method").value; }
   if (t === "smear") stroke.smear = $("smear").value;
   send(stroke);
@@ -214,11 +243,44 @@ function history(action) {
 
 $("undo").addEventListener("click", () => history("undo"));
 $("redo").addEventListener("click", () => history("redo"));
+// Keys that act on the view, unless a field is being typed in.
+const VIEW_KEYS = { "+": () => zoom.step(1), "=": () => zoom.step(1), "-": () => zoom.step(-1),
+  "0": () => zoom.fit(), "1": () => zoom.set(1) };
+
+function typing(event) {
+  return event.target.matches("input:not([type=range]):not([type=radio]), select, textarea");
+}
+
 document.addEventListener("keydown", (event) => {
   if ((event.ctrlKey || event.metaKey) && event.key.toLowerCase() === "z") {
     event.preventDefault();
     history(event.shiftKey ? "redo" : "undo");
+  } else if (event.key === " " && !typing(event)) {
+    event.preventDefault(); // no page scroll: Space + drag pans
+    spaceHeld = true;
+    ink.classList.add("pan");
+  } else if (VIEW_KEYS[event.key] && !event.ctrlKey && !event.metaKey && !typing(event)) {
+    event.preventDefault();
+    VIEW_KEYS[event.key]();
   }
+});
+document.addEventListener("keyup", (event) => {
+  if (event.key !== " " || !spaceHeld) return;
+  event.preventDefault(); // a focused button is not pressed by the Space that panned
+  spaceHeld = false;
+  ink.classList.remove("pan");
+});
+ink.addEventListener("mousedown", (event) => { if (event.button === 1) event.preventDefault(); });
+$("stage").addEventListener("wheel", (event) => {
+  if (!event.ctrlKey && !event.metaKey) return; // a plain wheel scrolls (pans)
+  event.preventDefault();
+  zoom.set(zoom.scale * Math.exp(-event.deltaY * 0.0015), [event.clientX, event.clientY]);
+}, { passive: false });
+$("zoom-in").addEventListener("click", () => zoom.step(1));
+$("zoom-out").addEventListener("click", () => zoom.step(-1));
+$("zoom-fit").addEventListener("click", () => zoom.fit());
+$("opacity").addEventListener("input", () => {
+  $("opacity-value").textContent = `${$("opacity").value} %`;
 });
 for (const radio of document.querySelectorAll("input[name=tool]")) {
   radio.addEventListener("change", showTool);

@@ -87,9 +87,14 @@ class Canvas:
         return interaction.regions(uv, self.coverage[canvas], self.Lab[canvas], spine)
 
     def paint(
-        self, stroke: Stroke, pigment: Pigment | None = None, smear: Interaction | None = None
+        self,
+        stroke: Stroke,
+        pigment: Pigment | None = None,
+        smear: Interaction | None = None,
+        opacity: float = 1.0,
     ) -> list[str]:
-        """Lay a stroke on the canvas (plain alpha compositing, or through ``pigment``).
+        """Lay a stroke on the canvas (plain alpha compositing, or through ``pigment``),
+        its coverage × ``opacity`` (a thinner layer of the same paint).
 
         With a ``smear`` library the paint the stroke crosses is dragged into it (§3.7.5):
         per interaction region in ascending u, ``Cⁿ = αₙ C_bⁿ + (1 − αₙ) Cⁿ⁻¹`` from the
@@ -106,8 +111,9 @@ class Canvas:
         cover = stroke.coverage[rows, cols]
         rows, cols = rows - local[0].start, cols - local[1].start
         h, w = canvas[0].stop - canvas[0].start, canvas[1].stop - canvas[1].start
+        # The stroke's pixels are its own (at opacity 1), however thin the layer.
         laid = (cover >= MIN_COVERAGE) & (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-        on, cover = (rows[laid], cols[laid]), cover[laid]
+        on, cover = (rows[laid], cols[laid]), cover[laid] * opacity
         window = self.Lab[canvas]
         bg = window[on]
         fg = stroke.pixel_solid[laid]
@@ -122,7 +128,8 @@ class Canvas:
         self.beneath[canvas][on] = bg
         self.beneath_coverage[canvas][on] = self.coverage[canvas][on]
         window[on] = bg + cover[:, None] * (top - bg)
-        np.maximum(self.coverage[canvas], stroke.coverage[local], out=self.coverage[canvas])
+        laid_coverage = stroke.coverage[local] * opacity
+        np.maximum(self.coverage[canvas], laid_coverage, out=self.coverage[canvas])
         return used
 
     def tool_window(
@@ -148,7 +155,9 @@ class Canvas:
         uv = pixels_uv(query, pixels, (x0, y0), (y1 - y0, x1 - x0), np.float64)
         return query, (slice(y0, y1), slice(x0, x1)), uv
 
-    def smudge(self, points, smudge: Interaction, width: float, pressure=None) -> list[str]:
+    def smudge(
+        self, points, smudge: Interaction, width: float, pressure=None, opacity: float = 1.0
+    ) -> list[str]:
         """Smudge the canvas along a path with a transparent tool ``width`` px wide (§3.7.6).
 
         Per interaction region in ascending u, the share of paint the tool takes (the
@@ -156,7 +165,8 @@ class Canvas:
         what lay beneath it (:attr:`beneath`: the paper under a single layer), then the
         region's integrated background colour C_b is laid onto the canvas with alpha = the
         operator's positive part; both × the warped blending-attenuation mask, fading out
-        at the tool's edges. Returns the smudge exemplars used, in u order.
+        at the tool's edges; both × ``opacity`` (a lighter touch). Returns the smudge
+        exemplars used, in u order.
 
         Raises
         ------
@@ -175,14 +185,16 @@ class Canvas:
         window, cover = self.Lab[canvas], self.coverage[canvas]
         beneath, beneath_cover = self.beneath[canvas], self.beneath_coverage[canvas]
         for region in self._regions(uv, query, smudge, canvas, (x0, y0)):
+            # The tool's pixels are its own (at opacity 1), however light its touch.
             lift = region.taken >= MIN_COVERAGE
-            taken = region.taken[lift]
+            taken = region.taken[lift] * opacity
             window[lift] += taken[:, None] * (beneath[lift] - window[lift])
             cover[lift] = beneath_cover[lift] + (1.0 - taken) * (cover[lift] - beneath_cover[lift])
             on = region.alpha >= MIN_COVERAGE
+            alpha = region.alpha * opacity
             beneath[on], beneath_cover[on] = window[on], cover[on]
-            window[on] += region.alpha[on][:, None] * (region.colour[on] - window[on])
-            np.maximum(cover, region.alpha, out=cover)
+            window[on] += alpha[on][:, None] * (region.colour[on] - window[on])
+            np.maximum(cover, alpha, out=cover)
             used.append(region.exemplar)
         return used
 

@@ -88,9 +88,11 @@ def main(args: argparse.Namespace) -> int:
         elif args.painting:
             canvas, out = _painting_canvas(args.painting, args.libraries), args.out
         else:
-            canvas, strokes = render_paths(load(args.library), read_path_file(args.path))
+            spec = read_path_file(args.path)
+            canvas, strokes = render_paths(load(args.library), spec)
             out = args.out
-            svg = strokes_svg(strokes, canvas) if args.svg else None
+            opacity = [s["opacity"] for s in spec["strokes"]]
+            svg = strokes_svg(strokes, canvas, opacity) if args.svg else None
     except (ValueError, LibraryError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -232,6 +232,8 @@ def _stroke_json(stroke: dict) -> dict:
         out["pressure"] = stroke["pressure"].tolist()
     if out.get("width") is None:
         out.pop("width", None)
+    if out.get("opacity") == 1.0:
+        out.pop("opacity")
     return out
 
 
@@ -293,7 +295,9 @@ class Painter:
                 pressure = hand.pressure(stroke["points"])
             if tool == "smudge":
                 smudge = self._tool("interaction", key, Interaction)
-                canvas.smudge(stroke["points"], smudge, stroke["width"], pressure)
+                canvas.smudge(
+                    stroke["points"], smudge, stroke["width"], pressure, stroke["opacity"]
+                )
                 return _path_window(stroke, canvas)
             brush = self._tool("brush", key, open_brush)
             shading = "flat" if tool in ("glaze", "eraser") else stroke["shading"]
@@ -310,7 +314,7 @@ class Painter:
             if tool == "smear":
                 self._check_kind(stroke["smear"], ("smear",), "smear's drag")
                 smear = self._tool("interaction", stroke["smear"], Interaction)
-            canvas.paint(painted, pigment, smear=smear)
+            canvas.paint(painted, pigment, smear=smear, opacity=stroke["opacity"])
         except ValueError as exc:
             raise PaintingError(str(exc)) from None
         (ys, xs), _ = canvas.window(painted)

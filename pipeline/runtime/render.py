@@ -3,7 +3,7 @@
 A path file is one stroke or a list of strokes, each::
 
     {"points": [[x, y], ...], "pressure": [p, ...], "width": 40, "color": "#a02020",
-     "shading": "exemplar"}
+     "shading": "exemplar", "opacity": 1.0}
 
 optionally inside ``{"canvas": [width, height], "paper": "#ffffff", "strokes": [...]}``.
 """
@@ -36,8 +36,9 @@ def read_path_file(path: Path) -> dict:
     """The strokes and canvas of a path file, checked, or a ValueError naming what is wrong.
 
     Returns ``{"strokes": [...], "canvas": (width, height) or None, "paper": colour}``, each
-    stroke ``{"points": (m, 2), "pressure": (m,), "width": px or None, "color", "shading"}``
-    with every value of the right type and range (:func:`check_path`'s points and pressure).
+    stroke ``{"points": (m, 2), "pressure": (m,), "width": px or None, "color", "shading",
+    "opacity"}`` with every value of the right type and range (:func:`check_path`'s points
+    and pressure).
     """
     try:
         spec = json.loads(Path(path).read_bytes())
@@ -98,12 +99,16 @@ def check_stroke(stroke: object, where: str) -> dict:
     shading = stroke.get("shading", "exemplar")
     if shading not in SHADINGS:
         raise ValueError(f"{where}: shading must be one of {', '.join(SHADINGS)}")
+    opacity = stroke.get("opacity", 1.0)
+    if isinstance(opacity, bool) or not isinstance(opacity, int | float) or not 0 < opacity <= 1:
+        raise ValueError(f"{where}: opacity must be a number in (0, 1]")
     return {
         "points": points,
         "pressure": pressure,
         "width": None if width is None else float(width),
         "color": color,
         "shading": shading,
+        "opacity": float(opacity),
     }
 
 
@@ -123,20 +128,20 @@ def render_paths(library: Library, spec: dict) -> tuple[Canvas, list[Stroke]]:
         strokes.append(
             brush.stroke(s["points"], s["pressure"], s["width"], s["color"], s["shading"])
         )
-        canvas.paint(strokes[-1])
+        canvas.paint(strokes[-1], opacity=s["opacity"])
     return canvas, strokes
 
 
-def strokes_svg(strokes: list[Stroke], canvas: Canvas) -> str:
+def strokes_svg(strokes: list[Stroke], canvas: Canvas, opacity: list[float] | None = None) -> str:
     """The strokes as an SVG of the canvas's size: each one's outline (a decorative
     stroke's SDF level set, any other's coverage at one half) filled with the median of
-    its solid colour."""
+    its solid colour, at its ``opacity`` (1 each by default)."""
     layers = []
-    for stroke in strokes:
+    for stroke, alpha in zip(strokes, opacity or [1.0] * len(strokes), strict=True):
         field = stroke.sdf if isinstance(stroke, DecoStroke) else 0.5 - stroke.coverage
         solid = stroke.pixel_solid if len(stroke.pixel_solid) else stroke.solid_elsewhere[None]
         colour = lab_to_hex(np.median(np.asarray(solid), axis=0))
-        layers.append((path_data(level_set(field), stroke.origin), colour))
+        layers.append((path_data(level_set(field), stroke.origin), colour, alpha))
     height, width = canvas.Lab.shape[:2]
     return svg_document(layers, width, height, lab_to_hex(canvas.paper))
 

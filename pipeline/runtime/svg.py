@@ -96,11 +96,13 @@ def path_data(paths: list[np.ndarray], origin: tuple[float, float] = (0.0, 0.0))
     return " ".join(parts)
 
 
-def svg_document(layers: list[tuple[str, str]], width: int, height: int, paper: str) -> str:
+def svg_document(layers: list[tuple[str, str, float]], width: int, height: int, paper: str) -> str:
     """An SVG of ``width × height`` px on ``paper`` (``#rrggbb``): one filled path per
-    ``(path data, #rrggbb)`` layer, even-odd, in order."""
+    ``(path data, #rrggbb, opacity)`` layer, even-odd, in order."""
     body = "\n".join(
-        f'  <path d="{d}" fill="{colour}" fill-rule="evenodd"/>' for d, colour in layers if d
+        f'  <path d="{d}" fill="{colour}"{_opacity(alpha)} fill-rule="evenodd"/>'
+        for d, colour, alpha in layers
+        if d
     )
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
@@ -108,3 +110,8 @@ def svg_document(layers: list[tuple[str, str]], width: int, height: int, paper: 
         f'viewBox="0 0 {width} {height}">\n'
         f'  <rect width="{width}" height="{height}" fill="{paper}"/>\n{body}\n</svg>\n'
     )
+
+
+def _opacity(alpha: float) -> str:
+    """The ``fill-opacity`` attribute of a translucent layer; nothing for an opaque one."""
+    return "" if alpha >= 1.0 else f' fill-opacity="{alpha:.4g}"'

@@ -272,6 +272,128 @@ def test_every_tool_on_one_painting(browser, studio):
     assert errors == []
 
 
+def _view(page) -> dict:
+    """The ink layer's box on screen, the stage's scroll and the zoom."""
+    return page.evaluate(
+        """() => {
+          const r = document.getElementById('ink').getBoundingClientRect();
+          const s = document.getElementById('stage');
+          return {left: r.left, top: r.top, width: r.width,
+                  zoom: Number(document.body.dataset.zoom), scroll: [s.scrollLeft, s.scrollTop],
+                  stage: s.getBoundingClientRect().toJSON()};
+        }"""
+    )
+
+
+def _drag(page, start, end, button: str, steps: int = 8, modifiers: int = 0) -> None:
+    """A drag in client px with one mouse button held."""
+    cdp = page.context.new_cdp_session(page)
+    held = {"left": 1, "middle": 4}[button]
+    for k in range(steps + 1):
+        x, y = (a + (b - a) * k / steps for a, b in zip(start, end, strict=True))
+        kind = "mousePressed" if k == 0 else "mouseMoved"
+        cdp.send("Input.dispatchMouseEvent", {"type": kind, "x": x, "y": y, "button": button,
+                 "buttons": held, "clickCount": 1, "modifiers": modifiers})  # fmt: skip
+    cdp.send("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": end[0], "y": end[1],
+             "button": button, "buttons": 0, "clickCount": 1})  # fmt: skip
+    cdp.detach()
+
+
+def _set_opacity(page, percent: int) -> None:
+    page.eval_on_selector(
+        "#opacity", f"e => {{ e.value = {percent}; e.dispatchEvent(new Event('input')); }}"
+    )
+
+
+def _darkness(png: bytes, rows: slice) -> float:
+    """Σ (paper L* − L*) over a band of rows: how much paint lies there."""
+    from pipeline.colorimetry.colour_science import colour
+
+    with Image.open(io.BytesIO(png)) as image:
+        rgb = np.asarray(image.convert("RGB"), np.float64)[rows] / 255
+    L = colour.XYZ_to_Lab(colour.sRGB_to_XYZ(rgb))[..., 0]
+    return float((np.median(L) - L).clip(0).sum())
+
+
+def test_zoom_pan_and_opacity_keep_strokes_where_they_are_drawn(browser, studio):
+    """A painting larger than the window opens fitted; a stroke drawn at any zoom and
+    scroll lands on the painting's pixels under the cursor; Ctrl + wheel zooms about the
+    cursor; the middle button and Space + drag pan without painting; a stroke at opacity
+    40 % lays about 40 % of the paint of the same stroke at 100 %."""
+    _create(studio.url, "big", 1800, 1400)
+    page, errors = _open(browser, studio.url)
+    _painted(page, 0)
+    view = _view(page)
+    z = view["zoom"]
+    print(f"\n1800 × 1400 opened at zoom {z:.3f}, shown {view['width']:.0f} CSS px wide")
+    assert z < 1 and abs(view["width"] - 1800 * z) < 1
+    n = 40
+    for row, percent in ((300, 100), (900, 40)):
+        _set_opacity(page, percent)
+        line = [((300 + 600 * i / (n - 1)) * z, row * z) for i in range(n)]
+        _draw(page, line, [0.5] * n, "mouse")
+        _painted(page, 1 + (row == 900))
+    strokes = json.loads((studio.paintings / "big.json").read_text())["strokes"]
+    last = 300 + 600 * (n - 2) / (n - 1)  # the pointer's last move (its release adds none)
+    for stroke, row in zip(strokes, (300, 900), strict=True):
+        xy = np.asarray(stroke["points"])
+        assert np.abs(xy[[0, -1]] - [[300, row], [last, row]]).max() < 1.5 / z
+    assert "opacity" not in strokes[0] and strokes[1]["opacity"] == 0.4
+    png = _canvas(studio.url, "big")
+    full, light = _darkness(png, slice(200, 400)), _darkness(png, slice(800, 1000))
+    print(f"paint laid at opacity 40 % ÷ 100 %: {light / full:.3f}")
+    assert 0.3 <= light / full <= 0.5
+    page.screenshot(path=str(SHOTS / "studio-fitted-opacity.png"))
+    _set_opacity(page, 100)
+
+    page.keyboard.press("1")
+    page.click("#zoom-in")
+    page.click("#zoom-in")
+    view = _view(page)
+    assert view["zoom"] == 2 and abs(view["width"] - 3600) < 1  # 100 % → 150 % → 200 %
+    stage = view["stage"]
+    at = (stage["x"] + stage["width"] / 2, stage["y"] + stage["height"] / 2)
+    under = [(at[0] - view["left"]) / 2, (at[1] - view["top"]) / 2]
+    cdp = page.context.new_cdp_session(page)
+    cdp.send(
+        "Input.dispatchMouseEvent",
+        {"type": "mouseWheel", "x": at[0], "y": at[1], "deltaX": 0, "deltaY": -200, "modifiers": 2},
+    )  # fmt: skip  (2: Ctrl)
+    cdp.detach()
+    page.wait_for_function("() => Number(document.body.dataset.zoom) > 2")
+    view = _view(page)
+    z = view["zoom"]
+    still = [(at[0] - view["left"]) / z, (at[1] - view["top"]) / z]
+    moved = np.subtract(still, under)
+    print(f"Ctrl + wheel: zoom 2 → {z:.3f}, the point under the cursor moved {moved} px")
+    assert abs(z - 2 * math.exp(0.3)) < 1e-6 and np.abs(moved).max() < 1.0
+
+    scroll = view["scroll"]
+    _drag(page, at, (at[0] - 200, at[1] - 120), "middle")
+    assert np.allclose(np.subtract(_view(page)["scroll"], scroll), [200, 120], atol=1)
+    page.keyboard.down(" ")
+    _drag(page, at, (at[0] + 100, at[1] + 50), "left")
+    page.keyboard.up(" ")
+    view = _view(page)
+    assert np.allclose(np.subtract(view["scroll"], scroll), [100, 70], atol=1)
+    assert page.evaluate("() => document.body.dataset.strokes") == "2"  # panning paints nothing
+
+    # A short stroke where the view now is: it lands on the pixels under the cursor.
+    start = [(at[0] - view["left"]) / z, (at[1] - view["top"]) / z]
+    line = [((start[0] + 120 * i / (n - 1)) * z, start[1] * z) for i in range(n)]
+    _draw(page, line, [0.5] * n, "mouse")
+    _painted(page, 3)
+    xy = np.asarray(json.loads((studio.paintings / "big.json").read_text())["strokes"][2]["points"])
+    assert np.abs(xy[0] - start).max() < 1.5 / z
+    ink = _ink(_canvas(studio.url, "big"))
+    y, x = round(start[1]), round(start[0])
+    print(f"stroke at zoom {z:.2f} after panning: drawn from canvas ({x}, {y})")
+    assert ink[y - 4 : y + 5, x + 20 : x + 100].mean() > 0.5  # ink under the cursor's path
+    assert not ink[y + 60 : y + 120, x + 20 : x + 100].any()
+    page.screenshot(path=str(SHOTS / "studio-zoomed.png"))
+    assert errors == []
+
+
 def test_bad_input_leaves_the_painting_as_it_was(studio, libraries, tmp_path):
     """A malformed stroke, a 10 MB path, a library that is not released, a tampered
     library: a clear error, and the painting file and canvas unchanged."""

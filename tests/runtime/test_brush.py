@@ -367,6 +367,33 @@ def test_smudge_uncovers_the_paint_beneath(libraries):
     assert to_blue > 0.1 and abs(to_paper) < 0.1 * to_blue
 
 
+def test_opacity_lays_a_thinner_layer_and_a_lighter_touch(libraries):
+    """A stroke at opacity 0.4 changes every pixel by 0.4 of what the same stroke does at
+    full opacity; a smudge at opacity 0.5 lifts and lays about half of what it does at 1."""
+    brush, smudge = Brush(libraries["charcoal"]), Interaction(libraries["smudge"])
+    stroke = brush.stroke([[40, 240], [460, 120]], width=50, color=RED)
+    before = bar_canvas(brush)
+    changes = {}
+    for opacity in (1.0, 0.4):
+        canvas = bar_canvas(brush)
+        canvas.paint(stroke, opacity=opacity)
+        changes[opacity] = canvas.Lab - before.Lab
+    moved = np.linalg.norm(changes[1.0], axis=-1) > 1.0
+    ratio = (changes[0.4][moved] / changes[1.0][moved])[np.abs(changes[1.0][moved]) > 0.5]
+    print(f"\nopacity 0.4 ÷ 1: change per pixel {ratio.min():.4f}…{ratio.max():.4f}")
+    assert moved.sum() > 5000 and np.allclose(ratio, 0.4, atol=1e-6)
+    path = np.array([[60.0, 150.0], [440.0, 250.0]])
+    touched = {}
+    for opacity in (1.0, 0.5):
+        canvas = bar_canvas(brush)
+        canvas.smudge(path, smudge, width=60, opacity=opacity)
+        touched[opacity] = np.linalg.norm(canvas.Lab - before.Lab, axis=-1)
+    where = touched[1.0] > 1.0
+    share = touched[0.5][where].sum() / touched[1.0][where].sum()
+    print(f"smudge at opacity 0.5: {share:.3f} of the change at 1")
+    assert where.sum() > 2000 and 0.4 <= share <= 0.6
+
+
 def test_eval_runtime_smears_and_smudges_look_like_their_exemplars(libraries):
     """``eval runtime``'s smear and smudge keys (§3.7.5, §3.7.6) over five crossing angles:
     in every one the colour a smear carries past the bar is its exemplar's share, with no
@@ -431,6 +458,19 @@ def test_render_command(libraries, tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "o.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    strokes = [{"points": [[30, 60], [380, 70]], "width": 40}, {"points": [[30, 90], [380, 100]],
+               "width": 40, "opacity": 0.5}]  # fmt: skip
+    path.write_text(json.dumps(strokes))
+    svg = tmp_path / "o.svg"
+    args = ("--path", path, "--out", tmp_path / "o.png", "--svg", svg)
+    result = run_pipeline("render", "--library", library, *args)
+    assert result.returncode == 0, result.stderr
+    paths = [line for line in svg.read_text().splitlines() if line.startswith("  <path")]
+    assert len(paths) == 2 and "fill-opacity" not in paths[0]
+    assert 'fill-opacity="0.5"' in paths[1]
+    path.write_text(json.dumps({"points": [[30, 60], [200, 90]], "opacity": 1.5}))
+    bad = run_pipeline("render", "--library", library, "--path", path, "--out", tmp_path / "q.png")
+    assert bad.returncode == 2 and "opacity must be a number in (0, 1]" in bad.stderr
     path.write_text(json.dumps({"points": [[30, 60]]}))
     bad = run_pipeline("render", "--library", library, "--path", path, "--out", tmp_path / "p.png")
     assert bad.returncode == 2 and "two distinct points" in bad.stderr

@@ -26,7 +26,8 @@ def test_a_painting_is_written_back_as_it_was_read():
     obj = _painting(
         strokes=[
             {**STROKE, "pressure": [0.2, 0.9], "pointer": "pen", "id": "s-1",
-             "tilt_x": [-20, -21.5], "tilt_y": [30, 31], "twist": [10, 12]}
+             "tilt_x": [-20, -21.5], "tilt_y": [30, 31], "twist": [10, 12]},
+            {**STROKE, "opacity": 0.35}, {**STROKE, "opacity": 1},
         ]
     )  # fmt: skip
     painting = parse_painting(obj, "p.json")
@@ -34,6 +35,8 @@ def test_a_painting_is_written_back_as_it_was_read():
     assert again.to_json() == painting.to_json()
     assert painting.to_json()["strokes"][0]["pressure"] == [0.2, 0.9]
     assert painting.to_json()["strokes"][0]["tilt_x"] == [-20, -21.5]
+    written = painting.to_json()["strokes"]
+    assert written[1]["opacity"] == 0.35 and "opacity" not in written[0] | written[2]
 
 
 @pytest.mark.parametrize(
@@ -58,6 +61,9 @@ def test_a_painting_is_written_back_as_it_was_read():
         ({"strokes": [{**STROKE, "pointer": "pen", "twist": [0, 400]}]}, "twist must be"),
         ({"strokes": [{**STROKE, "pointer": "pen", "tilt_y": [0]}]}, "tilt_y must be"),
         ({"strokes": [{**STROKE, "hand": "ink", "pressure": [0.2, 0.4]}]}, "not both"),
+        ({"strokes": [{**STROKE, "opacity": 0}]}, "opacity must be"),
+        ({"strokes": [{**STROKE, "opacity": "0.5"}]}, "opacity must be"),
+        ({"strokes": [{**STROKE, "opacity": True}]}, "opacity must be"),
     ],
 )
 def test_what_a_painting_may_not_hold_is_named(change, said):

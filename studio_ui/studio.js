@@ -235,7 +235,8 @@ function history(action) {
   const painting = name;
   enqueue(async () => {
     const response = await request("POST", `/api/paintings/${encodeURIComponent(painting)}/${action}`);
-    await drawPng(await response.blob());
+    const [x0, y0] = response.headers.get("X-Window").split(",").map(Number);
+    await drawPng(await response.blob(), x0, y0);
     document.body.dataset.strokes = response.headers.get("X-Strokes");
     say(`${painting}: ${action}, ${response.headers.get("X-Strokes")} strokes`);
   });

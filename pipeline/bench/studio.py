@@ -1,7 +1,8 @@
 """Studio benchmark: a real studio server on loopback, a 1000 × 1000 painting, 1000-px
 strokes; the round trip from pointer-up (the request) to the changed window's PNG, against
 synthesising and compositing the same stroke in-process (the baseline), then four
-clients painting at once (docs/studio.md)."""
+clients painting at once, then undo on the painting they made against replaying its log
+(what an undo without the kept pixels costs) (docs/studio.md)."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 STROKE_LIBRARY = "dry_brush"
+UNDOS = 5
 
 
 def _wave(k: int) -> list[list[float]]:
@@ -103,7 +105,14 @@ def run(repeats: int = 20) -> int:
                     t.start()
                 for t in threads:
                     t.join()
-                laid = len(http.get("/api/paintings/bench").json()["strokes"])
+                document = http.get("/api/paintings/bench").json()
+                laid = len(document["strokes"])
+                undo = []
+                for _ in range(UNDOS):
+                    start = time.perf_counter()
+                    http.post("/api/paintings/bench/undo").raise_for_status()
+                    undo.append(time.perf_counter() - start)
+            replay_seconds = _replay_seconds(document, libraries)
         finally:
             process.terminate()
             process.wait()
@@ -122,4 +131,24 @@ def run(repeats: int = 20) -> int:
         f"  four clients at once: median {statistics.median(many) * 1e3:.0f} ms, p95 "
         f"{_percentile(many, 95) * 1e3:.0f} ms; strokes laid {laid} of {expected}"
     )
+    print(
+        f"  undo on that painting ({laid} strokes), request to changed window's PNG: median "
+        f"{statistics.median(undo) * 1e3:.0f} ms over {UNDOS}; replaying its log (the "
+        f"baseline): median {statistics.median(replay_seconds) * 1e3:.0f} ms of 3 "
+        f"({statistics.median(replay_seconds) / statistics.median(undo):.0f}x)"
+    )
     return 0 if laid == expected else 1
+
+
+def _replay_seconds(document: dict, libraries: Path) -> list[float]:
+    """Three replays of a painting's log in-process."""
+    from pipeline.runtime.painting import open_libraries, parse_painting, replay
+
+    painting = parse_painting(document, "bench painting")
+    opened = open_libraries(painting, libraries)
+    seconds = []
+    for _ in range(3):
+        start = time.perf_counter()
+        replay(painting, opened)
+        seconds.append(time.perf_counter() - start)
+    return seconds

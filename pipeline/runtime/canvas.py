@@ -8,9 +8,15 @@ looks like and lays that down with the stroke's coverage. With a smear library t
 drags the paint it crosses along (§3.7.5); ``smudge(points, library, width)`` smudges the
 paint along a transparent tool's path (§3.7.6): it lifts paint where its exemplar took
 some and lays it down where the exemplar left it.
+
+Between :meth:`Canvas.begin_patch` and :meth:`Canvas.end_patch` the canvas keeps what
+every pixel it changes held before: a :class:`Patch` that :meth:`Canvas.restore` puts back
+(an undo that costs one stroke, not the replay of a whole painting).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,6 +32,34 @@ MIN_COVERAGE = 0.01
 """Pixels a stroke covers less than this are left alone."""
 SMUDGE_SPACING_PX = 6.0
 """Sample spacing of a smudge tool's path (the vectorize stage's spine spacing)."""
+LAYERS = ("Lab", "coverage", "beneath", "beneath_coverage")
+"""What a canvas holds per pixel (everything a stroke may change)."""
+
+
+@dataclass(frozen=True)
+class Patch:
+    """Pixels of a canvas (``rows``, ``cols``) and what each layer (:data:`LAYERS`) held
+    there before they were painted on."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    values: tuple[np.ndarray, ...]
+
+    @property
+    def window(self) -> tuple[int, int, int, int]:
+        """``(x0, y0, x1, y1)`` around the pixels (one pixel where there are none)."""
+        if len(self.rows) == 0:
+            return 0, 0, 1, 1
+        return (
+            int(self.cols.min()),
+            int(self.rows.min()),
+            int(self.cols.max()) + 1,
+            int(self.rows.max()) + 1,
+        )
+
+    @property
+    def nbytes(self) -> int:
+        return self.rows.nbytes + self.cols.nbytes + sum(v.nbytes for v in self.values)
 
 
 class Pigment:
@@ -61,6 +95,7 @@ class Canvas:
         # memory grows by half instead of doubling.
         self.beneath = self.Lab.astype(np.float32)
         self.beneath_coverage = np.zeros_like(self.coverage)
+        self._recorded: list[tuple[tuple[slice, slice], tuple[np.ndarray, ...]]] | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -80,6 +115,44 @@ class Canvas:
         canvas = (slice(cy0, cy1), slice(cx0, cx1))
         local = (slice(cy0 - y0, cy1 - y0), slice(cx0 - x0, cx1 - x0))
         return canvas, local
+
+    def begin_patch(self) -> None:
+        """Start keeping what the pixels painted from now on held (:meth:`end_patch`)."""
+        self._recorded = []
+
+    def _remember(self, window: tuple[slice, slice]) -> None:
+        """Keep ``window``'s layers before it is painted on, while a patch is open."""
+        if self._recorded is not None:
+            self._recorded.append((window, tuple(getattr(self, k)[window].copy() for k in LAYERS)))
+
+    def end_patch(self) -> Patch:
+        """The pixels changed since :meth:`begin_patch`, with what they held before it."""
+        recorded, self._recorded = self._recorded or [], None
+        if not recorded:
+            return Patch(np.zeros(0, np.int32), np.zeros(0, np.int32), ())
+        y0 = min(w[0].start for w, _ in recorded)
+        x0 = min(w[1].start for w, _ in recorded)
+        y1 = max(w[0].stop for w, _ in recorded)
+        x1 = max(w[1].stop for w, _ in recorded)
+        box = (slice(y0, y1), slice(x0, x1))
+        before = [getattr(self, k)[box].copy() for k in LAYERS]
+        # Latest first, so each pixel ends with what it held before the first change.
+        for (rows, cols), values in reversed(recorded):
+            local = (slice(rows.start - y0, rows.stop - y0), slice(cols.start - x0, cols.stop - x0))
+            for layer, old in zip(before, values, strict=True):
+                layer[local] = old
+        changed = np.zeros((y1 - y0, x1 - x0), bool)
+        for k, old in zip(LAYERS, before, strict=True):
+            differs = getattr(self, k)[box] != old
+            changed |= differs.any(axis=-1) if differs.ndim == 3 else differs
+        r, c = np.nonzero(changed)
+        values = tuple(old[r, c] for old in before)
+        return Patch((r + y0).astype(np.int32), (c + x0).astype(np.int32), values)
+
+    def restore(self, patch: Patch) -> None:
+        """Put back what a :class:`Patch`'s pixels held."""
+        for k, old in zip(LAYERS, patch.values, strict=True):
+            getattr(self, k)[patch.rows, patch.cols] = old
 
     def _regions(self, uv: np.ndarray, query, interaction: Interaction, canvas, origin):
         """The interaction regions of a stroke's window, in ascending u."""
@@ -106,6 +179,7 @@ class Canvas:
             A stroke entirely off the canvas.
         """
         canvas, local = self.window(stroke)
+        self._remember(canvas)
         # The stroke's own pixels, in the window's coordinates (indices: faster than masks).
         rows, cols = stroke.pixels
         cover = stroke.coverage[rows, cols]
@@ -180,6 +254,7 @@ class Canvas:
                 smudge.path, f"a {smudge.kind!r} library cannot smudge", "open a smudge library"
             )
         query, canvas, uv = self.tool_window(points, width, pressure)
+        self._remember(canvas)
         x0, y0 = canvas[1].start, canvas[0].start
         used = []
         window, cover = self.Lab[canvas], self.coverage[canvas]

@@ -11,7 +11,8 @@ API (JSON unless said otherwise; every error is ``{"error": ..., "fix": ...}``):
   ``render --painting`` writes;
 - ``POST /api/paintings/{name}/strokes`` ``{stroke}``: lays the stroke and saves; answers
   the changed window as a PNG, with ``X-Window: x0,y0,x1,y1`` and ``X-Revision``;
-- ``POST /api/paintings/{name}/undo`` and ``/redo``: the canvas as a PNG after it;
+- ``POST /api/paintings/{name}/undo`` and ``/redo``: the window it changed as a PNG, with
+  ``X-Window``, ``X-Revision`` and ``X-Strokes`` (the strokes in the log after it);
 - ``POST /api/study/{library}/trials``: a new real-or-synthetic trial (§3.8,
   :mod:`pipeline.studio.study`): ``{id, library, version, left, right}`` (picture URLs);
   ``GET /api/study/trials/{id}/{left|right}.png``; ``POST /api/study/trials/{id}/answer``
@@ -50,6 +51,19 @@ UI_DIR = Path(__file__).resolve().parents[2] / "studio_ui"
 def _png(opened: OpenPainting, window: tuple[int, int, int, int] | None = None) -> bytes:
     """The canvas, or its ``(x0, y0, x1, y1)`` window, as PNG bytes."""
     return png_bytes(opened.canvas.srgb8(window))
+
+
+async def _window_png(opened: OpenPainting, window: tuple[int, int, int, int] | None) -> Response:
+    """What a change may have changed (None: the whole canvas) as a PNG, with where it goes
+    (``X-Window``), the painting's revision and its strokes after it."""
+    window = opened.full if window is None else window
+    png = await run_in_threadpool(_png, opened, window)
+    headers = {
+        "X-Window": ",".join(map(str, window)),
+        "X-Revision": str(opened.painting.revision),
+        "X-Strokes": str(len(opened.painting.strokes)),
+    }
+    return Response(png, media_type="image/png", headers=headers)
 
 
 def create_app(
@@ -116,25 +130,13 @@ def create_app(
         body = await json_body(request)
         if not isinstance(body.get("stroke"), dict):
             raise ApiError(422, "the body needs a stroke", "send {stroke: {...}}")
-        opened, window = await work(studio.add_stroke, name, body["stroke"])
-        if window is None:
-            window = (0, 0, opened.painting.width, opened.painting.height)
-        png = await run_in_threadpool(_png, opened, window)
-        headers = {
-            "X-Window": ",".join(map(str, window)),
-            "X-Revision": str(opened.painting.revision),
-        }
-        return Response(png, media_type="image/png", headers=headers)
+        return await _window_png(*await work(studio.add_stroke, name, body["stroke"]))
 
     @app.post("/api/paintings/{name}/{action}")
     async def history(name: str, action: str) -> Response:
         if action not in ("undo", "redo"):
             raise ApiError(404, f"no action {action!r}", "undo or redo")
-        opened = await work(getattr(studio, action), name)
-        png = await run_in_threadpool(_png, opened)
-        strokes = len(opened.painting.strokes)
-        headers = {"X-Revision": str(opened.painting.revision), "X-Strokes": str(strokes)}
-        return Response(png, media_type="image/png", headers=headers)
+        return await _window_png(*await work(getattr(studio, action), name))
 
     if study is not None:
         add_study_routes(app, studio, study, work)

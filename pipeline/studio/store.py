@@ -3,7 +3,9 @@
 A painting is ``<folder>/<name>.json`` (:mod:`pipeline.runtime.painting`), written
 atomically with its revision + 1 on every change, under the folder's ``flock`` (two
 servers on one folder are serialised). An open painting keeps its canvas: a new stroke is
-laid on it, never the whole log again; undo replays the log without its last stroke.
+laid on it, never the whole log again, and what it changed is kept (a canvas
+:class:`~pipeline.runtime.canvas.Patch`) for the last :data:`UNDO_DEPTH` strokes, so an
+undo puts those pixels back; an undo further back replays the log without the stroke.
 """
 
 from __future__ import annotations
@@ -11,12 +13,13 @@ from __future__ import annotations
 import json
 import re
 import threading
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline.atomic import folder_lock, write_bytes_atomic
 from pipeline.library.reader import Library, LibraryError, latest_release, load
-from pipeline.runtime.canvas import Canvas
+from pipeline.runtime.canvas import Canvas, Patch
 from pipeline.runtime.painting import (
     LibraryRef,
     Painter,
@@ -32,6 +35,9 @@ NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 """A painting's name: its file's stem (no path ever comes from a request)."""
 MAX_OPEN = 8
 """Open paintings kept in memory (a 1000 × 1000 canvas holds ≈ 40 MB)."""
+UNDO_DEPTH = 32
+"""Strokes per open painting whose changed pixels are kept for undo (a 1000-px stroke 60
+px wide ≈ 3 MB)."""
 
 
 def _write(path: Path, painting: Painting, new: bool = False) -> None:
@@ -51,13 +57,31 @@ class NotFound(LookupError):
 
 @dataclass
 class OpenPainting:
-    """A painting, its canvas as the log paints it, and the strokes undone since."""
+    """A painting, its canvas as the log paints it, the strokes undone since, and what
+    the last strokes changed (``patches[-1]``: the last stroke's)."""
 
     painting: Painting
     canvas: Canvas
     painter: Painter
     redo: list[dict] = field(default_factory=list)
+    patches: deque[Patch] = field(default_factory=lambda: deque(maxlen=UNDO_DEPTH))
     lock: threading.Lock = field(default_factory=threading.Lock)
+
+    @property
+    def full(self) -> tuple[int, int, int, int]:
+        return 0, 0, self.painting.width, self.painting.height
+
+    def lay(self, stroke: dict) -> tuple[int, int, int, int]:
+        """Lay a checked stroke on the canvas, keeping what it changed; the window it may
+        have changed. A stroke that fails leaves the canvas as it was."""
+        self.canvas.begin_patch()
+        try:
+            window = self.painter.apply(self.canvas, stroke)
+        except Exception:  # nothing half-laid stays on the canvas
+            self.canvas.restore(self.canvas.end_patch())
+            raise
+        self.patches.append(self.canvas.end_patch())
+        return window
 
 
 class Studio:
@@ -164,34 +188,40 @@ class Studio:
                     opened.painter.libraries[ref.name] = library
             trial = Painting(painting.width, painting.height, painting.paper, refs)
             checked = check_painted_stroke(stroke, trial, f"stroke {len(painting.strokes)}")
-            try:
-                window = opened.painter.apply(opened.canvas, checked)
-            except Exception:  # nothing half-laid stays on the canvas
-                opened.canvas = replay(painting, opened.painter.libraries)
-                raise
+            window = opened.lay(checked)
             painting.libraries = refs
             painting.strokes.append(checked)
             opened.redo.clear()
             self._save(name, opened)
             return opened, window
 
-    def undo(self, name: str) -> OpenPainting:
-        """Take the last stroke off (it can be redone) and save."""
+    def undo(self, name: str) -> tuple[OpenPainting, tuple[int, int, int, int] | None]:
+        """Take the last stroke off (it can be redone) and save; the painting and the
+        window that changed (None: nothing to undo)."""
         opened = self.open(name)
         with opened.lock:
-            if opened.painting.strokes:
-                opened.redo.append(opened.painting.strokes.pop())
+            if not opened.painting.strokes:
+                return opened, None
+            opened.redo.append(opened.painting.strokes.pop())
+            if opened.patches:
+                patch = opened.patches.pop()
+                opened.canvas.restore(patch)
+                window = patch.window
+            else:  # further back than the patches kept (or opened since)
                 opened.canvas = replay(opened.painting, opened.painter.libraries)
-                self._save(name, opened)
-            return opened
+                window = opened.full
+            self._save(name, opened)
+            return opened, window
 
-    def redo(self, name: str) -> OpenPainting:
-        """Lay the last undone stroke again and save."""
+    def redo(self, name: str) -> tuple[OpenPainting, tuple[int, int, int, int] | None]:
+        """Lay the last undone stroke again and save; the painting and the window that
+        changed (None: nothing to redo)."""
         opened = self.open(name)
         with opened.lock:
-            if opened.redo:
-                stroke = opened.redo.pop()
-                opened.painter.apply(opened.canvas, stroke)
-                opened.painting.strokes.append(stroke)
-                self._save(name, opened)
-            return opened
+            if not opened.redo:
+                return opened, None
+            stroke = opened.redo.pop()
+            window = opened.lay(stroke)
+            opened.painting.strokes.append(stroke)
+            self._save(name, opened)
+            return opened, window

@@ -394,6 +394,62 @@ def test_zoom_pan_and_opacity_keep_strokes_where_they_are_drawn(browser, studio)
     assert errors == []
 
 
+def test_undo_puts_back_the_pixels_the_stroke_changed(libraries, tmp_path, monkeypatch):
+    """Every tool, then undo after undo: each leaves the canvas exactly (every layer, every
+    bit) as the replay of the log without the undone strokes; within the kept depth no
+    undo replays the log and its window is only what the stroke changed; further back an
+    undo replays; redo, then undo again, is exact too."""
+    from pipeline.runtime import painting as painting_module
+    from pipeline.runtime.canvas import LAYERS
+    from pipeline.studio import store
+
+    replays = []
+
+    def counted(*args):
+        replays.append(1)
+        return painting_module.replay(*args)
+
+    monkeypatch.setattr(store, "UNDO_DEPTH", 5)
+    monkeypatch.setattr(store, "replay", counted)
+    studio = store.Studio(tmp_path / "paintings", libraries)
+    studio.create("undo", 900, 700, "#fbfaf6")
+    strokes = [
+        {"tool": "brush", "library": "charcoal", "points": _wave(100, 120, 30, 400), "width": 60},
+        {"tool": "brush", "library": "charcoal", "points": _wave(100, 300, 30, 400), "width": 50},
+        {"tool": "glaze", "library": "charcoal", "pigment": "acrylic_thin", "method": "alpha",
+         "points": [[450, 60], [470, 400]], "width": 120, "color": "#d8b020", "opacity": 0.7},
+        {"tool": "smear", "library": "charcoal", "smear": "smear",
+         "points": [[200, 60], [240, 300], [260, 480]], "width": 50, "color": "#b3202a"},
+        {"tool": "smudge", "library": "smudge", "points": [[330, 60], [350, 360]], "width": 60},
+        {"tool": "eraser", "library": "charcoal", "points": [[150, 100], [350, 140]], "width": 40},
+    ]  # fmt: skip
+    for stroke in strokes:
+        studio.add_stroke("undo", stroke)
+    opened = studio.open("undo")
+    assert len(replays) == 1 and len(opened.patches) == 5  # opening replayed the empty log
+    replays.clear()
+
+    def replayed() -> painting_module.Canvas:
+        return painting_module.replay(opened.painting, opened.painter.libraries)
+
+    def same(canvas) -> bool:
+        return all(np.array_equal(getattr(opened.canvas, k), getattr(canvas, k)) for k in LAYERS)
+
+    sizes = []
+    for k in range(len(strokes)):
+        _, (x0, y0, x1, y1) = studio.undo("undo")
+        assert same(replayed()), f"undo {k + 1}"
+        sizes.append((x1 - x0) * (y1 - y0))
+    print(f"\nundo windows (px): {sizes}; replays: {len(replays)}")
+    assert len(replays) == 1  # the sixth undo, past the five kept
+    assert max(sizes[:5]) < 0.25 * 900 * 700 and sizes[5] == 900 * 700
+    for _ in strokes:
+        studio.redo("undo")
+    assert same(replayed()) and len(opened.painting.strokes) == len(strokes)
+    studio.undo("undo")
+    assert same(replayed()) and len(replays) == 1
+
+
 def test_bad_input_leaves_the_painting_as_it_was(studio, libraries, tmp_path):
     """A malformed stroke, a 10 MB path, a library that is not released, a tampered
     library: a clear error, and the painting file and canvas unchanged."""

@@ -2,7 +2,8 @@
 strokes; the round trip from pointer-up (the request) to the changed window's PNG, against
 synthesising and compositing the same stroke in-process (the baseline), then four
 clients painting at once, then undo on the painting they made against replaying its log
-(what an undo without the kept pixels costs) (docs/studio.md)."""
+(what an undo without the kept pixels costs), and the save of a 2000-stroke log after one
+more stroke against serialising it all again (docs/studio.md)."""
 
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ import numpy as np
 
 STROKE_LIBRARY = "dry_brush"
 UNDOS = 5
+SAVED_STROKES = 2000
 
 
 def _wave(k: int) -> list[list[float]]:
@@ -137,7 +139,53 @@ def run(repeats: int = 20) -> int:
         f"baseline): median {statistics.median(replay_seconds) * 1e3:.0f} ms of 3 "
         f"({statistics.median(replay_seconds) / statistics.median(undo):.0f}x)"
     )
+    cached, whole = _save_seconds(SAVED_STROKES)
+    print(
+        f"  saving a {SAVED_STROKES}-stroke painting after one more stroke: median "
+        f"{statistics.median(cached) * 1e3:.1f} ms; serialising the whole log again (the "
+        f"baseline): {statistics.median(whole) * 1e3:.0f} ms "
+        f"({statistics.median(whole) / statistics.median(cached):.0f}x)"
+    )
     return 0 if laid == expected else 1
+
+
+def _save_seconds(strokes: int, repeats: int = 5) -> tuple[list[float], list[float]]:
+    """Seconds to write a painting of ``strokes`` 120-point strokes after one more stroke
+    (each stroke's text kept, :meth:`Painting.dumps`), and to serialise it all again."""
+    import json
+
+    from pipeline.runtime.painting import parse_painting
+    from pipeline.studio.store import _write
+
+    rng = np.random.default_rng(0)
+    ref = {"name": "ink", "version": "0.1.0", "manifest_sha256": "0" * 64}
+    log = [
+        {
+            "tool": "brush",
+            "library": "ink",
+            "points": (rng.random((120, 2)) * 900).round(2).tolist(),
+            "pressure": rng.random(120).round(3).tolist(),
+            "width": 40,
+        }
+        for _ in range(strokes + repeats)
+    ]
+    obj = {"schema": 1, "canvas": [1000, 1000], "libraries": {"ink": ref}, "strokes": log}
+    painting = parse_painting(obj, "bench painting")
+    more = painting.strokes[strokes:]
+    del painting.strokes[strokes:]
+    cached, whole = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.json"
+        _write(path, painting)
+        for stroke in more:
+            painting.strokes.append(stroke)
+            start = time.perf_counter()
+            _write(path, painting)
+            cached.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            json.dumps(painting.to_json(), sort_keys=True, separators=(",", ":"))
+            whole.append(time.perf_counter() - start)
+    return cached, whole
 
 
 def _replay_seconds(document: dict, libraries: Path) -> list[float]:

@@ -10,6 +10,7 @@ same bytes. :func:`parse_painting` checks everything a file or a request may hol
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -81,16 +82,40 @@ class Painting:
     libraries: dict[str, LibraryRef] = field(default_factory=dict)
     strokes: list[dict] = field(default_factory=list)
     revision: int = 0
+    _texts: dict[int, tuple[dict, str]] = field(default_factory=dict, repr=False, compare=False)
+    """Each stroke's JSON text by the stroke's id(), with the stroke (so an id is never
+    taken by another while its entry lives): a checked stroke is never changed."""
 
-    def to_json(self) -> dict:
+    def _head(self) -> dict:
         return {
             "schema": SCHEMA,
             "revision": self.revision,
             "canvas": [self.width, self.height],
             "paper": self.paper,
             "libraries": {k: ref.to_json() for k, ref in sorted(self.libraries.items())},
-            "strokes": [_stroke_json(s) for s in self.strokes],
         }
+
+    def to_json(self) -> dict:
+        return {**self._head(), "strokes": [_stroke_json(s) for s in self.strokes]}
+
+    def dumps(self) -> str:
+        """``json.dumps(self.to_json(), sort_keys=True, separators=(",", ":"))``, the same
+        text, each stroke serialised once over the painting's life (a long log is written
+        again after every stroke)."""
+        texts = {}
+        for stroke in self.strokes:
+            cached = self._texts.get(id(stroke))
+            if cached is None or cached[0] is not stroke:
+                cached = (stroke, _compact(_stroke_json(stroke)))
+            texts[id(stroke)] = cached
+        self._texts = texts
+        head = _compact(self._head())  # "strokes" sorts after every key of the head
+        strokes = ",".join(texts[id(s)][1] for s in self.strokes)
+        return f'{head[:-1]},"strokes":[{strokes}]}}'
+
+
+def _compact(obj: dict) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def parse_painting(obj: object, where: str) -> Painting:

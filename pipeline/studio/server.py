@@ -117,8 +117,8 @@ def create_app(
         return painting.to_json()
 
     @app.get("/api/paintings/{name}")
-    async def painting(name: str) -> dict:
-        return (await work(studio.open, name)).painting.to_json()
+    async def painting(name: str) -> Response:
+        return Response(await work(studio.document, name), media_type="application/json")
 
     @app.get("/api/paintings/{name}/canvas.png")
     async def canvas(name: str) -> Response:

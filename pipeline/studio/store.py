@@ -42,9 +42,9 @@ px wide ≈ 3 MB)."""
 
 def _write(path: Path, painting: Painting, new: bool = False) -> None:
     """The painting file, atomically, under the folder's lock (``new``: only if there is
-    none yet, else FileExistsError); compact JSON with sorted keys, since a long log is
-    written again after every stroke."""
-    text = json.dumps(painting.to_json(), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    none yet, else FileExistsError); compact JSON with sorted keys (:meth:`Painting.dumps`),
+    since a long log is written again after every stroke."""
+    text = painting.dumps()
     with folder_lock(path.parent):
         if new and path.exists():
             raise FileExistsError(path.stem)
@@ -157,12 +157,19 @@ class Studio:
         except (OSError, ValueError, RecursionError) as exc:
             raise PaintingError(f"{path}: not a readable painting ({exc})") from None
         painting = parse_painting(obj, str(path))
+        painting.dumps()  # every stroke's text, once: the next save writes only the new one's
         libraries = open_libraries(painting, self.libraries_root)
         opened = OpenPainting(painting, replay(painting, libraries), Painter(libraries))
         with self._lock:
             if len(self._open) >= MAX_OPEN:
                 self._open.pop(next(iter(self._open)))
             return self._open.setdefault(name, opened)
+
+    def document(self, name: str) -> str:
+        """The painting's JSON text, as its file holds it."""
+        opened = self.open(name)
+        with opened.lock:
+            return opened.painting.dumps()
 
     def _save(self, name: str, opened: OpenPainting) -> None:
         opened.painting.revision += 1

@@ -35,6 +35,12 @@ def test_a_painting_is_written_back_as_it_was_read():
     assert again.to_json() == painting.to_json()
     assert painting.to_json()["strokes"][0]["pressure"] == [0.2, 0.9]
     assert painting.to_json()["strokes"][0]["tilt_x"] == [-20, -21.5]
+    compact = json.dumps(painting.to_json(), sort_keys=True, separators=(",", ":"))
+    assert painting.dumps() == compact and painting.dumps() == compact  # cached: the same
+    painting.strokes.pop()
+    painting.revision += 1
+    assert painting.dumps() == json.dumps(painting.to_json(), sort_keys=True, separators=(",", ":"))
+    painting = parse_painting(obj, "p.json")
     written = painting.to_json()["strokes"]
     assert written[1]["opacity"] == 0.35 and "opacity" not in written[0] | written[2]
 

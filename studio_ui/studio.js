@@ -125,7 +125,7 @@ function inkSegment(from, to, p) {
   g.stroke();
 }
 
-// A pen's tilt and twist, recorded with the stroke (no brush uses them yet).
+// A pen's tilt and twist, recorded with the stroke (tilt widens the mark with "Tilt widens").
 function pose(e) {
   const clamp = (v, lo, hi) => Math.min(Math.max(v || 0, lo), hi);
   return [clamp(e.tiltX, -90, 90), clamp(e.tiltY, -90, 90), clamp(e.twist, 0, 359.999)];
@@ -194,6 +194,7 @@ function finish() {
   else if ($("hand").value) stroke.hand = $("hand").value;
   else stroke.pressure = taper(points);
   if (opacity() < 1) stroke.opacity = opacity();
+  if ($("tilt-widens").checked && (stroke.tilt_x || stroke.hand)) stroke.tilt_widens = true;
   if (t === "glaze") { stroke.pigment = $("pigment").value; stroke.method = $("method").value; }
   if (t === "smear") stroke.smear = $("smear").value;
   send(stroke);

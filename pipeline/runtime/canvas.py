@@ -59,6 +59,7 @@ class Patch:
 
     @property
     def nbytes(self) -> int:
+        """Memory the patch holds."""
         return self.rows.nbytes + self.cols.nbytes + sum(v.nbytes for v in self.values)
 
 

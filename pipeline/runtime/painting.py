@@ -25,6 +25,7 @@ from pipeline.runtime.deco import open_brush
 from pipeline.runtime.hand import Hand
 from pipeline.runtime.interaction import Interaction
 from pipeline.runtime.render import check_stroke
+from pipeline.runtime.tilt import tilt_widening
 
 SCHEMA = 1
 MAX_CANVAS_PX = 8192
@@ -48,7 +49,7 @@ POINTERS = ("pen", "mouse", "touch")
 taper the page chose, a pen's its own."""
 POSE_RANGES = {"tilt_x": (-90.0, 90.0), "tilt_y": (-90.0, 90.0), "twist": (0.0, 360.0)}
 """A pen stroke's tilt and twist per point (Pointer Events' tiltX, tiltY, twist, degrees):
-recorded, not yet used by any brush."""
+tilt widens the mark where the stroke asks for it (``tilt_widens``); twist is recorded."""
 NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 VERSION = re.compile(r"^\d{1,4}\.\d{1,4}\.\d{1,4}$")
 SHA256 = re.compile(r"^[0-9a-f]{64}$")
@@ -217,6 +218,9 @@ def check_painted_stroke(stroke: object, painting: Painting, where: str) -> dict
         raise PaintingError(f"{where}: method must be one of {', '.join(PIGMENT_METHODS)}")
     if tool == "smudge" and checked["width"] is None:
         raise PaintingError(f"{where}: a smudge needs a width in px")
+    widens = stroke.get("tilt_widens", False)
+    if not isinstance(widens, bool):
+        raise PaintingError(f"{where}: tilt_widens must be true or false")
     pose = {}
     for key, (lo, hi) in POSE_RANGES.items():
         if stroke.get(key) is None:
@@ -241,6 +245,7 @@ def check_painted_stroke(stroke: object, painting: Painting, where: str) -> dict
         **({"pigment": stroke["pigment"], "method": method} if tool == "glaze" else {}),
         **({"smear": stroke["smear"]} if tool == "smear" else {}),
         **({"hand": stroke["hand"]} if "hand" in stroke else {}),
+        **({"tilt_widens": True} if widens else {}),
         **checked,
         **pose,
     }
@@ -313,21 +318,21 @@ class Painter:
         tool, key = stroke["tool"], stroke["library"]
         self._check_kind(key, TOOLS[tool], tool)
         try:
-            pressure = stroke["pressure"]
-            if "hand" in stroke:  # a mouse or finger: the pen library's artist's pressure
-                self._check_kind(stroke["hand"], ("pen",), "hand")
-                hand = self._tool("hand", stroke["hand"], Hand)
-                pressure = hand.pressure(stroke["points"])
+            points, width = stroke["points"], stroke["width"]
+            pressure, tilt = self._pose(stroke)
             if tool == "smudge":
                 smudge = self._tool("interaction", key, Interaction)
-                canvas.smudge(
-                    stroke["points"], smudge, stroke["width"], pressure, stroke["opacity"]
-                )
-                return _path_window(stroke, canvas)
+                if stroke.get("tilt_widens") and tilt is not None:
+                    pressure, width = _widened(points, pressure, width, tilt)
+                canvas.smudge(points, smudge, width, pressure, stroke["opacity"])
+                return _path_window({**stroke, "width": width}, canvas)
             brush = self._tool("brush", key, open_brush)
+            if stroke.get("tilt_widens") and tilt is not None:
+                width = brush.median_thickness if width is None else width
+                pressure, width = _widened(points, pressure, width, tilt)
             shading = "flat" if tool in ("glaze", "eraser") else stroke["shading"]
             color = ("lab", *canvas.paper) if tool == "eraser" else stroke["color"]
-            painted = brush.stroke(stroke["points"], pressure, stroke["width"], color, shading)
+            painted = brush.stroke(points, pressure, width, color, shading)
             if tool == "eraser":
                 painted = replace(painted, coverage=eraser_coverage(painted))
             pigment = smear = None
@@ -344,6 +349,26 @@ class Painter:
             raise PaintingError(str(exc)) from None
         (ys, xs), _ = canvas.window(painted)
         return xs.start, ys.start, xs.stop, ys.stop
+
+    def _pose(self, stroke: dict) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
+        """A stroke's pressure and tilt: a pen's own, or for a mouse or finger stroke that
+        names a hand the pen library's artist's along its path (HelpingHand, §2.5); no
+        tilt for a stroke that has none."""
+        if "hand" not in stroke:
+            pen = "tilt_x" in stroke and "tilt_y" in stroke
+            return stroke["pressure"], (stroke["tilt_x"], stroke["tilt_y"]) if pen else None
+        self._check_kind(stroke["hand"], ("pen",), "hand")
+        pose = self._tool("hand", stroke["hand"], Hand).pose(stroke["points"])
+        return np.clip(pose.pressure, 0.0, 1.0), (pose.tilt_x, pose.tilt_y)
+
+
+def _widened(points, pressure, width: float, tilt) -> tuple[np.ndarray, float]:
+    """Pressure and width for a mark widened by the tool's tilt (:mod:`tilt`): the width
+    × the widest widening, the pressure × each point's ÷ that, so ``width × pressure`` is
+    the tilted tool's thickness (pressure stays within 0–1)."""
+    widening = tilt_widening(points, *tilt)
+    most = float(widening.max())
+    return pressure * widening / most, width * most
 
 
 ERASER_EDGE = 0.25

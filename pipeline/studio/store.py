@@ -4,8 +4,9 @@ A painting is ``<folder>/<name>.json`` (:mod:`pipeline.runtime.painting`), writt
 atomically with its revision + 1 on every change, under the folder's ``flock`` (two
 servers on one folder are serialised). An open painting keeps its canvas: a new stroke is
 laid on it, never the whole log again, and what it changed is kept (a canvas
-:class:`~pipeline.runtime.canvas.Patch`) for the last :data:`UNDO_DEPTH` strokes, so an
-undo puts those pixels back; an undo further back replays the log without the stroke.
+:class:`~pipeline.runtime.canvas.Patch`) for the last :data:`UNDO_DEPTH` strokes (at most
+:data:`UNDO_BYTES`), so an undo puts those pixels back; an undo further back replays the
+log without the stroke.
 """
 
 from __future__ import annotations
@@ -37,7 +38,9 @@ MAX_OPEN = 8
 """Open paintings kept in memory (a 1000 × 1000 canvas holds ≈ 40 MB)."""
 UNDO_DEPTH = 32
 """Strokes per open painting whose changed pixels are kept for undo (a 1000-px stroke 60
-px wide ≈ 3 MB)."""
+px wide ≈ 3 MB)..."""
+UNDO_BYTES = 128 << 20
+"""... as long as they hold at most this much (the oldest are let go first)."""
 
 
 def _write(path: Path, painting: Painting, new: bool = False) -> None:
@@ -81,6 +84,8 @@ class OpenPainting:
             self.canvas.restore(self.canvas.end_patch())
             raise
         self.patches.append(self.canvas.end_patch())
+        while len(self.patches) > 1 and sum(p.nbytes for p in self.patches) > UNDO_BYTES:
+            self.patches.popleft()
         return window
 
 

@@ -180,6 +180,32 @@ def test_pen_and_mouse_strokes_undo_reload_and_export(browser, studio, libraries
     assert errors == []
 
 
+def test_a_pen_leaning_across_the_stroke_lays_a_wider_mark(browser, studio):
+    """With *Tilt widens*: three horizontal pen strokes at one force, upright, leaning 60°
+    down the screen (across the motion) and 60° to the right (along it): the leaning-across
+    one is twice as thick (1 / sin 30°), the leaning-along one as thick as the upright."""
+    page, errors = _open(browser, studio.url)
+    page.fill("#new-name", "tilt")
+    page.fill("#new-width", "900")
+    page.fill("#new-height", "600")
+    page.click("#create")
+    _painted(page, 0)
+    page.check("#tilt-widens")
+    n = 60
+    for k, tilt in enumerate(((0, 0, 0), (0, 60, 0), (60, 0, 0))):
+        line = [(100 + 12 * i, 120.0 + 180 * k) for i in range(n)]
+        _draw(page, line, [0.5] * n, "pen", [tilt] * n)
+        _painted(page, k + 1)
+    ink = _ink(_canvas(studio.url, "tilt"))
+    upright, across, along = (ink[180 * k : 180 * (k + 1), 300:600].sum(0).mean() for k in range(3))
+    print(f"\nthickness upright {upright:.1f}, leaning across {across:.1f}, along {along:.1f} px")
+    assert 1.7 <= across / upright <= 2.3 and 0.85 <= along / upright <= 1.15
+    strokes = json.loads((studio.paintings / "tilt.json").read_text())["strokes"]
+    assert all(s["tilt_widens"] for s in strokes)
+    page.screenshot(path=str(SHOTS / "studio-tilt.png"))
+    assert errors == []
+
+
 def _create(url: str, name: str, width: int, height: int) -> None:
     response = httpx.post(f"{url}/api/paintings", json={"name": name, "canvas": [width, height]})
     assert response.status_code == 200, response.text
@@ -446,6 +472,11 @@ def test_undo_puts_back_the_pixels_the_stroke_changed(libraries, tmp_path, monke
     for _ in strokes:
         studio.redo("undo")
     assert same(replayed()) and len(opened.painting.strokes) == len(strokes)
+    studio.undo("undo")
+    assert same(replayed()) and len(replays) == 1
+    monkeypatch.setattr(store, "UNDO_BYTES", 1)  # the last stroke's patch only
+    studio.add_stroke("undo", strokes[0])
+    assert len(opened.patches) == 1
     studio.undo("undo")
     assert same(replayed()) and len(replays) == 1
 

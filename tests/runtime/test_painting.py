@@ -27,7 +27,8 @@ def test_a_painting_is_written_back_as_it_was_read():
         strokes=[
             {**STROKE, "pressure": [0.2, 0.9], "pointer": "pen", "id": "s-1",
              "tilt_x": [-20, -21.5], "tilt_y": [30, 31], "twist": [10, 12]},
-            {**STROKE, "opacity": 0.35}, {**STROKE, "opacity": 1},
+            {**STROKE, "opacity": 0.35, "tilt_widens": True}, {**STROKE, "opacity": 1,
+             "tilt_widens": False},
         ]
     )  # fmt: skip
     painting = parse_painting(obj, "p.json")
@@ -43,6 +44,7 @@ def test_a_painting_is_written_back_as_it_was_read():
     painting = parse_painting(obj, "p.json")
     written = painting.to_json()["strokes"]
     assert written[1]["opacity"] == 0.35 and "opacity" not in written[0] | written[2]
+    assert written[1]["tilt_widens"] is True and "tilt_widens" not in written[0] | written[2]
 
 
 @pytest.mark.parametrize(
@@ -70,6 +72,7 @@ def test_a_painting_is_written_back_as_it_was_read():
         ({"strokes": [{**STROKE, "opacity": 0}]}, "opacity must be"),
         ({"strokes": [{**STROKE, "opacity": "0.5"}]}, "opacity must be"),
         ({"strokes": [{**STROKE, "opacity": True}]}, "opacity must be"),
+        ({"strokes": [{**STROKE, "tilt_widens": "yes"}]}, "tilt_widens must be"),
     ],
 )
 def test_what_a_painting_may_not_hold_is_named(change, said):

@@ -12,7 +12,8 @@ const picture = $("picture");
 const ink = $("ink");
 const status = $("status");
 const KINDS = { brush: ["shape", "decorative"], glaze: ["shape", "decorative"],
-  smear: ["shape", "decorative"], smudge: ["smudge"], eraser: ["shape", "decorative"] };
+  smear: ["shape", "decorative"], smudge: ["smudge"], eraser: ["shape", "decorative"],
+  "refine-add": ["decorative"], "refine-erase": ["decorative"] };
 
 let libraries = [];
 let handChosen = false; // the user picked a hand (or the taper) themselves
@@ -176,6 +177,10 @@ function finish() {
     return;
   }
   const t = tool();
+  if (t.startsWith("refine-")) {
+    refine({ mode: t.slice("refine-".length), points, width: Math.min(Number($("width").value), 200) });
+    return;
+  }
   const stroke = {
     id: strokeId(),
     tool: t,
@@ -225,6 +230,23 @@ function send(stroke) {
       const ms = Math.round(performance.now() - started);
       document.body.dataset.strokes = String(Number(document.body.dataset.strokes || 0) + 1);
       say(`${painting}: stroke laid in ${ms} ms, revision ${response.headers.get("X-Revision")}`);
+    } finally {
+      ink.getContext("2d").clearRect(0, 0, ink.width, ink.height);
+    }
+  });
+}
+
+// A scribble that re-synthesises the last stroke, a decorative one, inside it (§4.5.5).
+function refine(refinement) {
+  const painting = name;
+  say("refining…");
+  return enqueue(async () => {
+    try {
+      const response = await request("POST", `/api/paintings/${encodeURIComponent(painting)}/refine`, { refinement });
+      const [x0, y0] = response.headers.get("X-Window").split(",").map(Number);
+      await drawPng(await response.blob(), x0, y0);
+      document.body.dataset.refined = String(Number(document.body.dataset.refined || 0) + 1);
+      say(`${painting}: refined, revision ${response.headers.get("X-Revision")}`);
     } finally {
       ink.getContext("2d").clearRect(0, 0, ink.width, ink.height);
     }

@@ -713,6 +713,28 @@ class DecoBrush(Brush):
         )
 
 
+def scribble_mask(
+    points: np.ndarray, width: float, origin: tuple[int, int], shape: tuple[int, int]
+) -> np.ndarray:
+    """``shape`` bool mask, on a window whose top left is canvas px ``origin`` (x, y), of
+    the pixels within ``width / 2`` of a scribble's path (canvas px): what a refinement
+    asks to gain or lose ink (:meth:`DecoBrush.refine`)."""
+    p = np.asarray(points, np.float64) - np.asarray(origin, np.float64)
+    steps = np.maximum(np.ceil(np.linalg.norm(np.diff(p, axis=0), axis=1) * 2), 1).astype(int)
+    dense = [p[:1]]
+    for a, b, n in zip(p[:-1], p[1:], steps, strict=True):
+        dense.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    dense = np.round(np.concatenate(dense)).astype(int)
+    reach = int(np.ceil(width / 2)) + 1
+    pad = np.zeros((shape[0] + 2 * reach, shape[1] + 2 * reach), bool)
+    inside = np.all((dense >= -reach) & (dense < np.array(shape[::-1]) + reach), axis=1)
+    pad[dense[inside, 1] + reach, dense[inside, 0] + reach] = True
+    if not pad.any():
+        return np.zeros(shape, bool)
+    near = ndimage.distance_transform_edt(~pad) <= width / 2
+    return near[reach : reach + shape[0], reach : reach + shape[1]]
+
+
 def without_specks(
     values: np.ndarray, level: float, smallest: float, paper: float, keep=None
 ) -> np.ndarray:

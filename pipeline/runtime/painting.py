@@ -21,7 +21,7 @@ import numpy as np
 from pipeline.library.reader import Library, load
 from pipeline.runtime.canvas import Canvas, Pigment
 from pipeline.runtime.colour import parse_colour
-from pipeline.runtime.deco import open_brush
+from pipeline.runtime.deco import DecoBrush, open_brush, scribble_mask
 from pipeline.runtime.hand import Hand
 from pipeline.runtime.interaction import Interaction
 from pipeline.runtime.render import check_stroke
@@ -50,6 +50,12 @@ taper the page chose, a pen's its own."""
 POSE_RANGES = {"tilt_x": (-90.0, 90.0), "tilt_y": (-90.0, 90.0), "twist": (0.0, 360.0)}
 """A pen stroke's tilt and twist per point (Pointer Events' tiltX, tiltY, twist, degrees):
 tilt widens the mark where the stroke asks for it (``tilt_widens``); twist is recorded."""
+REFINE_MODES = ("add", "erase")
+MAX_REFINEMENTS = 64
+MAX_SCRIBBLE_PX = 200.0
+"""A refinement (§4.5.5) of a decorative stroke: ``{"mode": "add" | "erase", "points":
+[[x, y], ...], "width": px}``, a scribble where the pattern gains or loses ink; a stroke
+holds at most :data:`MAX_REFINEMENTS`, applied in order."""
 NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 VERSION = re.compile(r"^\d{1,4}\.\d{1,4}\.\d{1,4}$")
 SHA256 = re.compile(r"^[0-9a-f]{64}$")
@@ -97,7 +103,7 @@ class Painting:
         }
 
     def to_json(self) -> dict:
-        return {**self._head(), "strokes": [_stroke_json(s) for s in self.strokes]}
+        return {**self._head(), "strokes": [stroke_json(s) for s in self.strokes]}
 
     def dumps(self) -> str:
         """``json.dumps(self.to_json(), sort_keys=True, separators=(",", ":"))``, the same
@@ -107,7 +113,7 @@ class Painting:
         for stroke in self.strokes:
             cached = self._texts.get(id(stroke))
             if cached is None or cached[0] is not stroke:
-                cached = (stroke, _compact(_stroke_json(stroke)))
+                cached = (stroke, _compact(stroke_json(stroke)))
             texts[id(stroke)] = cached
         self._texts = texts
         head = _compact(self._head())  # "strokes" sorts after every key of the head
@@ -221,6 +227,7 @@ def check_painted_stroke(stroke: object, painting: Painting, where: str) -> dict
     widens = stroke.get("tilt_widens", False)
     if not isinstance(widens, bool):
         raise PaintingError(f"{where}: tilt_widens must be true or false")
+    refine = _refinements(stroke.get("refine"), tool, where)
     pose = {}
     for key, (lo, hi) in POSE_RANGES.items():
         if stroke.get(key) is None:
@@ -246,15 +253,44 @@ def check_painted_stroke(stroke: object, painting: Painting, where: str) -> dict
         **({"smear": stroke["smear"]} if tool == "smear" else {}),
         **({"hand": stroke["hand"]} if "hand" in stroke else {}),
         **({"tilt_widens": True} if widens else {}),
+        **({"refine": refine} if refine else {}),
         **checked,
         **pose,
     }
 
 
-def _stroke_json(stroke: dict) -> dict:
+def _refinements(obj: object, tool: str, where: str) -> list[dict]:
+    """A stroke's refinements, each checked (:data:`REFINE_MODES`)."""
+    if obj is None:
+        return []
+    if tool != "brush" or not isinstance(obj, list) or len(obj) > MAX_REFINEMENTS:
+        raise PaintingError(
+            f"{where}: refine must be a brush stroke's list of at most {MAX_REFINEMENTS} scribbles"
+        )
+    checked = []
+    for k, entry in enumerate(obj):
+        here = f"{where}: refinement {k}"
+        if not isinstance(entry, dict) or not _one_of(entry.get("mode"), REFINE_MODES):
+            raise PaintingError(f"{here}: mode must be one of {', '.join(REFINE_MODES)}")
+        width = entry.get("width")
+        if isinstance(width, bool) or not isinstance(width, int | float):
+            width = -1.0
+        if not 1.0 <= width <= MAX_SCRIBBLE_PX:
+            raise PaintingError(f"{here}: width must be 1-{MAX_SCRIBBLE_PX:g} px")
+        try:
+            points = check_stroke({"points": entry.get("points")}, here)["points"]
+        except (ValueError, TypeError) as exc:
+            raise PaintingError(str(exc)) from None
+        checked.append({"mode": entry["mode"], "points": points, "width": float(width)})
+    return checked
+
+
+def stroke_json(stroke: dict) -> dict:
     """A checked stroke as it is written: arrays as lists, nothing the tool does not use."""
     out = {k: v for k, v in stroke.items() if k not in ("points", "pressure", *POSE_RANGES)}
     out["points"] = stroke["points"].tolist()
+    if "refine" in stroke:
+        out["refine"] = [{**r, "points": r["points"].tolist()} for r in stroke["refine"]]
     for key in POSE_RANGES:
         if key in stroke:
             out[key] = stroke[key].tolist()
@@ -333,6 +369,8 @@ class Painter:
             shading = "flat" if tool in ("glaze", "eraser") else stroke["shading"]
             color = ("lab", *canvas.paper) if tool == "eraser" else stroke["color"]
             painted = brush.stroke(points, pressure, width, color, shading)
+            for refinement in stroke.get("refine", ()):
+                painted = _refined(brush, painted, refinement)
             if tool == "eraser":
                 painted = replace(painted, coverage=eraser_coverage(painted))
             pigment = smear = None
@@ -360,6 +398,17 @@ class Painter:
         self._check_kind(stroke["hand"], ("pen",), "hand")
         pose = self._tool("hand", stroke["hand"], Hand).pose(stroke["points"])
         return np.clip(pose.pressure, 0.0, 1.0), (pose.tilt_x, pose.tilt_y)
+
+
+def _refined(brush, painted, refinement: dict):
+    """A decorative stroke re-synthesised inside one scribble (§4.5.5)."""
+    if not isinstance(brush, DecoBrush):
+        raise PaintingError(
+            f"{brush.library.name}: a {brush.library.kind} stroke cannot be refined; "
+            "refine a decorative stroke"
+        )
+    mask = scribble_mask(refinement["points"], refinement["width"], painted.origin, painted.shape)
+    return brush.refine(painted, **{refinement["mode"]: mask})
 
 
 def _widened(points, pressure, width: float, tilt) -> tuple[np.ndarray, float]:

@@ -11,6 +11,9 @@ API (JSON unless said otherwise; every error is ``{"error": ..., "fix": ...}``):
   ``render --painting`` writes;
 - ``POST /api/paintings/{name}/strokes`` ``{stroke}``: lays the stroke and saves; answers
   the changed window as a PNG, with ``X-Window: x0,y0,x1,y1`` and ``X-Revision``;
+- ``POST /api/paintings/{name}/refine`` ``{refinement: {mode: add | erase, points,
+  width}}``: re-synthesises the last stroke, a decorative one, inside the scribble
+  (§4.5.5); answers as a stroke does;
 - ``POST /api/paintings/{name}/undo`` and ``/redo``: the window it changed as a PNG, with
   ``X-Window``, ``X-Revision`` and ``X-Strokes`` (the strokes in the log after it);
 - ``POST /api/study/{library}/trials``: a new real-or-synthetic trial (§3.8,
@@ -131,6 +134,13 @@ def create_app(
         if not isinstance(body.get("stroke"), dict):
             raise ApiError(422, "the body needs a stroke", "send {stroke: {...}}")
         return await _window_png(*await work(studio.add_stroke, name, body["stroke"]))
+
+    @app.post("/api/paintings/{name}/refine")
+    async def refine(name: str, request: Request) -> Response:
+        body = await json_body(request)
+        if not isinstance(body.get("refinement"), dict):
+            raise ApiError(422, "the body needs a refinement", "send {refinement: {...}}")
+        return await _window_png(*await work(studio.refine, name, body["refinement"]))
 
     @app.post("/api/paintings/{name}/{action}")
     async def history(name: str, action: str) -> Response:

@@ -30,6 +30,7 @@ from pipeline.runtime.painting import (
     open_libraries,
     parse_painting,
     replay,
+    stroke_json,
 )
 
 NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
@@ -60,19 +61,34 @@ class NotFound(LookupError):
 
 @dataclass
 class OpenPainting:
-    """A painting, its canvas as the log paints it, the strokes undone since, and what
-    the last strokes changed (``patches[-1]``: the last stroke's)."""
+    """A painting, its canvas as the log paints it, what the last strokes changed
+    (``patches[-1]``: the last stroke's), the versions the last stroke had before its
+    refinements (``versions[-1]``: before the latest), and what undo took back, latest last:
+    ``("stroke", s)`` a stroke taken off, ``("version", s)`` a refined version replaced by
+    the one before it."""
 
     painting: Painting
     canvas: Canvas
     painter: Painter
-    redo: list[dict] = field(default_factory=list)
+    redo: list[tuple[str, dict]] = field(default_factory=list)
     patches: deque[Patch] = field(default_factory=lambda: deque(maxlen=UNDO_DEPTH))
+    versions: list[dict] = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     @property
     def full(self) -> tuple[int, int, int, int]:
         return 0, 0, self.painting.width, self.painting.height
+
+    def take_off(self) -> tuple[dict, tuple[int, int, int, int]]:
+        """Take the last stroke off the log and the canvas (its patch put back, or the
+        log replayed without it); the stroke and the window that changed."""
+        stroke = self.painting.strokes.pop()
+        if self.patches:
+            patch = self.patches.pop()
+            self.canvas.restore(patch)
+            return stroke, patch.window
+        self.canvas = replay(self.painting, self.painter.libraries)
+        return stroke, self.full
 
     def lay(self, stroke: dict) -> tuple[int, int, int, int]:
         """Lay a checked stroke on the canvas, keeping what it changed; the window it may
@@ -204,36 +220,86 @@ class Studio:
             painting.libraries = refs
             painting.strokes.append(checked)
             opened.redo.clear()
+            opened.versions.clear()
             self._save(name, opened)
             return opened, window
 
+    def refine(self, name: str, refinement: object) -> tuple[OpenPainting, tuple[int, ...]]:
+        """Re-synthesise the last stroke, a decorative one, inside a scribble (§4.5.5:
+        ``{"mode": "add" | "erase", "points", "width"}``) and save; the painting and the
+        window that changed. Undo takes the refinement back.
+
+        Raises
+        ------
+        PaintingError
+            No stroke, a last stroke that is not decorative, or a bad scribble.
+        """
+        opened = self.open(name)
+        with opened.lock:
+            strokes = opened.painting.strokes
+            where = f"stroke {len(strokes) - 1}"
+            if not strokes:
+                raise PaintingError("nothing to refine: paint a decorative stroke first")
+            current = strokes[-1]
+            kind = opened.painter.libraries[current["library"]].kind
+            if current["tool"] != "brush" or kind != "decorative":
+                raise PaintingError(
+                    f"{where}: a {kind} {current['tool']} stroke cannot be refined; refine "
+                    "right after painting a decorative stroke"
+                )
+            raw = stroke_json(current)
+            raw["refine"] = [*raw.get("refine", []), refinement]
+            checked = check_painted_stroke(raw, opened.painting, where)
+            _, before = opened.take_off()
+            try:
+                after = opened.lay(checked)
+            except Exception:
+                opened.lay(current)
+                strokes.append(current)
+                raise
+            strokes.append(checked)
+            opened.versions.append(current)
+            opened.redo.clear()
+            self._save(name, opened)
+            return opened, _union(before, after)
+
     def undo(self, name: str) -> tuple[OpenPainting, tuple[int, int, int, int] | None]:
-        """Take the last stroke off (it can be redone) and save; the painting and the
-        window that changed (None: nothing to undo)."""
+        """Take the last stroke off, or the last stroke's latest refinement, (either can be
+        redone) and save; the painting and the window that changed (None: nothing to
+        undo)."""
         opened = self.open(name)
         with opened.lock:
             if not opened.painting.strokes:
                 return opened, None
-            opened.redo.append(opened.painting.strokes.pop())
-            if opened.patches:
-                patch = opened.patches.pop()
-                opened.canvas.restore(patch)
-                window = patch.window
-            else:  # further back than the patches kept (or opened since)
-                opened.canvas = replay(opened.painting, opened.painter.libraries)
-                window = opened.full
+            stroke, window = opened.take_off()
+            if opened.versions:  # the last thing done was a refinement
+                previous = opened.versions.pop()
+                window = _union(window, opened.lay(previous))
+                opened.painting.strokes.append(previous)
+                opened.redo.append(("version", stroke))
+            else:
+                opened.redo.append(("stroke", stroke))
             self._save(name, opened)
             return opened, window
 
     def redo(self, name: str) -> tuple[OpenPainting, tuple[int, int, int, int] | None]:
-        """Lay the last undone stroke again and save; the painting and the window that
-        changed (None: nothing to redo)."""
+        """Lay the last undone stroke or refinement again and save; the painting and the
+        window that changed (None: nothing to redo)."""
         opened = self.open(name)
         with opened.lock:
             if not opened.redo:
                 return opened, None
-            stroke = opened.redo.pop()
-            window = opened.lay(stroke)
+            kind, stroke = opened.redo.pop()
+            window = None
+            if kind == "version":
+                current, window = opened.take_off()
+                opened.versions.append(current)
+            laid = opened.lay(stroke)
             opened.painting.strokes.append(stroke)
             self._save(name, opened)
-            return opened, window
+            return opened, laid if window is None else _union(window, laid)
+
+
+def _union(a: tuple[int, ...], b: tuple[int, ...]) -> tuple[int, int, int, int]:
+    """The window around two ``(x0, y0, x1, y1)`` windows."""
+    return min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])

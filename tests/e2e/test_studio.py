@@ -481,6 +481,85 @@ def test_undo_puts_back_the_pixels_the_stroke_changed(libraries, tmp_path, monke
     assert same(replayed()) and len(replays) == 1
 
 
+def _refine(url: str, name: str, refinement: dict) -> httpx.Response:
+    return httpx.post(
+        f"{url}/api/paintings/{name}/refine", json={"refinement": refinement}, timeout=120
+    )
+
+
+def test_refining_a_decorative_stroke_changes_it_inside_the_scribble_only(
+    browser, studio, libraries, tmp_path
+):
+    """§4.5.5 in the studio: an *add* scribble beside a vine's stem gains ink under it and
+    leaves every pixel farther than the synthesis reaches exactly as it was; undo takes the
+    refinement back bit for bit, redo lays it again, `render --painting` replays it; a
+    shape stroke cannot be refined (422, nothing changed); an *Ink −* scribble drawn on the
+    page is recorded and changes nothing beyond its reach or the earlier scribble's."""
+    from scipy import ndimage
+
+    from pipeline.runtime.deco import scribble_mask
+
+    url = studio.url
+    _create(url, "deco", 900, 400)
+    vine = {"tool": "brush", "library": "vine", "points": _wave(100, 200), "width": 60}
+    assert _post(url, "deco", {**vine, "color": "#2e6b34"}).status_code == 200
+    before = _canvas(url, "deco")
+
+    def reach(points, width) -> tuple[np.ndarray, np.ndarray]:
+        """A scribble's pixels, and those farther from it than the synthesis reaches."""
+        mask = scribble_mask(np.asarray(points, float), width, (0, 0), (400, 900))
+        return mask, ndimage.distance_transform_edt(~mask) > 24
+
+    add = {"mode": "add", "points": [[440, 142], [470, 138], [500, 140]], "width": 30}
+    response = _refine(url, "deco", add)
+    assert response.status_code == 200, response.text
+    after = _canvas(url, "deco")
+    scribble, far = reach(add["points"], 30)
+    inked = (_ink(before)[scribble].mean(), _ink(after)[scribble].mean())
+    changed = _grey(before) != _grey(after)
+    print(f"\nink under the add scribble {inked[0]:.2f} → {inked[1]:.2f}; pixels changed "
+          f"{changed.sum()}, farther than 24 px from it {(changed & far).sum()}")  # fmt: skip
+    assert inked[1] > inked[0] + 0.3 and not (changed & far).any()
+    assert httpx.post(f"{url}/api/paintings/deco/undo").status_code == 200
+    assert _canvas(url, "deco") == before
+    assert httpx.post(f"{url}/api/paintings/deco/redo").status_code == 200
+    assert _canvas(url, "deco") == after
+    out = tmp_path / "refined.png"
+    painting = studio.paintings / "deco.json"
+    result = run_pipeline("render", "--painting", painting, "--libraries", libraries, "--out", out)
+    assert result.returncode == 0, result.stderr
+    assert out.read_bytes() == after
+
+    line = {"tool": "brush", "library": "charcoal", "points": [[60, 40], [840, 50]], "width": 30}
+    assert _post(url, "deco", line).status_code == 200
+    saved, canvas = painting.read_bytes(), _canvas(url, "deco")
+    refused = _refine(url, "deco", add)
+    assert refused.status_code == 422 and "cannot be refined" in refused.json()["error"]
+    assert painting.read_bytes() == saved and _canvas(url, "deco") == canvas
+
+    page, errors = _open(browser, url)
+    _painted(page, 2)
+    page.click("#undo")  # the charcoal line off: the vine is the last stroke again
+    _painted(page, 1)
+    page.check("input[value=refine-erase]")
+    page.fill("#width", "20")
+    scrawl = [(660 + 6 * i, 205.0 + 3 * (i % 2)) for i in range(12)]
+    _draw(page, scrawl, [0.5] * len(scrawl), "mouse")
+    page.wait_for_function("() => document.body.dataset.refined === '1'", timeout=60000)
+    page.wait_for_function("() => document.body.dataset.pending === '0'")
+    refinements = json.loads(painting.read_text())["strokes"][-1]["refine"]
+    assert [r["mode"] for r in refinements] == ["add", "erase"] and refinements[1]["width"] == 20
+    # Beyond its reach only where the earlier refinement reached: a speck that one left
+    # is not protected from the next one's clean-up.
+    _, far = reach(refinements[1]["points"], 20)
+    far &= reach(refinements[0]["points"], 30)[1]
+    erased = _grey(_canvas(url, "deco")) != _grey(after)
+    print(f"Ink − scribble: pixels changed {erased.sum()}, beyond 24 px {(erased & far).sum()}")
+    assert erased.any() and not (erased & far).any()
+    page.screenshot(path=str(SHOTS / "studio-refine.png"))
+    assert errors == []
+
+
 def test_bad_input_leaves_the_painting_as_it_was(studio, libraries, tmp_path):
     """A malformed stroke, a 10 MB path, a library that is not released, a tampered
     library: a clear error, and the painting file and canvas unchanged."""

@@ -218,21 +218,28 @@ function enqueue(work) {
   return queue;
 }
 
+// POST to one of the painting's actions; the answer is the window that changed, drawn
+// where X-Window says. The raw path on the ink layer goes either way.
+async function post(painting, action, body) {
+  try {
+    const response = await request("POST", `/api/paintings/${encodeURIComponent(painting)}/${action}`, body);
+    const [x0, y0] = response.headers.get("X-Window").split(",").map(Number);
+    await drawPng(await response.blob(), x0, y0);
+    return response;
+  } finally {
+    ink.getContext("2d").clearRect(0, 0, ink.width, ink.height);
+  }
+}
+
 function send(stroke) {
   const painting = name;
   const started = performance.now();
   say("painting…");
   return enqueue(async () => {
-    try {
-      const response = await request("POST", `/api/paintings/${encodeURIComponent(painting)}/strokes`, { stroke });
-      const [x0, y0] = response.headers.get("X-Window").split(",").map(Number);
-      await drawPng(await response.blob(), x0, y0);
-      const ms = Math.round(performance.now() - started);
-      document.body.dataset.strokes = String(Number(document.body.dataset.strokes || 0) + 1);
-      say(`${painting}: stroke laid in ${ms} ms, revision ${response.headers.get("X-Revision")}`);
-    } finally {
-      ink.getContext("2d").clearRect(0, 0, ink.width, ink.height);
-    }
+    const response = await post(painting, "strokes", { stroke });
+    const ms = Math.round(performance.now() - started);
+    document.body.dataset.strokes = String(Number(document.body.dataset.strokes || 0) + 1);
+    say(`${painting}: stroke laid in ${ms} ms, revision ${response.headers.get("X-Revision")}`);
   });
 }
 
@@ -241,15 +248,9 @@ function refine(refinement) {
   const painting = name;
   say("refining…");
   return enqueue(async () => {
-    try {
-      const response = await request("POST", `/api/paintings/${encodeURIComponent(painting)}/refine`, { refinement });
-      const [x0, y0] = response.headers.get("X-Window").split(",").map(Number);
-      await drawPng(await response.blob(), x0, y0);
-      document.body.dataset.refined = String(Number(document.body.dataset.refined || 0) + 1);
-      say(`${painting}: refined, revision ${response.headers.get("X-Revision")}`);
-    } finally {
-      ink.getContext("2d").clearRect(0, 0, ink.width, ink.height);
-    }
+    const response = await post(painting, "refine", { refinement });
+    document.body.dataset.refined = String(Number(document.body.dataset.refined || 0) + 1);
+    say(`${painting}: refined, revision ${response.headers.get("X-Revision")}`);
   });
 }
 
@@ -257,9 +258,7 @@ function history(action) {
   if (!name) return;
   const painting = name;
   enqueue(async () => {
-    const response = await request("POST", `/api/paintings/${encodeURIComponent(painting)}/${action}`);
-    const [x0, y0] = response.headers.get("X-Window").split(",").map(Number);
-    await drawPng(await response.blob(), x0, y0);
+    const response = await post(painting, action);
     document.body.dataset.strokes = response.headers.get("X-Strokes");
     say(`${painting}: ${action}, ${response.headers.get("X-Strokes")} strokes`);
   });

@@ -128,19 +128,22 @@ def create_app(
         opened = await work(studio.open, name)
         return Response(await run_in_threadpool(_png, opened), media_type="image/png")
 
+    async def member(request: Request, key: str) -> dict:
+        """The JSON object a request's body holds under ``key``, or a 422."""
+        body = await json_body(request)
+        if not isinstance(body.get(key), dict):
+            raise ApiError(422, f"the body needs a {key}", f"send {{{key}: {{...}}}}")
+        return body[key]
+
     @app.post("/api/paintings/{name}/strokes")
     async def stroke(name: str, request: Request) -> Response:
-        body = await json_body(request)
-        if not isinstance(body.get("stroke"), dict):
-            raise ApiError(422, "the body needs a stroke", "send {stroke: {...}}")
-        return await _window_png(*await work(studio.add_stroke, name, body["stroke"]))
+        stroke = await member(request, "stroke")
+        return await _window_png(*await work(studio.add_stroke, name, stroke))
 
     @app.post("/api/paintings/{name}/refine")
     async def refine(name: str, request: Request) -> Response:
-        body = await json_body(request)
-        if not isinstance(body.get("refinement"), dict):
-            raise ApiError(422, "the body needs a refinement", "send {refinement: {...}}")
-        return await _window_png(*await work(studio.refine, name, body["refinement"]))
+        refinement = await member(request, "refinement")
+        return await _window_png(*await work(studio.refine, name, refinement))
 
     @app.post("/api/paintings/{name}/{action}")
     async def history(name: str, action: str) -> Response:

@@ -61,6 +61,15 @@ def _open(browser, url: str):
     return page, errors
 
 
+def _new_painting(page, name: str, width: int, height: int) -> None:
+    """A new painting made with the page's own fields, open and empty."""
+    page.fill("#new-name", name)
+    page.fill("#new-width", str(width))
+    page.fill("#new-height", str(height))
+    page.click("#create")
+    _painted(page, 0)
+
+
 def _draw(page, points, forces, pointer: str, tilts=None) -> None:
     """A stroke as the browser sees a device's (DevTools' Input.dispatchMouseEvent);
     ``tilts``: a pen's (tiltX, tiltY, twist) per point."""
@@ -107,11 +116,7 @@ def test_pen_and_mouse_strokes_undo_reload_and_export(browser, studio, libraries
     mouse stroke tapers at both ends; undo takes exactly the last stroke off; a reload
     shows the saved painting; the exported PNG is what ``render --painting`` writes."""
     page, errors = _open(browser, studio.url)
-    page.fill("#new-name", "first")
-    page.fill("#new-width", "900")
-    page.fill("#new-height", "500")
-    page.click("#create")
-    _painted(page, 0)
+    _new_painting(page, "first", 900, 500)
     n = 80
     pen = [(60 + 10 * i, 130 + 30 * math.sin(i / 12)) for i in range(n)]
     tilts = [(-30 + i // 2, 20, (7 * i) % 360) for i in range(n)]
@@ -185,11 +190,7 @@ def test_a_pen_leaning_across_the_stroke_lays_a_wider_mark(browser, studio):
     down the screen (across the motion) and 60° to the right (along it): the leaning-across
     one is twice as thick (1 / sin 30°), the leaning-along one as thick as the upright."""
     page, errors = _open(browser, studio.url)
-    page.fill("#new-name", "tilt")
-    page.fill("#new-width", "900")
-    page.fill("#new-height", "600")
-    page.click("#create")
-    _painted(page, 0)
+    _new_painting(page, "tilt", 900, 600)
     page.check("#tilt-widens")
     n = 60
     for k, tilt in enumerate(((0, 0, 0), (0, 60, 0), (60, 0, 0))):

@@ -156,6 +156,9 @@ class DecoStroke(Stroke):
     field: Field
     work_origin: tuple[float, float]
     scale: float
+    values: np.ndarray
+    """The pattern's level-0 values (work px) as painted, after the speck clean-up: what
+    a refinement leaves locked."""
 
 
 def _rotation(c: np.ndarray, s: np.ndarray, vectors: np.ndarray) -> np.ndarray:
@@ -611,12 +614,24 @@ class DecoBrush(Brush):
     # -- output ----------------------------------------------------------------------
 
     def _painted(
-        self, field, work_origin, scale, colour, segments, match, query, keep=None
+        self, field, work_origin, scale, colour, segments, match, query, refinement=None
     ) -> DecoStroke:
+        """The stroke a field paints. ``refinement`` (work px): ``(add, erase, locked,
+        before)`` bool masks and the values painted before it — paper where erased
+        whatever the field holds, ``before`` where locked, and no piece of ink the
+        scribble asked for or that reaches locked ink taken for a speck."""
         level = 0.0 if self.sdf else 0.5
-        values = without_specks(
-            self._values(field, 0), level, 0.5 * self.smallest_piece, self.paper, keep
-        )
+        values, keep = self._values(field, 0), None
+        if refinement is not None:
+            add, erase, locked, before = refinement
+            if erase.any():  # the pattern less the erased region: an SDF's max with its own
+                inside = ndimage.distance_transform_edt(erase)
+                inside -= ndimage.distance_transform_edt(~erase)  # work px, > 0 inside
+                cut = np.minimum(inside, self.paper) if self.sdf else np.clip(0.5 + inside, 0, 1)
+                values = np.maximum(values, cut)
+            values = np.where(locked, before, values)
+            keep = add | (locked & (before < level))
+        values = without_specks(values, level, 0.5 * self.smallest_piece, self.paper, keep)
         lo = np.array(work_origin) * scale
         x0, y0 = int(np.floor(lo[0])), int(np.floor(lo[1]))
         h = int(np.ceil(field.shape[0] * scale)) + 1
@@ -652,6 +667,7 @@ class DecoBrush(Brush):
             field,
             work_origin,
             scale,
+            values,
         )
 
     def refine(self, stroke: DecoStroke, add=None, erase=None, dilate: int = 3) -> DecoStroke:
@@ -664,7 +680,9 @@ class DecoBrush(Brush):
         add, erase
             ``(h, w)`` bool masks on the stroke's window (``stroke.shape``): where the
             pattern should gain ink, or lose it. Synthesis runs inside their union dilated
-            by ``dilate`` work px; every pixel outside stays exactly as it was.
+            by ``dilate`` work px; every pixel outside stays exactly as it was painted. The
+            erase mask is paper in the result (the exemplars' neighbourhoods would grow
+            solid ink back over it); around it the pattern is re-synthesised.
         """
         shape = stroke.shape
         masks = []
@@ -709,7 +727,7 @@ class DecoBrush(Brush):
             stroke.segments,
             stroke.match,
             stroke.query,
-            keep=add_w,
+            refinement=(add_w, erase_w, ~active, stroke.values),
         )
 
 

@@ -495,7 +495,7 @@ def test_refining_a_decorative_stroke_changes_it_inside_the_scribble_only(
     leaves every pixel farther than the synthesis reaches exactly as it was; undo takes the
     refinement back bit for bit, redo lays it again, `render --painting` replays it; a
     shape stroke cannot be refined (422, nothing changed); an *Ink −* scribble drawn on the
-    page is recorded and changes nothing beyond its reach or the earlier scribble's."""
+    page across the stem takes the ink under it away, nothing beyond its reach."""
     from scipy import ndimage
 
     from pipeline.runtime.deco import scribble_mask
@@ -550,13 +550,13 @@ def test_refining_a_decorative_stroke_changes_it_inside_the_scribble_only(
     page.wait_for_function("() => document.body.dataset.pending === '0'")
     refinements = json.loads(painting.read_text())["strokes"][-1]["refine"]
     assert [r["mode"] for r in refinements] == ["add", "erase"] and refinements[1]["width"] == 20
-    # Beyond its reach only where the earlier refinement reached: a speck that one left
-    # is not protected from the next one's clean-up.
-    _, far = reach(refinements[1]["points"], 20)
-    far &= reach(refinements[0]["points"], 30)[1]
-    erased = _grey(_canvas(url, "deco")) != _grey(after)
-    print(f"Ink − scribble: pixels changed {erased.sum()}, beyond 24 px {(erased & far).sum()}")
-    assert erased.any() and not (erased & far).any()
+    scrawled, far = reach(refinements[1]["points"], 20)
+    now = _canvas(url, "deco")
+    erased = _grey(now) != _grey(after)
+    inked = (_ink(after)[scrawled].mean(), _ink(now)[scrawled].mean())
+    print(f"ink under the Ink − scribble {inked[0]:.2f} → {inked[1]:.2f}; pixels changed "
+          f"{erased.sum()}, farther than 24 px {(erased & far).sum()}")  # fmt: skip
+    assert inked[0] > 0.5 and inked[1] < 0.1 * inked[0] and not (erased & far).any()
     page.screenshot(path=str(SHOTS / "studio-refine.png"))
     assert errors == []
 

@@ -129,20 +129,29 @@ class Canvas:
     def end_patch(self) -> Patch:
         """The pixels changed since :meth:`begin_patch`, with what they held before it."""
         recorded, self._recorded = self._recorded or [], None
-        if not recorded:
-            return Patch(np.zeros(0, np.int32), np.zeros(0, np.int32), ())
-        y0 = min(w[0].start for w, _ in recorded)
-        x0 = min(w[1].start for w, _ in recorded)
-        y1 = max(w[0].stop for w, _ in recorded)
-        x1 = max(w[1].stop for w, _ in recorded)
-        box = (slice(y0, y1), slice(x0, x1))
-        before = [getattr(self, k)[box].copy() for k in LAYERS]
-        # Latest first, so each pixel ends with what it held before the first change.
-        for (rows, cols), values in reversed(recorded):
-            local = (slice(rows.start - y0, rows.stop - y0), slice(cols.start - x0, cols.stop - x0))
-            for layer, old in zip(before, values, strict=True):
-                layer[local] = old
-        changed = np.zeros((y1 - y0, x1 - x0), bool)
+        if not recorded:  # nothing was painted (a stroke refused before it was laid)
+            nothing = np.zeros(0, np.int32)
+            layers = tuple(np.zeros((0, *getattr(self, k).shape[2:])) for k in LAYERS)
+            return Patch(nothing, nothing, layers)
+        if len(recorded) == 1:
+            box, before = recorded[0][0], list(recorded[0][1])
+        else:
+            y0 = min(w[0].start for w, _ in recorded)
+            x0 = min(w[1].start for w, _ in recorded)
+            y1 = max(w[0].stop for w, _ in recorded)
+            x1 = max(w[1].stop for w, _ in recorded)
+            box = (slice(y0, y1), slice(x0, x1))
+            before = [getattr(self, k)[box].copy() for k in LAYERS]
+            # Latest first, so each pixel ends with what it held before the first change.
+            for (rows, cols), values in reversed(recorded):
+                local = (
+                    slice(rows.start - y0, rows.stop - y0),
+                    slice(cols.start - x0, cols.stop - x0),
+                )
+                for layer, old in zip(before, values, strict=True):
+                    layer[local] = old
+        y0, x0 = box[0].start, box[1].start
+        changed = np.zeros(before[1].shape, bool)
         for k, old in zip(LAYERS, before, strict=True):
             differs = getattr(self, k)[box] != old
             changed |= differs.any(axis=-1) if differs.ndim == 3 else differs

@@ -40,8 +40,8 @@ def tilt_widening(points: np.ndarray, tilt_x: np.ndarray, tilt_y: np.ndarray) ->
     tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
     normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
     lean = np.stack([np.tan(np.radians(tilt_x)), np.tan(np.radians(tilt_y))], axis=1)
-    # A tilt of ±90° (the pen flat on the tablet) has an infinite tangent: clip first.
-    lean = np.clip(np.nan_to_num(lean, nan=0.0), -1e6, 1e6)
+    # A tilt of ±90° (the pen flat on the tablet) has a tangent of ~1e16: clip it.
+    lean = np.clip(lean, -1e6, 1e6)
     spread = np.linalg.norm(lean, axis=1)
     sin_altitude = 1.0 / np.sqrt(1.0 + spread**2)
     elongation = np.minimum(1.0 / sin_altitude, MAX_ELONGATION)

@@ -237,10 +237,9 @@ class Studio:
         opened = self.open(name)
         with opened.lock:
             strokes = opened.painting.strokes
-            where = f"stroke {len(strokes) - 1}"
             if not strokes:
                 raise PaintingError("nothing to refine: paint a decorative stroke first")
-            current = strokes[-1]
+            current, where = strokes[-1], f"stroke {len(strokes) - 1}"
             kind = opened.painter.libraries[current["library"]].kind
             if current["tool"] != "brush" or kind != "decorative":
                 raise PaintingError(

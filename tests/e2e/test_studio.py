@@ -455,6 +455,10 @@ def test_undo_puts_back_the_pixels_the_stroke_changed(libraries, tmp_path, monke
     opened = studio.open("undo")
     assert len(replays) == 1 and len(opened.patches) == 5  # opening replayed the empty log
     replays.clear()
+    off = {"tool": "brush", "library": "charcoal", "points": [[1000, 1000], [1200, 1100]]}
+    with pytest.raises(painting_module.PaintingError, match="off the 900×700 canvas"):
+        studio.add_stroke("undo", off)  # refused before anything is laid: nothing to put back
+    assert len(opened.patches) == 5 and len(opened.painting.strokes) == len(strokes)
 
     def replayed() -> painting_module.Canvas:
         return painting_module.replay(opened.painting, opened.painter.libraries)

@@ -1,27 +1,34 @@
 """Independent DVC stages run at the same time, so every core is busy (docs/reproducibility.md).
 
-DVC 3 runs the stages of one ``dvc repro`` one after another. It does support separate
-``dvc repro`` processes on independent arms of the graph in one workspace: each holds the
-repository lock only while it reads the stage and while it records the outputs, not while the
-command runs, and ``--wait-for-lock`` makes it wait for that lock instead of failing. This
-module plans which stages need to run (DVC's own status: a changed stage and everything
-downstream of it) and launches each as ``dvc --wait-for-lock repro --single-item STAGE`` once
-every stage upstream of it has succeeded, longest remaining chain first. The outputs are the
-files ``dvc repro`` writes, byte for byte (each stage's outputs do not depend on the number of
-worker processes it is given).
+DVC 3 runs the stages of one ``dvc repro`` one after another, and a ``dvc repro`` of one
+stage spends seconds starting, reading the project and recording before and after its
+command. This module does what ``dvc repro`` does, in one process for the whole pipeline:
+it holds the repository lock, asks DVC which stages changed, and runs each changed stage
+and everything downstream of it once every stage upstream of it has succeeded, longest
+remaining chain first, up to N commands at a time. For each stage it calls DVC's own steps
+of ``dvc repro`` (skip it if nothing it depends on changed, remove its outputs, restore
+them from the run cache when DVC has them, else run the command; then hash and cache the
+outputs and write the stage's entry of ``dvc.lock``); only the command runs elsewhere, a
+``python -m pipeline`` command in a child of :mod:`pipeline.preforked` (its imports done
+once for all stages), any other in DVC's shell. The outputs and ``dvc.lock`` are those of
+``dvc repro``, byte for byte (each stage's outputs do not depend on the number of worker
+processes it is given, nor on the process that ran it).
 """
 
 from __future__ import annotations
 
+import os
+import shlex
 import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 from pipeline.checkout import dvc_environment
+from pipeline.preforked import Preforked
 
 
 @dataclass(frozen=True)
@@ -103,10 +110,18 @@ def chain_lengths(p: Plan) -> dict[str, int]:
     return length
 
 
+class Running(Protocol):
+    """A started stage command: :class:`subprocess.Popen` or a :class:`pipeline.preforked.Child`."""
+
+    returncode: int | None
+
+    def poll(self) -> int | None: ...
+
+
 @dataclass
 class Outcome:
-    """What a run of a plan did: seconds per stage run, stages that failed, stages not run
-    because one upstream failed."""
+    """What a run of a plan did: seconds per stage run (or found unchanged), stages that
+    failed, stages not run because one upstream failed."""
 
     seconds: dict[str, float] = field(default_factory=dict)
     failed: list[str] = field(default_factory=list)
@@ -116,22 +131,25 @@ class Outcome:
 def run_plan(
     p: Plan,
     jobs: int,
-    launch: Callable[[str, int, Path], subprocess.Popen],
+    launch: Callable[[str, int, Path], Running | str],
     say: Callable[[str], None],
     log_dir: Path,
+    finish: Callable[[str], None] = lambda stage: None,
 ) -> Outcome:
     """Run the plan's stages, up to ``jobs`` at a time, each once all its upstream succeeded.
 
     ``launch(stage, stage_jobs, log_path)`` starts one stage writing its output to
-    ``log_path``; a stage started while ``r`` stages run or wait gets ``jobs // r`` worker
-    processes (at least one), so a lone stage uses every core. ``say`` receives the progress
-    lines and each finished stage's output. A failed stage's downstream stages are not run;
-    the others are.
+    ``log_path``, or answers why nothing needs to run (the stage is done). A stage
+    gets the cores the running stages leave free as worker processes (at least one), so a
+    lone stage uses every core and the longest chain, started first, gets the most.
+    ``finish(stage)`` records a stage whose command succeeded; a :class:`StageError` it
+    raises fails the stage. ``say`` receives the progress lines and each finished stage's
+    output. A failed stage's downstream stages are not run; the others are.
     """
     priority = chain_lengths(p)
     waiting = sorted(p.upstream, key=lambda s: (-priority[s], p.stages.index(s)))
     done: set[str] = set()
-    running: dict[str, tuple[subprocess.Popen, float, Path]] = {}
+    running: dict[str, tuple[Running, float, Path, int]] = {}
     outcome = Outcome()
     total = len(waiting)
     while waiting or running:
@@ -144,26 +162,48 @@ def run_plan(
         while ready and len(running) < jobs:
             s = ready.pop(0)
             waiting.remove(s)
-            share = max(1, jobs // min(jobs, len(running) + 1 + len(ready)))
+            share = max(1, jobs - sum(r[3] for r in running.values()))
             log = log_dir / f"{s.replace('@', '_')}.log"
-            running[s] = (launch(s, share, log), time.perf_counter(), log)
+            start = time.perf_counter()
+            try:
+                process = launch(s, share, log)
+            except StageError as exc:
+                outcome.failed.append(s)
+                say(f"[{_count(outcome, total)}/{total}] {s}: FAILED: {exc}")
+                break
+            if isinstance(process, str):
+                done.add(s)
+                outcome.seconds[s] = time.perf_counter() - start
+                say(f"[{_count(outcome, total)}/{total}] {s}: {process}")
+                ready = [s for s in waiting if p.upstream[s] <= done]
+                continue
+            running[s] = (process, start, log, share)
             say(f"[{_count(outcome, total)}/{total}] {s}: started ({share} job{'s' * (share > 1)})")
-        if not running:  # every stage left was downstream of a failure
+        if not running:  # every stage left was downstream of a failure, or just done
             continue
         finished = _wait_any(running)
-        process, start, log = running.pop(finished)
-        seconds = time.perf_counter() - start
+        process, start, log, _ = running.pop(finished)
         say(_readable(log.read_text(errors="replace")).rstrip())
         log.unlink()
+        verdict = f"FAILED (exit {process.returncode})"
         if process.returncode == 0:
+            try:
+                finish(finished)
+                verdict = "done"
+            except StageError as exc:
+                verdict = f"FAILED ({exc})"
+        seconds = time.perf_counter() - start
+        if verdict == "done":
             done.add(finished)
             outcome.seconds[finished] = seconds
-            verdict = f"done in {seconds:.1f} s"
         else:
             outcome.failed.append(finished)
-            verdict = f"FAILED (exit {process.returncode}) after {seconds:.1f} s"
-        say(f"[{_count(outcome, total)}/{total}] {finished}: {verdict}")
+        say(f"[{_count(outcome, total)}/{total}] {finished}: {verdict} in {seconds:.1f} s")
     return outcome
+
+
+class StageError(Exception):
+    """A stage that cannot run or be recorded (DVC's reason as the message)."""
 
 
 def _count(outcome: Outcome, total: int) -> str:
@@ -171,10 +211,10 @@ def _count(outcome: Outcome, total: int) -> str:
     return f"{n:{len(str(total))}d}"
 
 
-def _wait_any(running: dict[str, tuple[subprocess.Popen, float, Path]]) -> str:
+def _wait_any(running: dict[str, tuple[Running, float, Path, int]]) -> str:
     """The first of the running stages to end (polled every 20 ms)."""
     while True:
-        for s, (process, _, _) in running.items():
+        for s, (process, *_) in running.items():
             if process.poll() is not None:
                 return s
         time.sleep(0.02)
@@ -186,44 +226,192 @@ def _readable(log: str) -> str:
     return "\n".join(line.rsplit("\r", 1)[-1] for line in log.splitlines() if line.strip())
 
 
-def dvc_stages(root: Path) -> tuple[dict[str, list[str]], list[str]]:
-    """The DVC project's stages in ``dvc.yaml`` order → their upstream stages, and the stages
-    ``dvc status`` reports as changed."""
-    from dvc.repo import Repo
-
-    with Repo(str(root)) as repo:
-        graph = repo.index.graph  # edges: stage → the stages it depends on
-        upstream = {s.addressing: [d.addressing for d in graph.successors(s)] for s in graph}
-        changed = list(repo.status())
-    return upstream, changed
+PIPELINE_COMMAND = ("python", "-m", "pipeline")
+"""How a stage's command starts when :mod:`pipeline.preforked` may run it."""
 
 
-def launch_dvc(root: Path) -> Callable[[str, int, Path], subprocess.Popen]:
-    """``launch`` for :func:`run_plan`: ``dvc --wait-for-lock repro --single-item STAGE`` in
-    ``root`` with ``PIPELINE_JOBS`` set to the stage's share of the cores."""
+class Project:
+    """A DVC project opened once, its repository lock held until :meth:`close`: its stages,
+    which changed, and the steps ``dvc repro`` takes for one stage around its command.
 
-    def launch(stage: str, stage_jobs: int, log_path: Path) -> subprocess.Popen:
-        with open(log_path, "wb") as log:
-            return subprocess.Popen(
-                [sys.executable, "-m", "dvc", "--wait-for-lock", "repro", "--single-item", stage],
-                cwd=root,
-                env=dvc_environment(PIPELINE_JOBS=str(stage_jobs)),
-                stdin=subprocess.DEVNULL,
-                stdout=log,
-                stderr=subprocess.STDOUT,
-            )
+    Parameters
+    ----------
+    root
+        The project's folder (``dvc.yaml``).
+    """
 
-    return launch
+    def __init__(self, root: Path):
+        from dvc.repo import Repo, lock_repo
+
+        self.root = root
+        self.repo = Repo(str(root))
+        self._lock = lock_repo(self.repo)
+        self._lock.__enter__()
+        try:
+            graph = self.repo.index.graph  # edges: stage → the stages it depends on
+            self.stages = {s.addressing: s for s in graph}
+            self.upstream = {
+                s.addressing: [d.addressing for d in graph.successors(s)] for s in graph
+            }
+            self.changed = list(self.repo.status())
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Release the lock and the repository."""
+        self._lock.__exit__(None, None, None)
+        self.repo.close()
+
+    def prepare(self, name: str) -> tuple[str | None, str]:
+        """Before a stage's command (``dvc repro``'s steps): its command, its non-persistent
+        outputs removed; or None and why it need not run (nothing it depends on changed,
+        or DVC restored its outputs from the run cache, recorded)."""
+        from dvc.exceptions import DvcException
+        from dvc.stage.cache import RunCacheNotFoundError
+
+        stage = self.stages[name]
+        try:
+            if stage.frozen:
+                return None, "frozen: not run"
+            if not stage.changed():
+                return None, "unchanged"
+            stage.remove_outs(ignore_remove=False, force=False)
+            try:
+                self.repo.stage_cache.restore(stage)
+            except RunCacheNotFoundError:
+                stage.save_deps()
+                return _command(stage), ""
+            self.record(name)
+            return None, "outputs restored from DVC's run cache"
+        except DvcException as exc:
+            raise StageError(_first_line(exc)) from None
+
+    def record(self, name: str) -> None:
+        """After a stage's command succeeded: hash and cache its outputs, save its run-cache
+        entry, write its entry of ``dvc.lock`` (``dvc repro``'s steps)."""
+        from dvc.exceptions import DvcException
+
+        stage = self.stages[name]
+        try:
+            uncached = any(not o.use_cache for o in stage.outs if not (o.is_metric or o.is_plot))
+            stage.save(run_cache=not uncached)
+            stage.commit()
+            stage.dump(update_pipeline=False)
+        except DvcException as exc:
+            raise StageError(_first_line(exc)) from None
+
+
+def _first_line(exc: Exception) -> str:
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
+def shell() -> list[str]:
+    """The shell DVC runs a stage's command in, with its options (``$SHELL``, else sh)."""
+    from dvc.stage.run import _make_cmd, get_executable
+
+    return _make_cmd(get_executable(), "")[:-1]
+
+
+def pipeline_command(command: str) -> str | None:
+    """The ``python -m pipeline`` command a stage runs when :mod:`pipeline.preforked` may run
+    it: ``command`` is one line of words, no pipes, redirections, ``;`` or ``&&``, starting
+    ``python -m pipeline NAME``. None for any other command (it runs in :func:`shell`).
+
+    >>> pipeline_command("python -m pipeline mask a*.exr --out 'b c'")
+    'mask'
+    >>> pipeline_command("python -m pipeline mask a*.exr > out")
+    >>> pipeline_command("dvc --version")
+    """
+    lexer = shlex.shlex(command, posix=True, punctuation_chars=True)
+    lexer.whitespace_split = True
+    try:
+        words = list(lexer)
+    except ValueError:  # an unclosed quote: the shell will say so
+        return None
+    if "\n" in command.strip() or tuple(words[:3]) != PIPELINE_COMMAND or len(words) < 4:
+        return None
+    if any(all(c in lexer.punctuation_chars for c in w) for w in words):
+        return None
+    return words[3]
+
+
+def pipeline_arguments(command: str, cwd: Path, env: dict[str, str]) -> list[str]:
+    """The arguments after ``python -m pipeline`` of a :func:`pipeline_command`, words split,
+    variables and globs expanded by :func:`shell` in ``cwd`` with ``env``, as DVC's run
+    would."""
+    rest = command.split("pipeline", 1)[1]
+    expanded = subprocess.run(
+        [*shell(), f'printf "%s\\0" {rest}'], cwd=cwd, env=env, capture_output=True, check=True
+    )
+    return [os.fsdecode(a) for a in expanded.stdout.split(b"\0")[:-1]]
+
+
+def shell_lines(command: str) -> str:
+    """A stage command of one or more lines for one :func:`shell`: each line in its own
+    subshell, stopping at the first that fails (DVC runs each line as its own shell)."""
+    return " && ".join(f"( {line} )" for line in command.splitlines() if line.strip())
+
+
+def preloaded_modules(commands: Iterable[str]) -> list[str]:
+    """What :mod:`pipeline.preforked` imports for ``commands``: each command's module and
+    every ``pipeline`` module it may import, with the libraries they import."""
+    from pipeline.code_fingerprint import command_files
+
+    files = sorted({f for c in commands for f in command_files(c)})
+    return [
+        f.removesuffix("/__init__.py").removesuffix(".py").replace("/", ".")
+        for f in files
+        if f.endswith(".py") and f != "pipeline/__main__.py"
+    ]
 
 
 def repro(root: Path, targets: list[str], jobs: int, say: Callable[[str], None]) -> Outcome:
     """Bring the DVC pipeline in ``root`` (or the ``targets`` and what they depend on) up to
-    date with up to ``jobs`` stages at a time."""
-    upstream, changed = dvc_stages(root)
-    p = plan(upstream, changed, targets)
-    if not p.stages:
-        say("Data and pipelines are up to date.")
-        return Outcome()
-    say(f"{len(p.stages)} of {len(upstream)} stages to run, up to {jobs} at a time")
-    with tempfile.TemporaryDirectory(prefix="repro-logs-") as logs:
-        return run_plan(p, jobs, launch_dvc(root), say, Path(logs))
+    date with up to ``jobs`` stage commands at a time."""
+    from pipeline.cli import COMMANDS
+
+    project = Project(root)
+    try:
+        p = plan(project.upstream, project.changed, targets)
+        if not p.stages:
+            say("Data and pipelines are up to date.")
+            return Outcome()
+        say(f"{len(p.stages)} of {len(project.upstream)} stages to run, up to {jobs} at a time")
+        commands = {pipeline_command(_command(project.stages[s])) for s in p.stages}
+        with (
+            Preforked(preloaded_modules(commands & set(COMMANDS)), root) as server,
+            tempfile.TemporaryDirectory(prefix="repro-logs-") as logs,
+        ):
+
+            def launch(stage: str, stage_jobs: int, log: Path) -> Running | str:
+                command, why = project.prepare(stage)
+                if command is None:
+                    return why
+                env = dvc_environment(
+                    PIPELINE_JOBS=str(stage_jobs), DVC_ROOT=str(root), DVC_STAGE=stage
+                )
+                if pipeline_command(command) in COMMANDS:
+                    try:
+                        argv = pipeline_arguments(command, root, env)
+                    except subprocess.CalledProcessError as exc:
+                        raise StageError(f"the shell cannot read its command: {command}") from exc
+                    return server.launch(argv, env, root, log)
+                with open(log, "wb") as out:
+                    return subprocess.Popen(
+                        [*shell(), shell_lines(command)],
+                        cwd=root,
+                        env=env,
+                        stdin=subprocess.DEVNULL,
+                        stdout=out,
+                        stderr=subprocess.STDOUT,
+                    )
+
+            return run_plan(p, jobs, launch, say, Path(logs), project.record)
+    finally:
+        project.close()
+
+
+def _command(stage) -> str:
+    """A DVC stage's command as text, one line per command."""
+    return stage.cmd if isinstance(stage.cmd, str) else "\n".join(stage.cmd)

@@ -10,7 +10,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from pipeline.checkout import dvc_environment
 from pipeline.repro import chain_lengths, plan, run_plan
+from tests.conftest import dvc
 
 GRAPH = {
     "sample": [],
@@ -75,9 +79,13 @@ def test_independent_stages_overlap_dependent_ones_wait(tmp_path):
     busy = [sum(a <= t < b for a, b in spans.values()) for t in times]
     assert max(busy) == 2, busy  # two at a time, never more
     assert any("working on mask@a" in line for line in lines)  # each stage's output relayed
-    # The long arm first: 'sample' (4 stages to the end) is started before 'pen' (1).
-    started = [line.split()[1].rstrip(":") for line in lines if line.endswith("started (1 job)")]
-    assert started.index("sample") < started.index("pen"), started
+    # The long arm first: 'sample' (4 stages to the end) is started before 'pen' (1), and
+    # gets both cores; 'pen', started beside it, gets one.
+    started = {
+        line.split()[1].rstrip(":"): line.split()[-2][1:] for line in lines if "started" in line
+    }
+    assert list(started).index("sample") < list(started).index("pen"), started
+    assert started["sample"] == "2" and started["pen"] == "1", started
 
 
 def test_a_failed_stage_costs_only_what_is_downstream(tmp_path):
@@ -125,3 +133,92 @@ def test_outside_a_dvc_project_or_with_a_broken_dvc_yaml_it_is_one_error_line(tm
     for run, said in zip(runs, ("no DVC pipeline", "nothere", "no stage named b"), strict=True):
         assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
         assert run.stderr.startswith("error: ") and said in run.stderr, run.stderr
+
+
+PROJECT = """\
+stages:
+  code:
+    cmd: python -m pipeline code --out out/code decode mask
+    deps: [in.txt]
+    outs: [out/code]
+  copy:
+    cmd: cp out/code/*.json . && echo "$DVC_STAGE" > stage.txt
+    deps: [out/code]
+    outs: [decode.json, mask.json, stage.txt]
+  broken:
+    cmd: python -m pipeline code --out out/bad nosuch
+    deps: [in.txt]
+    outs: [out/bad]
+  after_broken:
+    cmd: echo never > never.txt
+    deps: [out/bad]
+    outs: [never.txt]
+"""
+
+
+def _project(folder: Path) -> Path:
+    folder.mkdir()
+    subprocess.run(["git", "init", "-q"], cwd=folder, check=True)
+    subprocess.run([sys.executable, "-m", "dvc", "init", "-q"], cwd=folder, check=True)
+    (folder / "dvc.yaml").write_text(PROJECT)
+    (folder / "in.txt").write_text("one\n")
+    return folder
+
+
+@pytest.mark.slow
+def test_a_project_built_by_repro_is_the_one_dvc_repro_builds(tmp_path):
+    """The commands run outside DVC (a pipeline command in a preforked child, a shell
+    command in DVC's shell), DVC's steps around them in one process: the same outputs and
+    the same dvc.lock as ``dvc repro``, and DVC finds nothing left to do."""
+    ours, theirs = _project(tmp_path / "ours"), _project(tmp_path / "theirs")
+    run = subprocess.run(
+        [sys.executable, "-m", "pipeline", "repro"],
+        cwd=ours,
+        capture_output=True,
+        text=True,
+        env=dvc_environment(),
+    )
+    # The failing stage: its own error line relayed, the command's one error line, exit 2;
+    # what is downstream of it not run, the others finished and recorded.
+    assert run.returncode == 2, run.stdout + run.stderr
+    assert "error: dvc.yaml: no command nosuch" in run.stdout
+    assert run.stderr.count("\n") == 1 and "broken failed" in run.stderr, run.stderr
+    assert "after_broken: not run" in run.stdout and not (ours / "never.txt").exists()
+    assert (ours / "stage.txt").read_text() == "copy\n"  # DVC's environment for the stage
+    dvc("repro", "copy", cwd=theirs)
+    for name in ("decode.json", "mask.json", "stage.txt", "out/code/decode.json"):
+        assert (ours / name).read_bytes() == (theirs / name).read_bytes(), name
+    assert (ours / "dvc.lock").read_text() == (theirs / "dvc.lock").read_text()
+    assert "broken" in dvc("status", cwd=ours) and "copy" not in dvc("status", cwd=ours)
+    # Fixed, a second run runs the broken arm only; then nothing is left to do.
+    (ours / "dvc.yaml").write_text(PROJECT.replace("nosuch", "decode"))
+    again = subprocess.run(
+        [sys.executable, "-m", "pipeline", "repro"],
+        cwd=ours,
+        capture_output=True,
+        text=True,
+        env=dvc_environment(),
+    )
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "2 of 4 stages to run" in again.stdout and (ours / "never.txt").is_file()
+    assert "up to date" in dvc("status", cwd=ours)
+    # A dependency edited back and forth: DVC's run cache gives the outputs back.
+    (ours / "in.txt").write_text("two\n")
+    subprocess.run(
+        [sys.executable, "-m", "pipeline", "repro"],
+        cwd=ours,
+        env=dvc_environment(),
+        check=True,
+        capture_output=True,
+    )
+    (ours / "in.txt").write_text("one\n")
+    last = subprocess.run(
+        [sys.executable, "-m", "pipeline", "repro"],
+        cwd=ours,
+        capture_output=True,
+        text=True,
+        env=dvc_environment(),
+    )
+    assert last.returncode == 0 and "up to date" in dvc("status", cwd=ours), last.stdout
+    assert "code: outputs restored from DVC's run cache" in last.stdout, last.stdout
+    assert "copy: unchanged" in last.stdout and "broken: outputs restored" in last.stdout

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 
 import numpy as np
@@ -55,8 +56,10 @@ def test_a_session_outside_a_dvc_repository_leaves_nothing_behind(tmp_path):
 
 
 def _stages_run(out: str) -> list[str]:
-    """The stages a ``dvc repro`` ran, sorted."""
-    return sorted(line.split("'")[1] for line in out.splitlines() if "Running stage" in line)
+    """The stages a ``dvc repro`` or a ``pipeline repro`` ran, sorted."""
+    dvc = [line.split("'")[1] for line in out.splitlines() if "Running stage" in line]
+    ours = [m[1] for m in re.finditer(r"^\[[ \d/]+\] (\S+): done in", out, re.M)]
+    return sorted(dvc + ours)
 
 
 def _own(session: str, library: str) -> list[str]:

@@ -33,7 +33,8 @@ def test_another_seed_gives_another_capture(tmp_path):
 
 @pytest.mark.xdist_group("builds")  # in the worker that holds the sample builds
 def test_dvc_repro_in_a_fresh_clone(sample_builds):
-    """``dvc repro`` in a fresh git clone runs every stage; a second repro runs none."""
+    """``pipeline repro`` in a fresh git clone runs every stage; a second ``dvc repro`` runs
+    none (what it recorded is what DVC would have)."""
     clone, first, _ = sample_builds["a"]
     for stage in (
         "sample",
@@ -50,7 +51,7 @@ def test_dvc_repro_in_a_fresh_clone(sample_builds):
         "release_smear@smear",
         "release_smudge@smudge",
     ):
-        assert f"Running stage '{stage}'" in first, stage
+        assert f"{stage}: done in" in first, stage
     # charcoal, the vine, the chart, the smear sheet, the smudge sheet before and after
     assert len(list((clone / "processed" / "decode" / "sample").glob("*.exr"))) == 6
     vectors = list((clone / "processed" / "vectorize" / "charcoal").glob("*/vector.json"))

@@ -6,6 +6,8 @@ what it writes from them (contact sheets, summaries) is the same for any number 
 
 The number of workers is ``PIPELINE_JOBS`` (an environment variable, because it changes
 how fast a stage runs, never what it writes), by default the cores this process may use.
+Under ``pipeline repro`` that is the most it may use: each worker beyond the stage's first
+runs an item only on a core it takes from the pool the stages share (:mod:`pipeline.cores`).
 With ``PIPELINE_SCHEDULER`` set the same items run on a Dask cluster instead
 (:mod:`pipeline.cluster`, docs/cluster.md), with the same results in the same order.
 A stage's items run through :func:`run_items`, in worker processes that take one item at a
@@ -43,7 +45,7 @@ from typing import Literal, TypeVar
 
 import numpy as np
 
-from pipeline import cluster
+from pipeline import cluster, cores
 from pipeline.atomic import sweep_temporaries
 from pipeline.errors import InputError
 from pipeline.progress import progress, progress_bar, report
@@ -158,9 +160,10 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
     pool = ProcessPoolExecutor(
         max_workers=n - 1, mp_context=context, initializer=exit_with, initargs=(os.getpid(),)
     )
-    bar = progress_bar(len(items), f"{desc} ({n} jobs)", unit)
+    bar = progress_bar(len(items), f"{desc} ({_jobs_said(n)})", unit)
     done: dict[int, Future] = {}  # finished items, by index, not yet yielded
     running: dict[int, Future] = {}  # items in a worker
+    slots: dict[int, cores.Slot] = {}  # the core each item in a worker holds
     front = 0  # the next item to hand out
     failed = False  # an item raised: hand out no more
     try:
@@ -168,9 +171,14 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
             while turn not in done:
                 for i in [i for i, future in running.items() if future.done()]:
                     done[i] = running.pop(i)
+                    slots.pop(i).give_back()
                     failed |= done[i].exception() is not None
                     bar.update()
                 while not failed and front < len(items) and len(running) < n - 1:
+                    slot = cores.take_extra()
+                    if slot is None:  # the other stages' cores are busy: run it here
+                        break
+                    slots[front] = slot
                     running[front] = pool.submit(func, items[front])
                     front += 1
                 if turn in done:
@@ -185,6 +193,8 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
             yield done.pop(turn).result()
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+        for slot in slots.values():
+            slot.give_back()
         bar.close()
 
 
@@ -319,25 +329,33 @@ def _isolated(
     context.set_forkserver_preload([_module(func)])
     with _worker_environment():
         forkserver.ensure_running()
-    bar = progress_bar(len(items), f"{desc} ({n} jobs)" if n > 1 else desc, unit)
+    bar = progress_bar(len(items), f"{desc} ({_jobs_said(n)})" if n > 1 else desc, unit)
     finished: dict[int, ItemResult] = {}
     workers: list[_Worker] = []
     front = 0
     try:
         for turn in range(len(items)):
             while turn not in finished:
+                held_back = False  # an item waits for a core another stage holds
                 for worker in [w for w in workers if w.item is None]:
-                    if front < len(items) and worker.hand(front, items[front]):
-                        front += 1
+                    if front < len(items):
+                        slot = _core(workers)
+                        held_back |= slot is None
+                        if slot is not None and worker.hand(front, items[front], slot):
+                            front += 1
                 workers = [w for w in workers if w.item is not None or w.process.is_alive()]
-                while front < len(items) and len(workers) < n:
+                while not held_back and front < len(items) and len(workers) < n:
+                    slot = _core(workers)
+                    if slot is None:
+                        held_back = True
+                        break
                     workers.append(_Worker.start(context, func))
-                    if workers[-1].hand(front, items[front]):
+                    if workers[-1].hand(front, items[front], slot):
                         front += 1
                 busy = [w for w in workers if w.item is not None]
                 if not busy:  # every hand-out met a dead worker: start others
                     continue
-                for worker in _answered(busy):
+                for worker in _answered(busy, 0.05 if held_back else None):
                     i = worker.item
                     finished[i] = worker.answer()
                     if finished[i] is None:  # the process died before it could answer
@@ -351,10 +369,24 @@ def _isolated(
         bar.close()
 
 
-def _answered(busy: list[_Worker]) -> list[_Worker]:
-    """The busy workers that have answered (or died), once one has."""
-    ready = connection_wait([w.answers for w in busy])
+def _answered(busy: list[_Worker], timeout: float | None) -> list[_Worker]:
+    """The busy workers that have answered (or died), once one has (or ``timeout``
+    seconds have passed: then maybe none)."""
+    ready = connection_wait([w.answers for w in busy], timeout)
     return [w for w in busy if w.answers in ready]
+
+
+def _core(workers: list[_Worker]) -> cores.Slot | None:
+    """The core for one more busy worker: the stage's own for the first, else one of the
+    pool's (:func:`pipeline.cores.take_extra`), None if none is free now."""
+    if not any(w.item is not None for w in workers):
+        return cores.Slot(-1)
+    return cores.take_extra()
+
+
+def _jobs_said(n: int) -> str:
+    """How a progress bar names its jobs: "2 jobs", or "up to 2 jobs" in a shared pool."""
+    return f"up to {n} jobs" if cores.pool() is not None else f"{n} jobs"
 
 
 @dataclass
@@ -368,6 +400,7 @@ class _Worker:
     requests: Connection
     answers: Connection
     item: int | None = None
+    slot: cores.Slot | None = None  # the core it holds while it runs an item
 
     @classmethod
     def start(cls, context, func: Callable[[T], ItemResult]) -> _Worker:
@@ -379,15 +412,23 @@ class _Worker:
         give.close()
         return cls(process, requests, answers)
 
-    def hand(self, index: int, item: object) -> bool:
-        """Give the worker an item; False if it has died meanwhile (it is stopped)."""
+    def hand(self, index: int, item: object, slot: cores.Slot) -> bool:
+        """Give the worker an item to run on ``slot``'s core; False if it has died
+        meanwhile (it is stopped, the core given back)."""
         try:
             self.requests.send(item)
         except OSError:  # a broken pipe: the process has gone
+            slot.give_back()
             self.stop()
             return False
-        self.item = index
+        self.item, self.slot = index, slot
         return True
+
+    def _done(self) -> None:
+        self.item = None
+        if self.slot is not None:
+            self.slot.give_back()
+            self.slot = None
 
     def answer(self) -> ItemResult | None:
         """The result of its item, or None if the process died (it is stopped then)."""
@@ -396,7 +437,7 @@ class _Worker:
         except EOFError:
             self.stop()
             return None
-        self.item = None
+        self._done()
         return result
 
     def stop(self) -> None:
@@ -410,6 +451,7 @@ class _Worker:
         if self.process.is_alive():
             self.process.kill()
         self.process.join()
+        self._done()
         self.requests.close()
         self.answers.close()
 

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
+from pipeline import cores
 from pipeline.checkout import dvc_environment
 from pipeline.preforked import Preforked
 
@@ -135,21 +136,23 @@ def run_plan(
     say: Callable[[str], None],
     log_dir: Path,
     finish: Callable[[str], None] = lambda stage: None,
+    pool: Path | None = None,
 ) -> Outcome:
     """Run the plan's stages, up to ``jobs`` at a time, each once all its upstream succeeded.
 
     ``launch(stage, stage_jobs, log_path)`` starts one stage writing its output to
-    ``log_path``, or answers why nothing needs to run (the stage is done). A stage
-    gets the cores the running stages leave free as worker processes (at least one), so a
-    lone stage uses every core and the longest chain, started first, gets the most.
-    ``finish(stage)`` records a stage whose command succeeded; a :class:`StageError` it
+    ``log_path`` with up to ``stage_jobs`` worker processes, or answers why nothing needs
+    to run (the stage is done). With ``pool`` (a :mod:`pipeline.cores` pool of ``jobs``
+    slots) each running stage holds one slot and its workers take the free ones, so a
+    stage uses the cores the others leave free, whenever they do; a stage ready to start
+    goes first. ``finish(stage)`` records a stage whose command succeeded; a :class:`StageError` it
     raises fails the stage. ``say`` receives the progress lines and each finished stage's
     output. A failed stage's downstream stages are not run; the others are.
     """
     priority = chain_lengths(p)
     waiting = sorted(p.upstream, key=lambda s: (-priority[s], p.stages.index(s)))
     done: set[str] = set()
-    running: dict[str, tuple[Running, float, Path, int]] = {}
+    running: dict[str, tuple[Running, float, Path, cores.Slot]] = {}
     outcome = Outcome()
     total = len(waiting)
     while waiting or running:
@@ -160,29 +163,41 @@ def run_plan(
             say(f"[{_count(outcome, total)}/{total}] {s}: not run (a stage upstream failed)")
         ready = [s for s in waiting if p.upstream[s] <= done]
         while ready and len(running) < jobs:
+            slot = cores.take(pool, ready_first=False) if pool else cores.Slot(-1)
+            if slot is None:  # a stage's worker holds it: ask the stages to give it back
+                break
             s = ready.pop(0)
             waiting.remove(s)
-            share = max(1, jobs - sum(r[3] for r in running.values()))
             log = log_dir / f"{s.replace('@', '_')}.log"
             start = time.perf_counter()
             try:
-                process = launch(s, share, log)
+                process = launch(s, jobs, log)
             except StageError as exc:
+                slot.give_back()
                 outcome.failed.append(s)
                 say(f"[{_count(outcome, total)}/{total}] {s}: FAILED: {exc}")
                 break
             if isinstance(process, str):
+                slot.give_back()
                 done.add(s)
                 outcome.seconds[s] = time.perf_counter() - start
                 say(f"[{_count(outcome, total)}/{total}] {s}: {process}")
                 ready = [s for s in waiting if p.upstream[s] <= done]
                 continue
-            running[s] = (process, start, log, share)
-            say(f"[{_count(outcome, total)}/{total}] {s}: started ({share} job{'s' * (share > 1)})")
+            running[s] = (process, start, log, slot)
+            say(f"[{_count(outcome, total)}/{total}] {s}: started")
+        starved = bool(ready) and len(running) < jobs  # a ready stage waits for a core
+        if pool:
+            cores.mark_waiting(pool, starved)
         if not running:  # every stage left was downstream of a failure, or just done
+            if starved:  # the last workers of a stage that ended are giving cores back
+                time.sleep(0.02)
             continue
-        finished = _wait_any(running)
-        process, start, log, _ = running.pop(finished)
+        finished = _wait_any(running, 0.02 if starved else None)
+        if finished is None:  # try the waiting stage again
+            continue
+        process, start, log, slot = running.pop(finished)
+        slot.give_back()
         say(_readable(log.read_text(errors="replace")).rstrip())
         log.unlink()
         verdict = f"FAILED (exit {process.returncode})"
@@ -211,12 +226,18 @@ def _count(outcome: Outcome, total: int) -> str:
     return f"{n:{len(str(total))}d}"
 
 
-def _wait_any(running: dict[str, tuple[Running, float, Path, int]]) -> str:
-    """The first of the running stages to end (polled every 20 ms)."""
+def _wait_any(
+    running: dict[str, tuple[Running, float, Path, cores.Slot]], timeout: float | None
+) -> str | None:
+    """The first of the running stages to end (polled every 20 ms), None if none has
+    after ``timeout`` seconds."""
+    deadline = None if timeout is None else time.perf_counter() + timeout
     while True:
         for s, (process, *_) in running.items():
             if process.poll() is not None:
                 return s
+        if deadline is not None and time.perf_counter() >= deadline:
+            return None
         time.sleep(0.02)
 
 
@@ -381,15 +402,21 @@ def repro(root: Path, targets: list[str], jobs: int, say: Callable[[str], None])
         commands = {pipeline_command(_command(project.stages[s])) for s in p.stages}
         with (
             Preforked(preloaded_modules(commands & set(COMMANDS)), root) as server,
-            tempfile.TemporaryDirectory(prefix="repro-logs-") as logs,
+            tempfile.TemporaryDirectory(prefix="repro-") as scratch,
         ):
+            logs = Path(scratch) / "logs"
+            logs.mkdir()
+            pool = cores.make_pool(Path(scratch) / "cores", jobs)
 
             def launch(stage: str, stage_jobs: int, log: Path) -> Running | str:
                 command, why = project.prepare(stage)
                 if command is None:
                     return why
                 env = dvc_environment(
-                    PIPELINE_JOBS=str(stage_jobs), DVC_ROOT=str(root), DVC_STAGE=stage
+                    PIPELINE_JOBS=str(stage_jobs),
+                    PIPELINE_CORES=str(pool),
+                    DVC_ROOT=str(root),
+                    DVC_STAGE=stage,
                 )
                 if pipeline_command(command) in COMMANDS:
                     try:
@@ -407,7 +434,7 @@ def repro(root: Path, targets: list[str], jobs: int, say: Callable[[str], None])
                         stderr=subprocess.STDOUT,
                     )
 
-            return run_plan(p, jobs, launch, say, Path(logs), project.record)
+            return run_plan(p, jobs, launch, say, logs, project.record, pool)
     finally:
         project.close()
 

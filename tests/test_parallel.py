@@ -270,3 +270,44 @@ def test_a_scheduler_that_goes_away_stops_the_map_with_one_error(tmp_path, monke
         for process in (scheduler, worker):
             process.kill()
             process.wait()
+
+
+def _span(x: int) -> tuple[int, float, float]:
+    """The process, start and end of an item that takes 0.2 s."""
+    start = time.time()
+    time.sleep(0.2)
+    return os.getpid(), start, time.time()
+
+
+def _span_item(x: int) -> ItemResult:
+    pid, start, end = _span(x)
+    return ItemResult("done", [f"{pid} {start} {end}"])
+
+
+def _most_at_once(spans: list[tuple[float, float]]) -> int:
+    return max(sum(a <= t < b for a, b in spans) for t in sorted({a for a, _ in spans}))
+
+
+def test_a_shared_pool_of_cores_gates_every_worker_beyond_the_first(monkeypatch, tmp_path):
+    """In ``pipeline repro``'s pool (docs/reproducibility.md) a stage's own core is held for
+    it; while another stage holds the other core, its items run one at a time (in this
+    process for ``ordered_map``); once that core is free, two at a time."""
+    from pipeline import cores
+
+    pool = cores.make_pool(tmp_path / "cores", 2)
+    monkeypatch.setenv("PIPELINE_CORES", str(pool))
+    monkeypatch.setenv("PIPELINE_JOBS", "2")
+    own, other = cores.take(pool), cores.take(pool)
+    gated = list(ordered_map(_span, range(4), desc="test", unit="item"))
+    assert {pid for pid, *_ in gated} == {os.getpid()}
+    results = list(isolated_map(_span_item, range(4), "test", "item", tmp_path))
+    spans = [tuple(map(float, r.messages[0].split()[1:])) for r in results]
+    assert _most_at_once(spans) == 1, spans
+    other.give_back()
+    free = list(ordered_map(_span, range(4), desc="test", unit="item"))
+    assert len({pid for pid, *_ in free}) == 2
+    results = list(isolated_map(_span_item, range(4), "test", "item", tmp_path))
+    spans = [tuple(map(float, r.messages[0].split()[1:])) for r in results]
+    assert _most_at_once(spans) == 2, spans
+    own.give_back()
+    assert cores.take(pool) is not None and cores.take(pool) is not None  # all given back

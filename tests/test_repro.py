@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from pipeline import cores
 from pipeline.checkout import dvc_environment
 from pipeline.repro import chain_lengths, plan, run_plan
 from tests.conftest import dvc
@@ -79,13 +80,33 @@ def test_independent_stages_overlap_dependent_ones_wait(tmp_path):
     busy = [sum(a <= t < b for a, b in spans.values()) for t in times]
     assert max(busy) == 2, busy  # two at a time, never more
     assert any("working on mask@a" in line for line in lines)  # each stage's output relayed
-    # The long arm first: 'sample' (4 stages to the end) is started before 'pen' (1), and
-    # gets both cores; 'pen', started beside it, gets one.
-    started = {
-        line.split()[1].rstrip(":"): line.split()[-2][1:] for line in lines if "started" in line
-    }
-    assert list(started).index("sample") < list(started).index("pen"), started
-    assert started["sample"] == "2" and started["pen"] == "1", started
+    # The long arm first: 'sample' (4 stages to the end) is started before 'pen' (1).
+    started = [line.split()[1].rstrip(":") for line in lines if line.endswith("started")]
+    assert started.index("sample") < started.index("pen"), started
+
+
+def test_a_stage_waits_for_the_core_a_stages_worker_holds(tmp_path):
+    """With a pool, a ready stage starts once a core is free: while a worker of another
+    stage holds the second core the stages run one at a time and the pool says a stage
+    waits (so the stages' workers take no more); once it is given back, two at a time."""
+    events, lines, marks = tmp_path / "events.jsonl", [], []
+    pool = cores.make_pool(tmp_path / "cores", 2)
+    held = cores.take(pool)  # a worker of some stage, on the second core
+
+    def finish(stage: str) -> None:
+        marks.append((pool / cores.WAITING).exists())
+        held.give_back()
+
+    graph = {"a": [], "b": [], "c": [], "d": [], "e": []}
+    run_plan(plan(graph, list(graph)), 2, _launcher(events), lines.append, tmp_path, finish, pool)
+    spans = sorted(_spans(events).values())
+    assert len(spans) == len(graph) and marks[0], marks
+    assert spans[0][1] <= spans[1][0]  # the first ran alone
+    times = sorted({t for span in spans for t in span})
+    busy = [sum(a <= t < b for a, b in spans) for t in times]
+    assert max(busy) == 2, busy  # then two at a time
+    assert not (pool / cores.WAITING).exists()  # cleared once nothing waits
+    assert cores.take(pool, ready_first=False) is not None  # the stages' cores given back
 
 
 def test_a_failed_stage_costs_only_what_is_downstream(tmp_path):

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from pipeline.library.reader import Library, load
 from pipeline.runtime.canvas import Canvas, Pigment
@@ -421,18 +422,29 @@ def _widened(points, pressure, width: float, tilt) -> tuple[np.ndarray, float]:
 
 
 ERASER_EDGE = 0.25
-"""The eraser's soft edge: the outer quarter of its half-width fades to nothing."""
+"""The eraser's soft edge: the outer quarter of its half-width fades to nothing, along its
+sides and round its ends."""
 
 
 def eraser_coverage(stroke) -> np.ndarray:
-    """Full coverage inside the stroke's outline, fading over its outer ``ERASER_EDGE``
-    (from the stroke's v, the signed distance across over the half-thickness): an eraser
-    wipes the paint away whatever the grain of the medium it follows."""
+    """Full coverage inside the stroke's outline, fading over its outer ``ERASER_EDGE``: an
+    eraser wipes the paint away whatever the grain of the medium it follows.
+
+    Across the stroke the fade follows v (the signed distance across over the local
+    half-thickness, so a thin stretch fades as softly as a thick one); round the ends, where
+    v does not reach, it follows the distance to the outline over the widest half-width.
+    """
     v = np.abs(stroke.uv[..., 1])
     known = np.isfinite(v)
     faded = np.clip((1.0 - np.where(known, v, 1.0)) / ERASER_EDGE, 0, 1)
     # Pixels the stroke covers without a v (where ribs fold at a tight bend): inside.
-    return np.where(known, faded, (stroke.coverage > 0.05).astype(np.float64))
+    across = np.where(known, faded, (stroke.coverage > 0.05).astype(np.float64))
+    inside = across > 0
+    depth = distance_transform_edt(np.pad(inside, 1))[1:-1, 1:-1]
+    half = float(depth.max())
+    if half == 0.0:
+        return across
+    return np.minimum(across, np.clip(depth / (ERASER_EDGE * half), 0, 1))
 
 
 def _path_window(stroke: dict, canvas: Canvas) -> tuple[int, int, int, int]:

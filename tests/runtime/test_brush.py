@@ -25,6 +25,7 @@ from pipeline.png import png_bytes
 from pipeline.runtime import Brush, Canvas, Interaction, Pigment
 from pipeline.runtime.hand import Hand
 from pipeline.runtime.interaction import MIN_EDGE_PX, across_omega, omega_edges, trailing_end
+from pipeline.runtime.painting import eraser_coverage
 from tests.conftest import imported, run_pipeline
 
 # Runs in one test worker with the other users of its session fixture (./run test).
@@ -392,6 +393,22 @@ def test_opacity_lays_a_thinner_layer_and_a_lighter_touch(libraries):
     share = touched[0.5][where].sum() / touched[1.0][where].sum()
     print(f"smudge at opacity 0.5: {share:.3f} of the change at 1")
     assert where.sum() > 2000 and 0.4 <= share <= 0.6
+
+
+def test_the_eraser_fades_round_its_ends_as_along_its_sides(libraries):
+    """The eraser's coverage rises from nothing to full over the outer quarter of its
+    half-width, across its sides and along its axis at both ends (no hard cap)."""
+    stroke = Brush(libraries["charcoal"]).stroke([[60, 150], [440, 150]], width=60, color=RED)
+    coverage = eraser_coverage(stroke)
+    row = coverage[150 - stroke.origin[1]]
+    column = coverage[:, 250 - stroke.origin[0]]
+    full = np.flatnonzero(row >= 0.999)
+    print(f"\neraser: full from x {full[0] + stroke.origin[0]} to {full[-1] + stroke.origin[0]}")
+    for profile in (row, row[::-1], column, column[::-1]):
+        rise = profile[: np.flatnonzero(profile >= 0.999)[0] + 1]
+        ramp = rise[(rise > 0.02) & (rise < 0.98)]
+        assert len(ramp) >= 4 and np.all(np.diff(ramp) >= -0.05), np.round(rise, 2)
+    assert row[full[0] : full[-1] + 1].min() >= 0.999 and len(full) > 300
 
 
 def test_eval_runtime_smears_and_smudges_look_like_their_exemplars(libraries):

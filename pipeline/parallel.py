@@ -35,7 +35,6 @@ import threading
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import forkserver
 from multiprocessing.connection import Connection
@@ -76,21 +75,33 @@ Everything else they inherit, the BLAS thread count too: the last bits of a solv
 on it, and an item must come out the same whichever process ran it."""
 
 
-@contextmanager
-def _worker_environment() -> Iterator[None]:
-    """Set :data:`WORKER_ENVIRONMENT` while the fork server starts (it, and every worker
-    forked from it, keep the environment of that moment), then restore this process's.
-    The server lives as long as this process: a later call reuses it."""
-    saved = {key: os.environ.get(key) for key in WORKER_ENVIRONMENT}
+def _become_worker(stage_pid: int) -> None:
+    """What a worker process does first: take :data:`WORKER_ENVIRONMENT` and end with the
+    stage (:func:`exit_with`)."""
     os.environ.update(WORKER_ENVIRONMENT)
+    exit_with(stage_pid)
+
+
+def _single_threaded() -> bool:
+    """True when this process runs one OS thread (Linux: one entry in /proc/self/task), so
+    a fork copies no lock another thread holds (OpenImageIO's pool, BLAS)."""
     try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+        return len(os.listdir("/proc/self/task")) == 1
+    except OSError:
+        return False
+
+
+def _context(func: Callable) -> multiprocessing.context.BaseContext:
+    """Where workers come from: a fork of this process while it runs one thread (its
+    imports and numba's compiled code are there already, nothing to load again), else a
+    fork server that imports ``func``'s module once (a fork of a threaded process could
+    inherit a lock held by a thread it does not have)."""
+    if _single_threaded():
+        return multiprocessing.get_context("fork")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload([_module(func)])
+    forkserver.ensure_running()
+    return context
 
 
 def jobs() -> int:
@@ -110,9 +121,10 @@ def jobs() -> int:
 def exit_with(stage_pid: int) -> None:
     """End this worker as soon as the stage's process ``stage_pid`` ends, however it ends.
 
-    Workers are forked from the fork server, which stays alive while any worker does, so
-    neither would notice a stage killed by SIGKILL: a daemon thread waits on a pidfd of
-    the stage (Linux ≥ 5.3; elsewhere nothing is watched) and exits the worker.
+    A worker forked from the fork server would not notice a stage killed by SIGKILL (the
+    server stays alive while any worker does), nor would a worker forked from the stage
+    that is busy with an item: a daemon thread waits on a pidfd of the stage (Linux ≥ 5.3;
+    elsewhere nothing is watched) and exits the worker.
     """
     try:
         watched = os.pidfd_open(stage_pid)
@@ -135,11 +147,11 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
     whichever process is free: this process is one of the jobs (so it works while the
     workers start up), and each worker holds one item at a time (so none sits on a queued
     item while another process idles). With one job, or one item, everything runs here.
-    Workers are forked from a server that has imported ``func``'s module once, so none
-    inherits this process's threads (OpenImageIO's pool) and none pays the imports again.
-    ``func`` and the items must be picklable (a module-level function, or a
-    :func:`functools.partial` of one). An exception is raised here when its item's turn
-    comes; no item after it is started.
+    Workers are forked from this process while it runs one thread, else from a server that
+    has imported ``func``'s module once (:func:`_context`), so none pays the imports again
+    and none inherits another thread's lock (OpenImageIO's pool). ``func`` and the items
+    must be picklable (a module-level function, or a :func:`functools.partial` of one).
+    An exception is raised here when its item's turn comes; no item after it is started.
     """
     items = list(items)
     address = cluster.scheduler()
@@ -153,12 +165,11 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], desc: str, unit: str
     if n <= 1:
         yield from map(func, progress(items, desc=desc, unit=unit))
         return
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload([_module(func)])
-    with _worker_environment():
-        forkserver.ensure_running()
     pool = ProcessPoolExecutor(
-        max_workers=n - 1, mp_context=context, initializer=exit_with, initargs=(os.getpid(),)
+        max_workers=n - 1,
+        mp_context=_context(func),
+        initializer=_become_worker,
+        initargs=(os.getpid(),),
     )
     bar = progress_bar(len(items), f"{desc} ({_jobs_said(n)})", unit)
     done: dict[int, Future] = {}  # finished items, by index, not yet yielded
@@ -254,7 +265,7 @@ OS_FIXES = {
 def _serve(func: Callable[[T], ItemResult], requests, answers, stage_pid: int) -> None:
     """A worker: run the items sent on ``requests`` one after another, each result sent
     back on ``answers``, until None (or the stage's end of the pipe) comes."""
-    exit_with(stage_pid)
+    _become_worker(stage_pid)
     try:
         while True:
             try:
@@ -301,8 +312,8 @@ def isolated_map(
     A crash of native code (a decoder's segfault) ends that item's worker only: the item
     comes back as a failed item naming the signal, a new worker takes the next one, and the
     others go on. Every other error is an ``error:`` line of its item (:func:`_guarded`).
-    Workers are forked from a server that has imported ``func``'s module once; ``func`` and
-    the items must be picklable. Once every item has finished, the temporaries a dead
+    Workers come from :func:`_context`, as :func:`ordered_map`'s; ``func`` and the items
+    must be picklable. Once every item has finished, the temporaries a dead
     worker left in ``out_dir`` (the folder the items write into) are removed: a retried
     item wrote its outputs whole.
     """
@@ -325,10 +336,7 @@ def _isolated(
     n = min(jobs(), len(items))
     if n == 0:
         return
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload([_module(func)])
-    with _worker_environment():
-        forkserver.ensure_running()
+    context = _context(func)
     bar = progress_bar(len(items), f"{desc} ({_jobs_said(n)})" if n > 1 else desc, unit)
     finished: dict[int, ItemResult] = {}
     workers: list[_Worker] = []

@@ -311,3 +311,48 @@ def test_a_shared_pool_of_cores_gates_every_worker_beyond_the_first(monkeypatch,
     assert _most_at_once(spans) == 2, spans
     own.give_back()
     assert cores.take(pool) is not None and cores.take(pool) is not None  # all given back
+
+
+WHERE_WORKERS_COME_FROM = """
+import os, sys, threading, time
+import tests.test_parallel as here
+from pipeline.parallel import ordered_map
+if __name__ == "__main__":
+    here.MARK["value"] = "set in the stage"
+    if sys.argv[1] == "threaded":
+        threading.Thread(target=time.sleep, args=(30,), daemon=True).start()
+    seen = ordered_map(here._marked, range(6), desc="test", unit="item")
+    print(sorted({str((pid != os.getpid(), mark)) for pid, mark in seen}))
+"""
+
+MARK: dict[str, str | None] = {"value": None}
+
+
+def _marked(_: int) -> tuple[int, str | None]:
+    """The process, and the mark it sees."""
+    time.sleep(0.1)
+    return os.getpid(), MARK["value"]
+
+
+def test_workers_are_forks_of_a_one_thread_stage_else_from_the_fork_server():
+    """A stage running one thread forks its workers (they see what it has set up); with
+    a second thread running, they come from the fork server (a clean import)."""
+    import subprocess
+    import sys
+
+    seen = {}
+    for mode in ("one", "threaded"):
+        run = subprocess.run(
+            [sys.executable, "-c", WHERE_WORKERS_COME_FROM, mode],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            # One BLAS thread, as python -m pipeline fixes it (OpenBLAS starts its own).
+            env={**os.environ, "PIPELINE_JOBS": "2", "OPENBLAS_NUM_THREADS": "1"},
+            timeout=120,
+        )
+        assert run.returncode == 0, run.stderr
+        seen[mode] = run.stdout.strip()
+    # (ran in a worker, the mark it saw): the stage's own items, then its workers'
+    assert seen["one"] == str(["(False, 'set in the stage')", "(True, 'set in the stage')"])
+    assert seen["threaded"] == str(["(False, 'set in the stage')", "(True, None)"])

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import ctypes
 import importlib
 import json
 import os
@@ -31,6 +32,10 @@ import sys
 import traceback
 from collections.abc import Iterable
 from pathlib import Path
+
+
+class ServerGone(RuntimeError):
+    """The server process ended (killed, out of memory): no more commands can start."""
 
 
 class Child:
@@ -87,16 +92,20 @@ class Preforked:
         return child
 
     def collect(self) -> None:
-        """Take every answer the server has written so far (without blocking)."""
-        while select.select([self.process.stdout], [], [], 0)[0]:
-            self._read()
+        """Take every answer the server has written so far (without blocking). If the
+        server has ended, every child still running ended with it (SIGKILL)."""
+        try:
+            while select.select([self.process.stdout], [], [], 0)[0]:
+                self._read()
+        except ServerGone:
+            for child in self.children.values():
+                child.returncode = -signal.SIGKILL
+            self.children.clear()
 
     def _read(self) -> None:
         line = self.process.stdout.readline()
         if not line:
-            raise RuntimeError(
-                f"the stage server ended (exit {self.process.wait()}); run the command again"
-            )
+            raise ServerGone(f"the stage server ended (exit {self.process.wait()})")
         answer = json.loads(line)
         child = self.children[answer["id"]]
         if "pid" in answer:
@@ -159,10 +168,24 @@ def serve() -> None:
             os.waitpid(pid, 0)
 
 
+def _end_with_the_server() -> None:
+    """Have the kernel kill this child if the server ends first (Linux's
+    ``PR_SET_PDEATHSIG``; no thread, so the stage may still fork its workers)."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() == 1:  # the server ended before the call
+        os._exit(1)
+
+
+PR_SET_PDEATHSIG = 1
+"""prctl(2): the signal this process gets when its parent ends."""
+
+
 def _child(request: dict) -> None:
     """In the forked child: become the stage command, run it, exit with its code."""
     code = 1
     try:
+        _end_with_the_server()
         signal.signal(signal.SIGINT, signal.default_int_handler)
         os.close(0)
         os.open(os.devnull, os.O_RDONLY)  # fd 0: no input, like DVC's stages under repro

@@ -29,7 +29,7 @@ from typing import Protocol
 
 from pipeline import cores
 from pipeline.checkout import dvc_environment
-from pipeline.preforked import Preforked
+from pipeline.preforked import Preforked, ServerGone
 
 
 @dataclass(frozen=True)
@@ -121,10 +121,12 @@ class Running(Protocol):
 
 @dataclass
 class Outcome:
-    """What a run of a plan did: seconds per stage run (or found unchanged), stages that
-    failed, stages not run because one upstream failed."""
+    """What a run of a plan did: seconds per stage run, stages found up to date when their
+    turn came (nothing they depend on changed, or restored from DVC's run cache), stages
+    that failed, stages not run because one upstream failed."""
 
     seconds: dict[str, float] = field(default_factory=dict)
+    unchanged: list[str] = field(default_factory=list)
     failed: list[str] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
 
@@ -145,9 +147,10 @@ def run_plan(
     to run (the stage is done). With ``pool`` (a :mod:`pipeline.cores` pool of ``jobs``
     slots) each running stage holds one slot and its workers take the free ones, so a
     stage uses the cores the others leave free, whenever they do; a stage ready to start
-    goes first. ``finish(stage)`` records a stage whose command succeeded; a :class:`StageError` it
-    raises fails the stage. ``say`` receives the progress lines and each finished stage's
-    output. A failed stage's downstream stages are not run; the others are.
+    goes first. ``finish(stage)`` records a stage whose command succeeded; a
+    :class:`StageError` it raises fails the stage. ``say`` receives the progress lines and
+    each finished stage's output. A failed stage's downstream stages are not run; the
+    others are.
     """
     priority = chain_lengths(p)
     waiting = sorted(p.upstream, key=lambda s: (-priority[s], p.stages.index(s)))
@@ -180,7 +183,7 @@ def run_plan(
             if isinstance(process, str):
                 slot.give_back()
                 done.add(s)
-                outcome.seconds[s] = time.perf_counter() - start
+                outcome.unchanged.append(s)
                 say(f"[{_count(outcome, total)}/{total}] {s}: {process}")
                 ready = [s for s in waiting if p.upstream[s] <= done]
                 continue
@@ -222,7 +225,8 @@ class StageError(Exception):
 
 
 def _count(outcome: Outcome, total: int) -> str:
-    n = len(outcome.seconds) + len(outcome.failed) + len(outcome.skipped)
+    n = len(outcome.seconds) + len(outcome.unchanged) + len(outcome.failed)
+    n += len(outcome.skipped)
     return f"{n:{len(str(total))}d}"
 
 
@@ -423,7 +427,10 @@ def repro(root: Path, targets: list[str], jobs: int, say: Callable[[str], None])
                         argv = pipeline_arguments(command, root, env)
                     except subprocess.CalledProcessError as exc:
                         raise StageError(f"the shell cannot read its command: {command}") from exc
-                    return server.launch(argv, env, root, log)
+                    try:
+                        return server.launch(argv, env, root, log)
+                    except ServerGone as exc:
+                        raise StageError(f"{exc}: run python -m pipeline repro again") from None
                 with open(log, "wb") as out:
                     return subprocess.Popen(
                         [*shell(), shell_lines(command)],

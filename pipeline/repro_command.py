@@ -61,7 +61,11 @@ def main(args: argparse.Namespace) -> int:
         )
         return 2
     slowest = sorted(outcome.seconds, key=outcome.seconds.get, reverse=True)[:3]
+    said = [f"{len(outcome.seconds)} stages run"]
+    if outcome.unchanged:
+        said[0] += f", {len(outcome.unchanged)} found up to date"
     if slowest:
-        said = ", ".join(f"{s} {outcome.seconds[s]:.1f} s" for s in slowest)
-        print(f"{len(outcome.seconds)} stages run; slowest: {said}")
+        said.append("slowest: " + ", ".join(f"{s} {outcome.seconds[s]:.1f} s" for s in slowest))
+    if outcome.seconds or outcome.unchanged:  # else DVC found nothing to do, as said above
+        print("; ".join(said))
     return 0

@@ -341,7 +341,14 @@ def serve(
             "or `./run demo`); the pen page /pen/ works",
             file=sys.stderr,
         )
-    Path(annotations).mkdir(parents=True, exist_ok=True)
+    try:
+        Path(annotations).mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        fix = "give --annotations a folder"
+        raise InputError(annotations, "is a file, not a folder", fix) from None
+    except PermissionError:
+        fix = "choose a writable folder"
+        raise InputError(annotations, "cannot be created here", fix) from None
     app = create_app(
         ExemplarIndex(masks),
         AnnotationStore(annotations),

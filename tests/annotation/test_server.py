@@ -460,3 +460,14 @@ def test_one_client_gets_two_solves_at_once_and_429_beyond(served):
           f"a save meanwhile took {save_s * 1e3:.0f} ms")  # fmt: skip
     assert saved.status_code == 200
     assert set(statuses) <= {200, 429} and 1 <= statuses.count(200) and statuses.count(429) >= 1
+
+
+def test_an_annotations_path_that_is_a_file_is_one_error_line(tmp_path):
+    from tests.conftest import free_port
+
+    (tmp_path / "notes").write_text("not a folder")
+    run = run_pipeline(
+        "serve", "--masks", tmp_path, "--annotations", tmp_path / "notes", "--port", free_port()
+    )
+    assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
+    assert run.stderr.startswith(f"error: {tmp_path / 'notes'}: is a file, not a folder")

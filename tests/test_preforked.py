@@ -1,0 +1,86 @@
+"""Stage commands forked from a server that imported them once (:mod:`pipeline.preforked`):
+the exit code, output and environment of ``python -m pipeline``, and no child outliving the
+server however it ends."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+import httpx
+
+from pipeline.preforked import Preforked
+from tests.conftest import REPO, free_port
+
+
+def _wait(child, seconds: float = 60) -> int:
+    deadline = time.monotonic() + seconds
+    while child.poll() is None:
+        assert time.monotonic() < deadline, "the command did not end"
+        time.sleep(0.02)
+    return child.returncode
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return not Path(f"/proc/{pid}/stat").read_text().split(") ")[1].startswith("Z")
+
+
+def test_a_child_runs_the_command_as_python_m_pipeline_would(tmp_path):
+    env = {**os.environ, "PIPELINE_JOBS": "1", "MARK": "this stage"}
+    with Preforked(["pipeline.code_command"], REPO) as server:
+        ok = server.launch(["code", "--out", "recorded", "decode"], env, tmp_path, tmp_path / "ok")
+        usage = server.launch(["code"], env, tmp_path, tmp_path / "usage")
+        refused = server.launch(["code", "--out", "x", "nosuch"], env, tmp_path, tmp_path / "no")
+        codes = [_wait(c) for c in (ok, usage, refused)]
+    assert codes == [0, 2, 2]
+    record = json.loads((tmp_path / "recorded" / "decode.json").read_text())
+    assert record["command"] == "decode" and "pipeline/decode/stage.py" in record["files"]
+    assert "code of 1 commands recorded in recorded" in (tmp_path / "ok").read_text()
+    assert "the following arguments are required" in (tmp_path / "usage").read_text()
+    assert (tmp_path / "no").read_text() == (
+        "error: dvc.yaml: no command nosuch; choose among " + ", ".join(_commands()) + "\n"
+    )
+
+
+def _commands() -> list[str]:
+    from pipeline.cli import COMMANDS
+
+    return list(COMMANDS)
+
+
+def test_no_child_outlives_the_server(tmp_path):
+    """A child still running when the server is closed is ended; when the server is
+    killed outright, the kernel ends its children (PR_SET_PDEATHSIG)."""
+    for ending in ("closed", "killed"):
+        port = free_port()
+        server = Preforked(["pipeline.annotation.command"], REPO)
+        argv = ["serve", "--masks", str(tmp_path), "--annotations", str(tmp_path / "notes")]
+        child = server.launch(
+            [*argv, "--port", str(port)], dict(os.environ), tmp_path, tmp_path / f"{ending}.log"
+        )
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                httpx.get(f"http://127.0.0.1:{port}/api/libraries", timeout=1)
+                break
+            except httpx.HTTPError:
+                assert time.monotonic() < deadline, (tmp_path / f"{ending}.log").read_text()
+                time.sleep(0.1)
+        assert _alive(child.pid) and child.poll() is None
+        if ending == "closed":
+            server.close()
+        else:
+            os.kill(server.process.pid, signal.SIGKILL)
+            server.process.wait()
+            assert child.poll() == -signal.SIGKILL  # reported as ended with the server
+        deadline = time.monotonic() + 10
+        while _alive(child.pid):
+            assert time.monotonic() < deadline, f"the child outlived the {ending} server"
+            time.sleep(0.05)

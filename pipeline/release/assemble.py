@@ -19,8 +19,10 @@ overwritten.
 
 from __future__ import annotations
 
+import functools
 import json
 import re
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -31,11 +33,12 @@ from pipeline.contact_sheet import contact_sheet, thumbnail
 from pipeline.errors import InputError
 from pipeline.image_io import FIXED_DATETIME, read_grey, read_rgb8
 from pipeline.library.reader import KINDS, load
+from pipeline.parallel import ordered_map
 from pipeline.png import png_bytes
 from pipeline.release.folder import ReleaseFolder, immutable_release
 from pipeline.runtime.brush import STROKE_KINDS
 from pipeline.runtime.deco import open_brush
-from pipeline.runtime.preview import preview_picture
+from pipeline.runtime.preview import StrokeRequest, preview_picture
 
 SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$")
 
@@ -164,10 +167,30 @@ def assemble_library(
         manifest = (name, version, kind, params, [sources[k] for k in sorted(sources)], entries)
         folder.write_manifest(*manifest)
         if kind in STROKE_KINDS:  # painted by the runtime from the release as written
-            picture = preview_picture(open_brush(load(tmp))).srgb8()
+            brush = _release_brush(str(tmp))
+            picture = preview_picture(brush, synthesise=_preview_strokes(tmp)).srgb8()
             put("preview_strokes.png", png_bytes(picture))
             folder.write_manifest(*manifest)
     return target
+
+
+def _preview_strokes(release: Path) -> Callable[[list[StrokeRequest]], Iterable]:
+    """The preview's strokes made by the stage's workers (a decorative library's take
+    seconds each), each worker opening the release once."""
+    return lambda requests: ordered_map(
+        functools.partial(_preview_stroke, str(release)), requests, "preview", "stroke"
+    )
+
+
+@functools.lru_cache(maxsize=1)
+def _release_brush(release: str):
+    """The brush of the release at ``release``, opened once per process."""
+    return open_brush(load(Path(release)))
+
+
+def _preview_stroke(release: str, request: StrokeRequest):
+    """One preview row's stroke, by the brush of the release at ``release``."""
+    return _release_brush(release).stroke(*request)
 
 
 def release_commands(name: str, version: str) -> list[list[str]]:

@@ -7,6 +7,8 @@ What an artist looks at before choosing a brush, and what ``eval runtime`` measu
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
+
 import numpy as np
 
 from pipeline.runtime.brush import Brush
@@ -38,20 +40,35 @@ def taper(n: int) -> np.ndarray:
     return np.clip(np.minimum(t, 1.0 - t) / 0.2, 0.0, 1.0) * 0.7 + 0.3
 
 
-def preview_picture(brush: Brush, color="#1e1e1e") -> Canvas:
+StrokeRequest = tuple[np.ndarray, np.ndarray | None, float, str]
+"""What :meth:`Brush.stroke` is asked for one row: path, pressure (None: constant), width,
+colour."""
+
+
+def preview_picture(
+    brush: Brush,
+    color="#1e1e1e",
+    synthesise: Callable[[list[StrokeRequest]], Iterable] | None = None,
+) -> Canvas:
     """Every long query at 1.0 × the median thickness with a taper, then the line and the
-    sine wave at 0.8 and 1.2 × without: one row each, on white paper."""
+    sine wave at 0.8 and 1.2 × without: one row each, on white paper.
+
+    ``synthesise`` makes the rows' strokes from their requests, in order (default: one
+    after another with ``brush``; a release hands them to its worker processes). The
+    strokes are laid in that order whoever made them, so the picture is the same.
+    """
     rows = [(path, 1.0, True) for _, path in long_queries()]
     for _, path in long_queries()[:2]:
         rows += [(path, factor, False) for factor in (WIDTHS[0], WIDTHS[-1])]
     margin = int(GAP + 0.8 * brush.median_thickness)
-    placed, y = [], float(margin)
+    requests, y = [], float(margin)
     for path, factor, tapered in rows:
         width = factor * brush.median_thickness
-        placed.append((path + np.array([margin, y + width / 2]), width, tapered))
+        placed = path + np.array([margin, y + width / 2])
+        requests.append((placed, taper(len(path)) if tapered else None, width, color))
         y += path[:, 1].max() + width + GAP
     canvas = Canvas(1000 + 2 * margin, int(np.ceil(y + margin - GAP)), "#ffffff")
-    for path, width, tapered in placed:
-        pressure = taper(len(path)) if tapered else None
-        canvas.paint(brush.stroke(path, pressure, width, color))
+    strokes = synthesise(requests) if synthesise else (brush.stroke(*r) for r in requests)
+    for stroke in strokes:
+        canvas.paint(stroke)
     return canvas

@@ -395,6 +395,20 @@ def test_opacity_lays_a_thinner_layer_and_a_lighter_touch(libraries):
     assert where.sum() > 2000 and 0.4 <= share <= 0.6
 
 
+def test_a_preview_made_by_workers_is_the_same_picture(libraries, monkeypatch):
+    """The release hands the preview's strokes to its workers; the picture is the one a
+    single process paints."""
+    from pipeline.release.assemble import _preview_strokes
+    from pipeline.runtime.preview import preview_picture
+
+    monkeypatch.setenv("PIPELINE_JOBS", "2")
+    library = libraries["charcoal"]
+    alone = preview_picture(Brush(library)).srgb8()
+    shared = preview_picture(Brush(library), synthesise=_preview_strokes(library.path)).srgb8()
+    assert alone.shape == shared.shape and np.array_equal(alone, shared)
+    assert (alone < 128).mean() > 0.05  # strokes were painted
+
+
 def test_the_eraser_fades_round_its_ends_as_along_its_sides(libraries):
     """The eraser's coverage rises from nothing to full over the outer quarter of its
     half-width, across its sides and along its axis at both ends (no hard cap)."""

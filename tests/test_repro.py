@@ -186,19 +186,23 @@ def _project(folder: Path) -> Path:
     return folder
 
 
+def _repro(project: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", "repro"],
+        cwd=project,
+        capture_output=True,
+        text=True,
+        env=dvc_environment(),
+    )
+
+
 @pytest.mark.slow
 def test_a_project_built_by_repro_is_the_one_dvc_repro_builds(tmp_path):
     """The commands run outside DVC (a pipeline command in a preforked child, a shell
     command in DVC's shell), DVC's steps around them in one process: the same outputs and
     the same dvc.lock as ``dvc repro``, and DVC finds nothing left to do."""
     ours, theirs = _project(tmp_path / "ours"), _project(tmp_path / "theirs")
-    run = subprocess.run(
-        [sys.executable, "-m", "pipeline", "repro"],
-        cwd=ours,
-        capture_output=True,
-        text=True,
-        env=dvc_environment(),
-    )
+    run = _repro(ours)
     # The failing stage: its own error line relayed, the command's one error line, exit 2;
     # what is downstream of it not run, the others finished and recorded.
     assert run.returncode == 2, run.stdout + run.stderr
@@ -213,33 +217,15 @@ def test_a_project_built_by_repro_is_the_one_dvc_repro_builds(tmp_path):
     assert "broken" in dvc("status", cwd=ours) and "copy" not in dvc("status", cwd=ours)
     # Fixed, a second run runs the broken arm only; then nothing is left to do.
     (ours / "dvc.yaml").write_text(PROJECT.replace("nosuch", "decode"))
-    again = subprocess.run(
-        [sys.executable, "-m", "pipeline", "repro"],
-        cwd=ours,
-        capture_output=True,
-        text=True,
-        env=dvc_environment(),
-    )
+    again = _repro(ours)
     assert again.returncode == 0, again.stdout + again.stderr
     assert "2 of 4 stages to run" in again.stdout and (ours / "never.txt").is_file()
     assert "up to date" in dvc("status", cwd=ours)
     # A dependency edited back and forth: DVC's run cache gives the outputs back.
     (ours / "in.txt").write_text("two\n")
-    subprocess.run(
-        [sys.executable, "-m", "pipeline", "repro"],
-        cwd=ours,
-        env=dvc_environment(),
-        check=True,
-        capture_output=True,
-    )
+    assert _repro(ours).returncode == 0
     (ours / "in.txt").write_text("one\n")
-    last = subprocess.run(
-        [sys.executable, "-m", "pipeline", "repro"],
-        cwd=ours,
-        capture_output=True,
-        text=True,
-        env=dvc_environment(),
-    )
+    last = _repro(ours)
     assert last.returncode == 0 and "up to date" in dvc("status", cwd=ours), last.stdout
     assert "code: outputs restored from DVC's run cache" in last.stdout, last.stdout
     assert "copy: unchanged" in last.stdout and "broken: outputs restored" in last.stdout

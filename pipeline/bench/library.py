@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -98,7 +99,7 @@ def run(repeats: int = 5) -> int:
         ):
             clone = clone_checkout(Path.cwd(), Path(tmp) / label)
             env = {"PIPELINE_JOBS": str(n_jobs)}
-            builds[label] = (clone, *_timed_repro(clone, command, env))
+            builds[label] = (clone, *_timed_repro(clone, command, env, label))
             if builds[label][1] is None:
                 return 2
         (clone, total, stages), (serial_clone, serial_total, serial_stages) = builds.values()
@@ -138,7 +139,6 @@ process pays for before it does any work)."""
 def _print_import_times(repeats: int) -> None:
     """Seconds a new Python process takes for ``--help`` and to import each stage."""
     import subprocess
-    import sys
 
     def seconds(*args: str) -> float:
         run = lambda: subprocess.run([sys.executable, *args], capture_output=True, check=True)  # noqa: E731
@@ -151,15 +151,19 @@ def _print_import_times(repeats: int) -> None:
     print(f"  import time per stage, s (beyond Python's own {bare:.2f} s): {said}")
 
 
+def _progress(label: str, start: float, said: str) -> None:
+    print(f"    {label} build, {time.perf_counter() - start:5.0f} s: {said}", file=sys.stderr)
+
+
 def _timed_repro(
-    clone: Path, command: list[str], env: dict[str, str]
+    clone: Path, command: list[str], env: dict[str, str], label: str
 ) -> tuple[float | None, dict[str, float]]:
     """A build in ``clone`` (``python`` + ``command``): total seconds (None if it failed) and
     seconds per stage (from ``repro``'s "STAGE: done in S s" lines, or between ``dvc
-    repro``'s "Running stage" lines)."""
+    repro``'s "Running stage" lines). Each stage's start or end is a progress line on
+    stderr, labelled ``label``."""
     import re
     import subprocess
-    import sys
 
     from pipeline.checkout import dvc_environment
 
@@ -177,9 +181,11 @@ def _timed_repro(
         tail = [*tail[-40:], line]
         if line.startswith("Running stage '"):
             starts.append((line.split("'")[1], time.perf_counter()))
+            _progress(label, start, f"{starts[-1][0]} started")
         done = re.match(r"\[\s*\d+/\d+\] (\S+): done in ([\d.]+) s", line)
         if done:
             reported[done[1]] = float(done[2])
+            _progress(label, start, f"{done[1]} done")
     run.wait()
     end = time.perf_counter()
     if run.returncode != 0:

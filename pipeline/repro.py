@@ -17,8 +17,10 @@ processes it is given, nor on the process that ran it).
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
+import statistics
 import subprocess
 import tempfile
 import time
@@ -28,6 +30,7 @@ from pathlib import Path
 from typing import Protocol
 
 from pipeline import cores
+from pipeline.atomic import write_json_atomic
 from pipeline.checkout import dvc_environment
 from pipeline.preforked import Preforked, ServerGone
 
@@ -92,23 +95,60 @@ def _closure(start: Iterable[str], edges: dict[str, Iterable[str]]) -> set[str]:
     return seen
 
 
-def chain_lengths(p: Plan) -> dict[str, int]:
-    """Stages on the longest chain from each stage to the end of the plan (itself included):
-    the order in which ready stages start, so the long arms start first."""
+def chain_lengths(p: Plan, seconds: dict[str, float] | None = None) -> dict[str, float]:
+    """The longest chain from each stage to the end of the plan (itself included): the
+    order in which ready stages start, so the long arms start first.
+
+    A chain's length is the sum of its stages' ``seconds`` (how long each took the last time
+    it ran, :func:`remembered_seconds`); a stage never timed counts as the median of the
+    timed ones, or as 1 when none is (the number of stages on the chain).
+
+    >>> p = plan({"a": [], "b": ["a"], "c": []}, changed=["a", "c"])
+    >>> sorted(chain_lengths(p).items()), chain_lengths(p, {"a": 1.0, "b": 2.0, "c": 9.0})["c"]
+    ([('a', 2.0), ('b', 1.0), ('c', 1.0)], 9.0)
+    """
+    known = [t for s, t in (seconds or {}).items() if s in p.upstream]
+    default = statistics.median(known) if known else 1.0
+    weight = {s: float((seconds or {}).get(s, default)) for s in p.upstream}
     downstream: dict[str, list[str]] = {s: [] for s in p.upstream}
     for s, deps in p.upstream.items():
         for d in deps:
             downstream[d].append(s)
-    length: dict[str, int] = {}
+    length: dict[str, float] = {}
 
-    def visit(s: str) -> int:
+    def visit(s: str) -> float:
         if s not in length:
-            length[s] = 1 + max((visit(t) for t in downstream[s]), default=0)
+            length[s] = weight[s] + max((visit(t) for t in downstream[s]), default=0.0)
         return length[s]
 
     for s in p.upstream:
         visit(s)
     return length
+
+
+SECONDS_FILE = Path(".dvc") / "tmp" / "repro-seconds.json"
+"""Where ``pipeline repro`` remembers how long each stage took (DVC's untracked tmp)."""
+
+
+def remembered_seconds(root: Path) -> dict[str, float]:
+    """Seconds each stage took the last time it ran in ``root`` (empty if never, or if the
+    file is not what :func:`remember_seconds` writes)."""
+    try:
+        data = json.loads((root / SECONDS_FILE).read_text())
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(data, dict):
+        return {}
+    return {str(k): float(v) for k, v in data.items() if isinstance(v, (int, float)) and v >= 0}
+
+
+def remember_seconds(root: Path, seconds: dict[str, float]) -> None:
+    """Add ``seconds`` to what :func:`remembered_seconds` gives (written atomically)."""
+    path = root / SECONDS_FILE
+    if not path.parent.is_dir():
+        return
+    merged = {**remembered_seconds(root), **{s: round(t, 2) for s, t in seconds.items()}}
+    write_json_atomic(path, merged)
 
 
 class Running(Protocol):
@@ -139,6 +179,7 @@ def run_plan(
     log_dir: Path,
     finish: Callable[[str], None] = lambda stage: None,
     pool: Path | None = None,
+    seconds: dict[str, float] | None = None,
 ) -> Outcome:
     """Run the plan's stages, up to ``jobs`` at a time, each once all its upstream succeeded.
 
@@ -152,7 +193,7 @@ def run_plan(
     each finished stage's output. A failed stage's downstream stages are not run; the
     others are.
     """
-    priority = chain_lengths(p)
+    priority = chain_lengths(p, seconds)
     waiting = sorted(p.upstream, key=lambda s: (-priority[s], p.stages.index(s)))
     done: set[str] = set()
     running: dict[str, tuple[Running, float, Path, cores.Slot]] = {}
@@ -441,7 +482,10 @@ def repro(root: Path, targets: list[str], jobs: int, say: Callable[[str], None])
                         stderr=subprocess.STDOUT,
                     )
 
-            return run_plan(p, jobs, launch, say, logs, project.record, pool)
+            timed = remembered_seconds(root)
+            outcome = run_plan(p, jobs, launch, say, logs, project.record, pool, timed)
+            remember_seconds(root, outcome.seconds)
+            return outcome
     finally:
         project.close()
 

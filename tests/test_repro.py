@@ -14,7 +14,14 @@ import pytest
 
 from pipeline import cores
 from pipeline.checkout import dvc_environment
-from pipeline.repro import chain_lengths, plan, run_plan
+from pipeline.repro import (
+    SECONDS_FILE,
+    chain_lengths,
+    plan,
+    remember_seconds,
+    remembered_seconds,
+    run_plan,
+)
 from tests.conftest import dvc
 
 GRAPH = {
@@ -83,6 +90,29 @@ def test_independent_stages_overlap_dependent_ones_wait(tmp_path):
     # The long arm first: 'sample' (4 stages to the end) is started before 'pen' (1).
     started = [line.split()[1].rstrip(":") for line in lines if line.endswith("started")]
     assert started.index("sample") < started.index("pen"), started
+
+
+def test_the_stages_that_took_longest_last_time_start_first(tmp_path):
+    """With the seconds each stage took the last time, the longest chain is the one that
+    takes longest, not the one with most stages; a file that is not such a record is
+    ignored."""
+    events, lines = tmp_path / "events.jsonl", []
+    timed = {"sample": 1.0, "decode": 1.0, "mask@a": 1.0, "release@a": 1.0, "pen": 60.0}
+    run_plan(
+        plan(GRAPH, changed=["sample", "pen"]),
+        1,
+        _launcher(events),
+        lines.append,
+        tmp_path,
+        seconds=timed,
+    )
+    started = [line.split()[1].rstrip(":") for line in lines if line.endswith("started")]
+    assert started[0] == "pen", started
+    (tmp_path / ".dvc" / "tmp").mkdir(parents=True)
+    remember_seconds(tmp_path, {"pen": 12.345})
+    assert remembered_seconds(tmp_path) == {"pen": 12.35}
+    (tmp_path / SECONDS_FILE).write_text('["not", "a record"]')
+    assert remembered_seconds(tmp_path) == {}
 
 
 def test_a_stage_waits_for_the_core_a_stages_worker_holds(tmp_path):
@@ -209,6 +239,7 @@ def test_a_project_built_by_repro_is_the_one_dvc_repro_builds(tmp_path):
     assert "error: dvc.yaml: no command nosuch" in run.stdout
     assert run.stderr.count("\n") == 1 and "broken failed" in run.stderr, run.stderr
     assert "after_broken: not run" in run.stdout and not (ours / "never.txt").exists()
+    assert set(remembered_seconds(ours)) == {"code", "copy"}  # the next run's order
     assert (ours / "stage.txt").read_text() == "copy\n"  # DVC's environment for the stage
     dvc("repro", "copy", cwd=theirs)
     for name in ("decode.json", "mask.json", "stage.txt", "out/code/decode.json"):

@@ -72,11 +72,10 @@ class Preforked:
             cwd=cwd,
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
-            text=True,
-            bufsize=1,
         )
         self.children: dict[int, Child] = {}
         self.next_ident = 0
+        self._pending = b""  # answers read from the pipe, not yet a whole line
 
     def launch(self, argv: list[str], env: dict[str, str], cwd: Path, log: Path) -> Child:
         """Run ``python -m pipeline ARGV`` in a new child with environment ``env`` in
@@ -85,28 +84,42 @@ class Preforked:
         self.children[child.ident] = child
         self.next_ident += 1
         request = {"id": child.ident, "argv": argv, "env": env, "cwd": str(cwd), "log": str(log)}
-        self.process.stdin.write(json.dumps(request) + "\n")
-        self.process.stdin.flush()
+        try:
+            self.process.stdin.write(json.dumps(request).encode() + b"\n")
+            self.process.stdin.flush()
+        except BrokenPipeError:
+            raise ServerGone(f"the stage server ended (exit {self.process.wait()})") from None
         while child.pid is None:
-            self._read()
+            self._take(block=True)
         return child
 
     def collect(self) -> None:
         """Take every answer the server has written so far (without blocking). If the
         server has ended, every child still running ended with it (SIGKILL)."""
         try:
-            while select.select([self.process.stdout], [], [], 0)[0]:
-                self._read()
+            self._take(block=False)
         except ServerGone:
             for child in self.children.values():
                 child.returncode = -signal.SIGKILL
             self.children.clear()
 
-    def _read(self) -> None:
-        line = self.process.stdout.readline()
-        if not line:
-            raise ServerGone(f"the stage server ended (exit {self.process.wait()})")
-        answer = json.loads(line)
+    def _take(self, block: bool) -> None:
+        """Read what the pipe holds (waiting for something if ``block``) and apply every
+        whole answer line. Raw reads with a buffer of our own: a buffered reader could
+        keep a line the pipe no longer signals."""
+        fd = self.process.stdout.fileno()
+        while select.select([fd], [], [], None if block else 0)[0]:
+            chunk = os.read(fd, 1 << 16)
+            if not chunk:
+                raise ServerGone(f"the stage server ended (exit {self.process.wait()})")
+            self._pending += chunk
+            *lines, self._pending = self._pending.split(b"\n")
+            for line in lines:
+                self._apply(json.loads(line))
+            if block:
+                return
+
+    def _apply(self, answer: dict) -> None:
         child = self.children[answer["id"]]
         if "pid" in answer:
             child.pid = answer["pid"]

@@ -49,6 +49,23 @@ def test_a_child_runs_the_command_as_python_m_pipeline_would(tmp_path):
     )
 
 
+def test_children_ending_together_are_each_reported(tmp_path):
+    """Eight commands started at once end at nearly the same moment: every end is seen
+    (answers that arrive together in the pipe are all read)."""
+    with Preforked(["pipeline.code_command"], REPO) as server:
+        children = [
+            server.launch(
+                ["code", "--out", f"out{k}", "mask"],
+                dict(os.environ),
+                tmp_path,
+                tmp_path / f"{k}.log",
+            )
+            for k in range(8)
+        ]
+        assert [_wait(c, 30) for c in children] == [0] * 8
+    assert len(list(tmp_path.glob("out*/mask.json"))) == 8
+
+
 def _commands() -> list[str]:
     from pipeline.cli import COMMANDS
 

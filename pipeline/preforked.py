@@ -88,7 +88,7 @@ class Preforked:
             self.process.stdin.write(json.dumps(request).encode() + b"\n")
             self.process.stdin.flush()
         except BrokenPipeError:
-            raise ServerGone(f"the stage server ended (exit {self.process.wait()})") from None
+            raise self._gone() from None
         while child.pid is None:
             self._take(block=True)
         return child
@@ -111,13 +111,16 @@ class Preforked:
         while select.select([fd], [], [], None if block else 0)[0]:
             chunk = os.read(fd, 1 << 16)
             if not chunk:
-                raise ServerGone(f"the stage server ended (exit {self.process.wait()})")
+                raise self._gone()
             self._pending += chunk
             *lines, self._pending = self._pending.split(b"\n")
             for line in lines:
                 self._apply(json.loads(line))
             if block:
                 return
+
+    def _gone(self) -> ServerGone:
+        return ServerGone(f"the stage server ended (exit {self.process.wait()})")
 
     def _apply(self, answer: dict) -> None:
         child = self.children[answer["id"]]

@@ -76,13 +76,18 @@ def plan(
     if unknown:
         raise KeyError(unknown[0])
     scope = set(upstream) if not targets else _closure(targets, upstream)
-    downstream: dict[str, set[str]] = {s: set() for s in upstream}
-    for s, deps in upstream.items():
-        for d in deps:
-            downstream[d].add(s)
-    run = _closure([s for s in changed if s in scope], downstream) & scope
+    run = _closure([s for s in changed if s in scope], _downstream(upstream)) & scope
     order = [s for s in upstream if s in run]
     return Plan({s: upstream[s] & run for s in order})
+
+
+def _downstream(upstream: dict[str, Iterable[str]]) -> dict[str, list[str]]:
+    """Every stage → the stages that depend on it (the edges of ``upstream`` reversed)."""
+    downstream: dict[str, list[str]] = {s: [] for s in upstream}
+    for s, deps in upstream.items():
+        for d in deps:
+            downstream[d].append(s)
+    return downstream
 
 
 def _closure(start: Iterable[str], edges: dict[str, Iterable[str]]) -> set[str]:
@@ -110,10 +115,7 @@ def chain_lengths(p: Plan, seconds: dict[str, float] | None = None) -> dict[str,
     known = [t for s, t in (seconds or {}).items() if s in p.upstream]
     default = statistics.median(known) if known else 1.0
     weight = {s: float((seconds or {}).get(s, default)) for s in p.upstream}
-    downstream: dict[str, list[str]] = {s: [] for s in p.upstream}
-    for s, deps in p.upstream.items():
-        for d in deps:
-            downstream[d].append(s)
+    downstream = _downstream(p.upstream)
     length: dict[str, float] = {}
 
     def visit(s: str) -> float:
@@ -309,7 +311,6 @@ class Project:
     def __init__(self, root: Path):
         from dvc.repo import Repo, lock_repo
 
-        self.root = root
         self.repo = Repo(str(root))
         self._lock = lock_repo(self.repo)
         self._lock.__enter__()

@@ -62,17 +62,15 @@ class NotFound(LookupError):
 @dataclass
 class OpenPainting:
     """A painting, its canvas as the log paints it, what the last strokes changed
-    (``patches[-1]``: the last stroke's), the versions the last stroke had before its
-    refinements (``versions[-1]``: before the latest), and what undo took back, latest last:
-    ``("stroke", s)`` a stroke taken off, ``("version", s)`` a refined version replaced by
-    the one before it."""
+    (``patches[-1]``: the last stroke's), and what undo took back, latest last:
+    ``("stroke", s)`` a stroke taken off, ``("version", s)`` a refined stroke replaced by
+    itself without its latest refinement."""
 
     painting: Painting
     canvas: Canvas
     painter: Painter
     redo: list[tuple[str, dict]] = field(default_factory=list)
     patches: deque[Patch] = field(default_factory=lambda: deque(maxlen=UNDO_DEPTH))
-    versions: list[dict] = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     @property
@@ -220,7 +218,6 @@ class Studio:
             painting.libraries = refs
             painting.strokes.append(checked)
             opened.redo.clear()
-            opened.versions.clear()
             self._save(name, opened)
             return opened, window
 
@@ -257,22 +254,23 @@ class Studio:
                 strokes.append(current)
                 raise
             strokes.append(checked)
-            opened.versions.append(current)
             opened.redo.clear()
             self._save(name, opened)
             return opened, _union(before, after)
 
     def undo(self, name: str) -> tuple[OpenPainting, tuple[int, int, int, int] | None]:
-        """Take the last stroke off, or the last stroke's latest refinement, (either can be
-        redone) and save; the painting and the window that changed (None: nothing to
-        undo)."""
+        """Take the last stroke's latest refinement back, or the stroke itself when it has
+        none left (either can be redone), and save; the painting and the window that
+        changed (None: nothing to undo). The log alone says what to take back, so undo
+        peels a stroke's refinements one by one whenever it is the last stroke again (after
+        the strokes above it were undone, or the painting reopened)."""
         opened = self.open(name)
         with opened.lock:
             if not opened.painting.strokes:
                 return opened, None
             stroke, window = opened.take_off()
-            if opened.versions:  # the last thing done was a refinement
-                previous = opened.versions.pop()
+            if stroke.get("refine"):  # the last thing done to it was a refinement
+                previous = _unrefined(stroke)
                 window = _union(window, opened.lay(previous))
                 opened.painting.strokes.append(previous)
                 opened.redo.append(("version", stroke))
@@ -291,12 +289,23 @@ class Studio:
             kind, stroke = opened.redo.pop()
             window = None
             if kind == "version":
-                current, window = opened.take_off()
-                opened.versions.append(current)
+                _, window = opened.take_off()
             laid = opened.lay(stroke)
             opened.painting.strokes.append(stroke)
             self._save(name, opened)
             return opened, laid if window is None else _union(window, laid)
+
+
+def _unrefined(stroke: dict) -> dict:
+    """A checked stroke without its latest refinement (§4.5.5), the rest as it was.
+
+    >>> _unrefined({"tool": "brush", "refine": [{"mode": "add"}, {"mode": "erase"}]})
+    {'tool': 'brush', 'refine': [{'mode': 'add'}]}
+    >>> _unrefined({"tool": "brush", "refine": [{"mode": "add"}]})
+    {'tool': 'brush'}
+    """
+    kept = {k: v for k, v in stroke.items() if k != "refine"}
+    return {**kept, "refine": stroke["refine"][:-1]} if len(stroke["refine"]) > 1 else kept
 
 
 def _union(a: tuple[int, ...], b: tuple[int, ...]) -> tuple[int, int, int, int]:

@@ -541,6 +541,13 @@ def test_refining_a_decorative_stroke_changes_it_inside_the_scribble_only(
     refused = _refine(url, "deco", add)
     assert refused.status_code == 422 and "cannot be refined" in refused.json()["error"]
     assert painting.read_bytes() == saved and _canvas(url, "deco") == canvas
+    # Undo peels the line, then the vine's refinement, not the vine; redo lays both again.
+    for action, expected in (("undo", after), ("undo", before), ("redo", after)):
+        assert httpx.post(f"{url}/api/paintings/deco/{action}").status_code == 200
+        assert _canvas(url, "deco") == expected, action
+    assert httpx.post(f"{url}/api/paintings/deco/redo").status_code == 200
+    strokes = json.loads(painting.read_text())["strokes"]
+    assert strokes == json.loads(saved)["strokes"] and _canvas(url, "deco") == canvas
 
     page, errors = _open(browser, url)
     _painted(page, 2)

@@ -221,9 +221,9 @@ def _wave(x0: float, y: float, n: int = 40, length: float = 700.0) -> list[list[
 
 
 def test_every_tool_on_one_painting(browser, studio):
-    """Strokes from two media, a decorative stroke, a glaze, a smear, a smudge and an
-    eraser: each changes the canvas where it goes; the page shows them all (a picture for
-    the eye)."""
+    """Shape strokes in two colours (the suite's clone has one shape medium), a decorative
+    stroke, a glaze, a smear, a smudge and an eraser: each changes the canvas where it
+    goes; the page shows them all (a picture for the eye)."""
     _create(studio.url, "tools", 900, 700)
     strokes = [
         {

@@ -77,13 +77,18 @@ class Preforked:
         self.next_ident = 0
         self._pending = b""  # answers read from the pipe, not yet a whole line
 
-    def launch(self, argv: list[str], env: dict[str, str], cwd: Path, log: Path) -> Child:
+    def launch(
+        self, argv: list[str], env: dict[str, str], cwd: Path, log: Path, errors: Path | None = None
+    ) -> Child:
         """Run ``python -m pipeline ARGV`` in a new child with environment ``env`` in
-        ``cwd``, its output (stdout and stderr) written to ``log``."""
+        ``cwd``, its output written to ``log`` (its stderr to ``errors`` if given, else to
+        ``log`` as well)."""
         child = Child(self, self.next_ident)
         self.children[child.ident] = child
         self.next_ident += 1
         request = {"id": child.ident, "argv": argv, "env": env, "cwd": str(cwd), "log": str(log)}
+        if errors is not None:
+            request["errors"] = str(errors)
         try:
             self.process.stdin.write(json.dumps(request).encode() + b"\n")
             self.process.stdin.flush()
@@ -205,10 +210,13 @@ def _child(request: dict) -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
         os.close(0)
         os.open(os.devnull, os.O_RDONLY)  # fd 0: no input, like DVC's stages under repro
-        log = os.open(request["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
+        log = os.open(request["log"], flags, 0o644)
+        errors = os.open(request["errors"], flags, 0o644) if "errors" in request else log
         os.dup2(log, 1)
-        os.dup2(log, 2)
-        os.close(log)
+        os.dup2(errors, 2)
+        for fd in {log, errors}:
+            os.close(fd)
         sys.stdout = open(1, "w", encoding="utf-8", errors="backslashreplace", closefd=False)
         sys.stderr = open(2, "w", encoding="utf-8", errors="backslashreplace", closefd=False)
         os.chdir(request["cwd"])

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -129,16 +132,46 @@ def imported(code: str, modules: tuple[str, ...]) -> list[str]:
 
 
 def run_pipeline(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
-    """Run ``python -m pipeline ARGS`` as a user would; capture its output."""
+    """Run ``python -m pipeline ARGS`` in ``cwd`` with this process's environment; capture
+    its output.
+
+    The command runs as ``pipeline repro`` runs a stage (:mod:`pipeline.preforked`): in a
+    child forked from a server that imported every command's modules once, which spares
+    each of the suite's few hundred commands the second or so a fresh interpreter spends
+    importing numpy, SciPy, OpenCV and colour-science. The child starts clean (the server
+    runs no command code) and runs ``pipeline.cli.main`` on ``ARGS``, with what it
+    prints and its exit status as ``python -m pipeline`` gives them. A test of what a
+    fresh interpreter does (imports, start-up) starts one itself.
+    """
+    argv = [*map(str, args)]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    return subprocess.run(
-        [sys.executable, "-m", "pipeline", *map(str, args)],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    with _SERVER_LOCK, tempfile.TemporaryDirectory(prefix="run-pipeline-") as tmp:
+        out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
+        child = _stage_server().launch(argv, env, Path(cwd), out, err)
+        deadline = time.monotonic() + 600
+        while child.poll() is None:
+            if time.monotonic() > deadline:
+                os.kill(child.pid, signal.SIGKILL)
+                raise subprocess.TimeoutExpired(["python", "-m", "pipeline", *argv], 600)
+            time.sleep(0.005)
+        text = {f: f.read_text(encoding="utf-8", errors="backslashreplace") for f in (out, err)}
+    command = [sys.executable, "-m", "pipeline", *argv]
+    return subprocess.CompletedProcess(command, child.returncode, text[out], text[err])
+
+
+_SERVER_LOCK = threading.Lock()
+_SERVER: list = []
+"""This pytest process's stage server (started by the first :func:`run_pipeline`)."""
+
+
+def _stage_server():
+    from pipeline.cli import COMMANDS
+    from pipeline.preforked import Preforked
+    from pipeline.repro import preloaded_modules
+
+    if not _SERVER or _SERVER[0].process.poll() is not None:
+        _SERVER[:] = [Preforked(preloaded_modules(set(COMMANDS)), REPO)]
+    return _SERVER[0]
 
 
 @pytest.fixture(scope="session")

@@ -11,10 +11,11 @@ thread or a pool, so each child starts from the same clean state: what a stage w
 does not depend on which process ran it (the suite builds the sample once this way and
 once by ``dvc repro``, and compares every byte).
 
-The protocol is JSON lines: the parent writes ``{"id", "argv", "env", "cwd", "log"}`` on
-the server's stdin, the server answers ``{"id", "pid"}`` once the child is forked and
-``{"id", "returncode"}`` when it ends. The server ends its children and itself when its
-stdin closes (the parent ended, however it ended).
+The protocol is JSON lines: the parent writes ``{"id", "argv", "env", "cwd", "log"}`` (and
+``"errors"``, a file for stderr apart from ``log``) on the server's stdin, the server
+answers ``{"id", "pid"}`` once the child is forked and ``{"id", "returncode"}`` when it
+ends. The server ends its children and itself when its stdin closes (the parent ended,
+however it ended).
 """
 
 from __future__ import annotations

@@ -49,6 +49,20 @@ def test_a_child_runs_the_command_as_python_m_pipeline_would(tmp_path):
     )
 
 
+def test_a_child_can_keep_its_stderr_apart(tmp_path):
+    """With ``errors``, what the command prints goes to ``log`` and its error lines to
+    ``errors`` (how the suite's ``run_pipeline`` tells them apart)."""
+    env = {**os.environ, "PIPELINE_JOBS": "1"}
+    out, err = tmp_path / "out", tmp_path / "err"
+    with Preforked(["pipeline.code_command"], REPO) as server:
+        ok = server.launch(["code", "--out", "recorded", "mask"], env, tmp_path, out, err)
+        assert _wait(ok) == 0
+        assert "code of 1 commands recorded" in out.read_text() and err.read_text() == ""
+        refused = server.launch(["code", "--out", "x", "nosuch"], env, tmp_path, out, err)
+        assert _wait(refused) == 2
+    assert out.read_text() == "" and err.read_text().startswith("error: dvc.yaml: no command")
+
+
 def test_children_ending_together_are_each_reported(tmp_path):
     """Eight commands started at once end at nearly the same moment: every end is seen
     (answers that arrive together in the pipe are all read)."""

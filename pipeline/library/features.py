@@ -67,27 +67,32 @@ def _tap_kernels() -> list[tuple[int, np.ndarray]]:
 TAP_KERNELS = _tap_kernels()
 
 
+def _tap_matrix() -> tuple[int, np.ndarray]:
+    """The reach ``R`` of the outermost triangle and ``(2R + 1, 15)``: every tap's weights
+    over the offsets −R … R, so that all taps are one matrix product."""
+    reach = max(max(-first, first + len(kernel) - 1) for first, kernel in TAP_KERNELS)
+    matrix = np.zeros((2 * reach + 1, len(TAP_KERNELS)))
+    for t, (first, kernel) in enumerate(TAP_KERNELS):
+        matrix[reach + first : reach + first + len(kernel), t] = kernel
+    return reach, matrix
+
+
+TAP_REACH, TAP_MATRIX = _tap_matrix()
+
+
 def tap_filter(values: np.ndarray) -> np.ndarray:
     """``(n, 15)``: per sample, each tap's triangle-weighted average of ``values`` (§3.6.1).
 
     Samples beyond the stroke's ends do not exist: each average is normalised by the
     weights of the samples that do (a tap wholly beyond an end is 0).
     """
-    n = len(values)
-    out = np.zeros((n, len(TAP_KERNELS)))
-    for t, (first, kernel) in enumerate(TAP_KERNELS):
-        width = len(kernel)
-        pad = np.zeros(n + 2 * (abs(first) + width))
-        ones = np.zeros_like(pad)
-        origin = abs(first) + width
-        pad[origin : origin + n], ones[origin : origin + n] = values, 1.0
-        # out[i] = Σ_j kernel[j] · values[i + first + j]
-        start = origin + first
-        windows = np.lib.stride_tricks.sliding_window_view(pad[start:], width)[:n]
-        counts = np.lib.stride_tricks.sliding_window_view(ones[start:], width)[:n]
-        total = counts @ kernel
-        out[:, t] = np.where(total > 0, (windows @ kernel) / np.maximum(total, 1e-12), 0.0)
-    return out
+    n, reach = len(values), TAP_REACH
+    pad = np.zeros((2, n + 2 * reach))
+    pad[0, reach : reach + n], pad[1, reach : reach + n] = values, 1.0
+    # windows[c, i, j] = pad[c, i + j]: values (and ones) at offsets −R … R from sample i.
+    windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * reach + 1, axis=1)
+    weighted, total = windows @ TAP_MATRIX
+    return np.where(total > 0, weighted / np.maximum(total, 1e-12), 0.0)
 
 
 def matching_features(samples: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:

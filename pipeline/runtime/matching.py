@@ -27,10 +27,10 @@ again and again along a long query is the most visible repetition there is.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.distance import cdist
 
 from pipeline.library.features import TAPS
 
@@ -68,10 +68,12 @@ class MatchingWeights:
     """End-feature difference that weighs one unit."""
     k: int = 24
     beam: int = 32
-    jump_sources: int = 12
-    """The cheapest ended runs of the previous sample a jump may come from."""
     spread: bool = True
     """Move a segment that repaints an earlier one's samples to an unused run (texture)."""
+
+    def __post_init__(self):
+        if self.L_min < 2:
+            raise ValueError(f"L_min is at least 2 samples, not {self.L_min}")
 
 
 DEFAULT_WEIGHTS = MatchingWeights()
@@ -99,8 +101,8 @@ class LibraryIndex:
     """All library samples, flattened, with what the transitions need.
 
     A jump from sample ``a`` to ``b`` costs ``C_t`` plus the distance of their ``seam``
-    vectors under ``seam_metric`` (scipy's cdist: ``euclidean``, or ``sqeuclidean`` where
-    the cost is a squared difference, as §2.5.2's trajectory jump ``C_p (1 − v'_a·v'_b)``
+    vectors under ``seam_metric`` (``euclidean``, or ``sqeuclidean`` where the cost is a
+    squared difference, as §2.5.2's trajectory jump ``C_p (1 − v'_a·v'_b)``
     of unit velocities scaled by ``sqrt(C_p / 2)``).
     """
 
@@ -134,6 +136,50 @@ class LibraryIndex:
         order = np.argsort(d, axis=1, kind="stable")[:, :k]
         return np.take_along_axis(d, order, 1), np.take_along_axis(i, order, 1)
 
+    @cached_property
+    def ahead(self) -> np.ndarray:
+        """``(3, N)``: each sample, the next and the one after next on its sequence (the
+        last sample stands in past the end: an equal candidate, harmless)."""
+        every, last = np.arange(len(self.sample)), len(self.sample) - 1
+        return np.stack([every, np.minimum(every + 1, last), np.minimum(every + 2, last)])
+
+    @cached_property
+    def behind(self) -> np.ndarray:
+        """``(3, N)``: the sample a step, a repeat and a skip come from; N where none does."""
+        every, N = np.arange(len(self.sample)), len(self.sample)
+        return np.stack(
+            [
+                np.where(self.sample >= 1, every - 1, N),
+                every,
+                np.where(self.sample >= 2, every - 2, N),
+            ]
+        )
+
+    @cached_property
+    def lifted_features(self) -> np.ndarray:
+        """``(N, F + 2)`` rows ``(−2f, |f|², 1)``: their product with a query's lifted
+        ``(q, 1, |q|²)`` is the squared feature distance (one product per candidate set)."""
+        return _lifted_left(self.features)
+
+    @cached_property
+    def lifted_seam(self) -> np.ndarray:
+        """``(N, P + 2)`` rows ``(−2s, |s|², 1)`` of the seam vectors, as
+        :attr:`lifted_features`."""
+        return _lifted_left(self.seam)
+
+
+def _lifted_left(rows: np.ndarray) -> np.ndarray:
+    """``(−2x, |x|², 1)`` per row: times :func:`_lifted_right`'s ``(y, 1, |y|²)`` it is
+    ``|x − y|²``."""
+    squared = (rows * rows).sum(axis=1, keepdims=True)
+    return np.concatenate([-2.0 * rows, squared, np.ones_like(squared)], axis=1)
+
+
+def _lifted_right(rows: np.ndarray) -> np.ndarray:
+    """``(y, 1, |y|²)`` per row (:func:`_lifted_left`)."""
+    squared = (rows * rows).sum(axis=-1, keepdims=True)
+    return np.concatenate([rows, np.ones_like(squared), squared], axis=-1)
+
 
 def index_of(
     features: list[np.ndarray],
@@ -156,7 +202,7 @@ def index_of(
         np.concatenate([np.arange(n) for n in sizes]),
         np.repeat(sizes, sizes),
         np.concatenate(seams).astype(np.float64),
-        cKDTree(F if basis is None else F @ basis),
+        cKDTree(F if basis is None else F @ basis, leafsize=32),
         seam_metric,
         basis,
     )
@@ -201,140 +247,145 @@ class Match:
         return float(np.mean([b - a + 1 for a, b in self.segments]))
 
 
-@dataclass(frozen=True)
-class _Step:
-    """One query sample's candidates and where each state's best path came from.
-
-    A state is (candidate, run length r − 1 in 0…L−1, flag f: the last move repeated or
-    skipped). States (r ≥ 1, f = 0) came by a step from the previous sample's candidate
-    ``source[0]`` (from its flag-1 state where ``step_f``); states (r ≥ 1, f = 1) by a
-    repeat from ``source[1]`` or, where ``skipped``, a skip from ``source[2]``; both from
-    run length r − 1, or r where ``saturated`` (a run longer than L stays at L). States
-    (0, 0) of the first k candidates (the k nearest) began a segment: a jump from
-    ``jump_from``'s ended state ``jump_state`` (flat (r, f)).
-    """
-
-    cand: np.ndarray  # (K,) flat library indices
-    source: np.ndarray  # (3, K) index into the previous step's candidates
-    step_f: np.ndarray  # (K, L) bool
-    skipped: np.ndarray  # (K, L) bool
-    saturated: np.ndarray  # (K, 2) bool: for f = 0 and f = 1 at r = L − 1
-    jump_from: np.ndarray  # (k,)
-    jump_state: np.ndarray  # (k,)
-
-
 def _smallest(values: np.ndarray, count: int) -> np.ndarray:
     """Indices of the ``count`` smallest values (in no particular order)."""
     if len(values) <= count:
         return np.arange(len(values))
-    return np.argpartition(values, count - 1)[:count]
+    return values.argpartition(count - 1)[:count]
 
 
 class _Problem:
-    """The matching of one query: its features against the index."""
+    """The matching of one query: its features against the index.
+
+    The cost table of a query sample is ``(2, L, K + 1)``: flag f (the last move repeated
+    or skipped), run length r − 1 in 0…L−1 (a run longer than L stays at L), candidate;
+    column K is always inf and stands for a source that is not among the candidates. Every
+    step has K = k + 3 · beam candidates: the k nearest library samples, then the beam's
+    best candidates of the sample before, their next samples and the samples after next.
+    Only the tables are kept; the backtrack recomputes which move reached each state.
+    """
 
     def __init__(self, index: LibraryIndex, query: np.ndarray, curvature, w: MatchingWeights):
         self.index, self.query, self.w = index, query, w
-        self.near = index.nearest(query, w.k)[1]
+        N, L = len(index.features), w.L_min
+        self.near_distance, self.near = index.nearest(query, w.k)
+        self.k = self.near.shape[1]
+        self.K = self.k + 3 * w.beam
         self.jump_base = w.C_t + w.curvature * np.abs(curvature)
+        # Jumps compare seam vectors, a candidate's features the query's: both as one
+        # product of lifted rows (:func:`_lifted_left`).
+        self.near_seam = np.ascontiguousarray(
+            _lifted_right(index.seam[self.near]).transpose(0, 2, 1)
+        )  # (n, P + 2, k)
+        self.lifted_query = _lifted_right(query)
         # Every query sample's distance to every library sample at once, where that is
         # small enough (one matrix product instead of a gather per step).
         self.distances = None
-        if len(query) * len(index.features) <= DENSE_DISTANCES and len(index.features) <= 4096:
-            F = index.features
-            squared = (F * F).sum(axis=1)[None, :] + (query * query).sum(axis=1)[:, None]
-            self.distances = np.sqrt(np.maximum(squared - 2.0 * query @ F.T, 0.0))
-        L = w.L_min
+        if len(query) * N <= DENSE_DISTANCES and N <= 4096:
+            squared = self.lifted_query @ index.lifted_features.T
+            self.distances = np.sqrt(np.maximum(squared, 0.0))
         self.short = np.array([(w.C_l + (L - r)) ** 2 if r < L else 0.0 for r in range(1, L + 1)])
+        self.short_state = np.tile(self.short, 2)[:, None]  # per flat (f, r)
+        self.move_cost = np.array([w.C_r, w.C_s])[:, None]
 
     def e_f(self, i: int, cand: np.ndarray) -> np.ndarray:
         """Feature distances of query sample ``i`` to the candidates."""
         if self.distances is not None:
             return self.distances[i, cand]
-        diff = self.index.features[cand] - self.query[i]
-        return np.sqrt(np.einsum("kf,kf->k", diff, diff))
+        return np.sqrt(np.maximum(self.index.lifted_features[cand] @ self.lifted_query[i], 0.0))
+
+    def _ends(self, D: np.ndarray) -> np.ndarray:
+        """``(2L, K)`` each state's cost with its run ended there (``e_s``)."""
+        return D.reshape(2 * self.w.L_min, self.K + 1)[:, : self.K] + self.short_state
+
+    def _jumps(self, i: int, prev: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """``(K, k)`` cost of a jump from the run of each candidate ``prev`` of the sample
+        before, ended there at cost ``end``, into each of query sample ``i``'s k nearest:
+        the run's cost and the distance of the two samples' seam vectors; a sample jumping
+        to itself would be a second repeat."""
+        pair = self.index.lifted_seam[prev] @ self.near_seam[i]
+        if self.index.seam_metric == "euclidean":
+            np.sqrt(np.maximum(pair, 0.0, out=pair), out=pair)
+        pair += end[:, None]
+        pair[prev[:, None] == self.near[i][None, :]] = np.inf
+        return pair
 
     def solve(self) -> tuple[np.ndarray, np.ndarray, float]:
         """Picks (flat index) and run lengths per query sample, and the total cost."""
-        index, w, L = self.index, self.w, self.w.L_min
+        index, w, L, k, K = self.index, self.w, self.w.L_min, self.k, self.K
         n, N = len(self.query), len(index.features)
-        sample, seam = index.sample, index.seam
-        cand = first = self.near[0]
-        # D has one more row than candidates, all inf: where a source is missing.
-        D = np.full((len(cand) + 1, L, 2), np.inf)
-        D[:-1, 0, 0] = self.e_f(0, cand) + w.C_e * sample[cand]
-        steps: list[_Step] = [None]  # type: ignore[list-item]
-        short = np.repeat(self.short, 2)  # per flat (r, f)
-        deltas = np.array([1, 0, 2])[:, None]  # a step, a repeat, a skip
-        move_cost = np.array([w.C_r, w.C_s])[:, None, None]
-        position = np.zeros(N + 2, np.int64)  # a flat index's place among prev, else 0
+        cand = np.concatenate([self.near[0], np.full(K - k, self.near[0, 0])])
+        D = np.full((2, L, K + 1), np.inf)
+        D[0, 0, :k] = self.near_distance[0] + w.C_e * index.sample[self.near[0]]
+        # position[flat] is the flat sample's column among the previous candidates, K
+        # where it is not one; a sample there twice takes its first column (a k-nearest
+        # copy also holds the jump into it).
+        position = np.full(N + 1, K)
+        backwards = np.arange(K)[::-1]
+        tables, cands, sources = [D], [cand], [None]
         for i in range(1, n):
-            prev, P = cand, len(cand)
-            # The k nearest, and the continuations of the beam's best states (candidates
-            # may repeat: equal states, harmless).
-            keep = prev[_smallest(D[:P].reshape(P, -1).min(axis=1), w.beam)]
-            near = self.near[i]
-            cand = np.concatenate(
-                [near, keep, np.minimum(keep + 1, N - 1), np.minimum(keep + 2, N - 1)]
-            )
-            K = len(cand)
-            want = cand - deltas  # (3, K); below 0 reads the untouched end of position
-            position[prev] = np.arange(P)
-            src = position[want]
-            position[prev] = 0
-            src = np.where((prev[src] == want) & (sample[cand] >= deltas), src, P)
-            stepped = D[src[0]]  # (K, L, 2) by old run length
-            step_f = stepped[..., 1] < stepped[..., 0]
-            once = D[src[1:], :, 0] + move_cost  # (2, K, L): repeat, skip
-            skipped = once[1] < once[0]
-            moved = np.empty((K, L, 2))  # (min over a size-2 axis is slow in numpy)
-            np.minimum(stepped[..., 0], stepped[..., 1], out=moved[..., 0])
-            np.minimum(once[0], once[1], out=moved[..., 1])
-            new = np.empty((K + 1, L, 2))
-            new[K] = np.inf
-            new[:K, 1 : L - 1] = moved[:, : L - 2]
-            saturated = moved[:, L - 1] < moved[:, L - 2]
-            new[:K, L - 1] = np.minimum(moved[:, L - 1], moved[:, L - 2])
-            # Jumps into the k nearest from the cheapest ended runs; the pair cost is the
-            # distance of the two samples' seam vectors (rib profile and thickness).
-            flat_end = D[:P].reshape(P, -1) + short
-            end_at = np.argmin(flat_end, axis=1)
-            top = _smallest(flat_end[np.arange(P), end_at], w.jump_sources)
-            p = prev[top]
-            pair = cdist(seam[p], seam[near], index.seam_metric)
-            pair += flat_end[top, end_at[top]][:, None]
-            pair[p[:, None] == near[None, :]] = np.inf  # a second repeat is no jump
-            best = np.argmin(pair, axis=0)
-            new[:K, 0] = np.inf
-            new[: len(near), 0, 0] = pair[best, np.arange(len(near))] + self.jump_base[i]
-            new[:K] += self.e_f(i, cand)[:, None, None]
+            prev = cand
+            best = D.reshape(2 * L, K + 1).min(axis=0)[:K]
+            keep = prev[_smallest(best, w.beam)]
+            continued = index.ahead[:, keep].ravel()
+            cand = np.concatenate([self.near[i], continued])
+            position[prev[::-1]] = backwards
+            src = position[index.behind[:, cand]]  # (3, K): step, repeat, skip
+            position[prev] = K
+            new = np.full((2, L, K + 1), np.inf)
+            stepped = np.minimum(D[0], D[1])
+            stepped[L - 2] = np.minimum(stepped[L - 2], stepped[L - 1])
+            new[0, 1:, :K] = stepped[: L - 1][:, src[0]]
+            once = D[0, : L - 1].copy()
+            once[L - 2] = np.minimum(once[L - 2], D[0, L - 1])
+            moved = once[:, src[1:]] + self.move_cost  # (L − 1, 2, K)
+            np.minimum(moved[:, 0], moved[:, 1], out=new[1, 1:, :K])
+            jumps = self._jumps(i, prev, self._ends(D).min(axis=0))
+            new[0, 0, :k] = jumps.min(axis=0) + self.jump_base[i]
+            if self.distances is not None:
+                e = self.distances[i, cand]
+            else:
+                e = np.concatenate([self.near_distance[i], self.e_f(i, continued)])
+            new[:, :, :K] += e
             D = new
-            jump_from = top[best]
-            steps.append(_Step(cand, src, step_f, skipped, saturated, jump_from, end_at[jump_from]))
-        D = D[:-1]
-        final = D + self.short[None, :, None]
-        final += (w.C_e * (index.length[cand] - 1 - sample[cand]))[:, None, None]
-        q, r, f = (int(v) for v in np.unravel_index(int(np.argmin(final)), final.shape))
-        cost = float(final[q, r, f])
+            tables.append(D)
+            cands.append(cand)
+            sources.append(src)
+        final = D[:, :, :K] + self.short[None, :, None]
+        final += w.C_e * (index.length[cand] - 1 - index.sample[cand])
+        f, r, q = (int(v) for v in np.unravel_index(int(np.argmin(final)), final.shape))
+        cost = float(final[f, r, q])
         if not np.isfinite(cost):
             raise ValueError("no sequence of library samples matches this query")
         picks = np.empty(n, np.int64)
         runs = np.empty(n, np.int64)
         for i in range(n - 1, 0, -1):
-            step = steps[i]
-            picks[i], runs[i] = step.cand[q], r
-            if r == 0:
-                q, (r, f) = int(step.jump_from[q]), divmod(int(step.jump_state[q]), 2)
-                continue
-            old_r = r if r == L - 1 and step.saturated[q, f] else r - 1
-            if f == 0:
-                q, f = int(step.source[0, q]), int(step.step_f[q, old_r])
-            else:
-                q = int(step.source[2 if step.skipped[q, old_r] else 1, q])
-                f = 0
-            r = old_r
-        picks[0], runs[0] = first[q], r
+            picks[i], runs[i] = cands[i][q], r
+            f, r, q = self._came_from(i, f, r, q, tables[i - 1], cands[i - 1], sources[i])
+        picks[0], runs[0] = cands[0][q], r
         return picks, runs, cost
+
+    def _came_from(self, i, f, r, q, D, prev, src) -> tuple[int, int, int]:
+        """The state of query sample ``i − 1`` the best path to state (f, r, q) of sample
+        ``i`` came from, found by recomputing the moves that reach it."""
+        L = self.w.L_min
+        if r == 0:
+            end = self._ends(D)
+            t = int(np.argmin(self._jumps(i, prev, end.min(axis=0))[:, q]))
+            state = int(np.argmin(end[:, t]))
+            return state // L, state % L, t
+        olds = (r - 1, L - 1) if r == L - 1 else (r - 1,)
+        if f == 0:
+            s = int(src[0, q])
+            options = [(float(D[g, o, s]), g, o, s) for o in olds for g in (0, 1)]
+        else:
+            options = [
+                (float(D[0, o, int(src[m, q])]) + cost, 0, o, int(src[m, q]))
+                for o in olds
+                for m, cost in ((1, self.w.C_r), (2, self.w.C_s))
+            ]
+        _, g, o, s = min(options)
+        return g, o, s
 
 
 def optimal_sequence(

@@ -135,30 +135,37 @@ def test_deco_patterns_match_the_exemplars(vine):
 
 @pytest.mark.xdist_group("builds")
 def test_refine_smooths_a_scribble_and_locks_the_rest(vine):
-    """§4.5.5: a jagged scribble added beside the stem comes out with smoother outlines
-    (lower spread of the outline's turning), and no pixel away from it changes."""
+    """§4.5.5: jagged scribbles added above and below the stem, at three places along it,
+    come out with smoother outlines (lower spread of the outline's turning) in the median,
+    each gains ink, and no pixel away from them changes. Several places, because what one
+    scribble becomes depends on the ornament the layout put beside it."""
     brush = DecoBrush(vine)
     path = np.stack([np.linspace(40.0, 540.0, 50), np.full(50, 120.0)], axis=1)
     stroke = brush.stroke(path, width=brush.median_thickness)
     h, w = stroke.shape
-    rng = np.random.default_rng(3)
     rows, cols = np.mgrid[0:h, 0:w]
-    # A blob with a jagged outline, above the stem's middle.
-    cy = 120 - stroke.origin[1] - 40
-    cx = 290 - stroke.origin[0]
-    angle = np.arctan2(rows - cy, cols - cx)
-    radius = 14 + 4 * np.sin(9 * angle) + rng.uniform(-1.5, 1.5, (h, w))
-    add = np.hypot(rows - cy, cols - cx) < radius
+    blobs = []
+    for x in (140, 290, 440):
+        for dy in (-40, 40):
+            cy, cx = 120 + dy - stroke.origin[1], x - stroke.origin[0]
+            angle = np.arctan2(rows - cy, cols - cx)
+            radius = (
+                14 + 4 * np.sin(9 * angle) + np.random.default_rng(3).uniform(-1.5, 1.5, (h, w))
+            )
+            blobs.append(np.hypot(rows - cy, cols - cx) < radius)
+    add = np.any(blobs, axis=0)
     refined = brush.refine(stroke, add=add)
-    away = ~_dilate(add, int(np.ceil((3 + 2) * stroke.scale)))
+    reach = int(np.ceil((3 + 2) * stroke.scale))
+    away = ~_dilate(add, reach)
     assert np.array_equal(refined.coverage[away], stroke.coverage[away])
-    inside = ~away
-    gained = (refined.coverage >= 0.5) & inside & (stroke.coverage < 0.5)
-    assert gained.sum() > 0.3 * add.sum()  # the scribble did add ink
-    spread_scribble = _turning_spread(add)
-    spread_result = _turning_spread((refined.coverage >= 0.5) & inside)
-    print(f"\nrefine: outline turning spread {spread_scribble:.3f} -> {spread_result:.3f} rad")
-    assert spread_result < spread_scribble
+    ratios = []
+    for blob in blobs:
+        near = _dilate(blob, reach)
+        gained = (refined.coverage >= 0.5) & near & (stroke.coverage < 0.5)
+        assert gained.sum() > 0.3 * blob.sum()  # the scribble did add ink
+        ratios.append(_turning_spread((refined.coverage >= 0.5) & near) / _turning_spread(blob))
+    print(f"\nrefine: outline turning spread ÷ the scribble's {np.round(ratios, 2)}")
+    assert np.median(ratios) < 1.0
 
 
 def _dilate(mask: np.ndarray, px: int) -> np.ndarray:

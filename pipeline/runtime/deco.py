@@ -57,9 +57,9 @@ three times."""
 OVERLAP = 4
 """Samples each segment reaches into its neighbours: the graph cut's overlap."""
 GRID = 2
+"""Spacing of the ARAP mesh's vertices, work px."""
 MARGIN = 8
 """Paper (work px) a segment's mesh keeps around the ink: the SDF stays honest near it."""
-"""Spacing of the ARAP mesh's vertices, work px."""
 ARAP_ITERATIONS = 4
 FRAME_WEIGHT = 1e-2
 """Weight pulling every vertex towards the spine frame's placement."""
@@ -74,6 +74,11 @@ CUT_C, CUT_WC = 0.02, 0.01
 """Eq. 4.1's constants."""
 CLIP = 12.7
 """SDF neighbourhoods are stored clipped to ±12.7 px (docs/formats/library.md)."""
+SDF_SMOOTHING = 1.0
+"""Gaussian σ (work px) of the low-pass a synthesised distance field gets before it is
+thresholded (§4.5.4): neighbouring pixels take their distances from different exemplar
+coordinates, and a patchwork of distances is no distance field — its one-pixel
+disagreements are nubs on the outline (docs/deco.md)."""
 RADIUS = 2
 ANN_DIMS, ANN_POOL = 6, 8
 _A, _B = (g.ravel() for g in np.meshgrid(*(np.arange(-RADIUS, RADIUS + 1.0),) * 2, indexing="ij"))
@@ -622,6 +627,8 @@ class DecoBrush(Brush):
         scribble asked for or that reaches locked ink taken for a speck."""
         level = 0.0 if self.sdf else 0.5
         values, keep = self._values(field, 0), None
+        if self.sdf:
+            values = ndimage.gaussian_filter(values, SDF_SMOOTHING, mode="nearest")
         if refinement is not None:
             add, erase, locked, before = refinement
             if erase.any():  # the pattern less the erased region: an SDF's max with its own

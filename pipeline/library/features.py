@@ -87,6 +87,8 @@ def tap_filter(values: np.ndarray) -> np.ndarray:
     weights of the samples that do (a tap wholly beyond an end is 0).
     """
     n, reach = len(values), TAP_REACH
+    if n == 0:
+        return np.zeros((0, len(TAP_KERNELS)))
     pad = np.zeros((2, n + 2 * reach))
     pad[0, reach : reach + n], pad[1, reach : reach + n] = values, 1.0
     # windows[c, i, j] = pad[c, i + j]: values (and ones) at offsets −R … R from sample i.

@@ -24,6 +24,7 @@ import hashlib
 import logging
 import os
 import re
+import socket
 import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -94,6 +95,7 @@ def _client(address: str, module: str, folder: str) -> Iterator[Any]:
             )
             client = distributed.Client(cluster)
         else:
+            _listening(address)
             client = distributed.Client(address, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError) as exc:
         if cluster is not None:
@@ -107,6 +109,14 @@ def _client(address: str, module: str, folder: str) -> Iterator[Any]:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _listening(address: str) -> None:
+    """Raise ``OSError`` at once where nothing listens at ``address``'s host and port: the
+    client retries a refused connection for the whole ``CONNECT_TIMEOUT_S`` first."""
+    host, port = address.split("://", 1)[1].rsplit(":", 1)
+    with socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S):
+        pass
 
 
 def _quiet() -> None:

@@ -30,6 +30,7 @@ import select
 import signal
 import subprocess
 import sys
+import time
 import traceback
 from collections.abc import Iterable
 from pathlib import Path
@@ -52,6 +53,17 @@ class Child:
         """The exit code once the command has ended, else None (does not block)."""
         if self.returncode is None:
             self.server.collect()
+        return self.returncode
+
+    def wait(self, timeout: float) -> int:
+        """The exit code, once the command has ended within ``timeout`` seconds (else
+        :class:`subprocess.TimeoutExpired`; the command goes on)."""
+        deadline = time.monotonic() + timeout
+        while self.poll() is None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise subprocess.TimeoutExpired(f"stage server child {self.ident}", timeout)
+            self.server.collect(wait=left)
         return self.returncode
 
 
@@ -96,25 +108,27 @@ class Preforked:
         except BrokenPipeError:
             raise self._gone() from None
         while child.pid is None:
-            self._take(block=True)
+            self._take(None)
         return child
 
-    def collect(self) -> None:
-        """Take every answer the server has written so far (without blocking). If the
-        server has ended, every child still running ended with it (SIGKILL)."""
+    def collect(self, wait: float = 0.0) -> None:
+        """Take every answer the server has written so far, waiting up to ``wait`` seconds
+        for one. If the server has ended, every child still running ended with it
+        (SIGKILL)."""
         try:
-            self._take(block=False)
+            self._take(wait)
         except ServerGone:
             for child in self.children.values():
                 child.returncode = -signal.SIGKILL
             self.children.clear()
 
-    def _take(self, block: bool) -> None:
-        """Read what the pipe holds (waiting for something if ``block``) and apply every
-        whole answer line. Raw reads with a buffer of our own: a buffered reader could
-        keep a line the pipe no longer signals."""
+    def _take(self, wait: float | None) -> None:
+        """Read what the pipe holds and apply every whole answer line; with ``wait`` (s, or
+        None: as long as it takes) above 0, wait for something and stop after one read.
+        Raw reads with a buffer of our own: a buffered reader could keep a line the pipe
+        no longer signals."""
         fd = self.process.stdout.fileno()
-        while select.select([fd], [], [], None if block else 0)[0]:
+        while select.select([fd], [], [], wait)[0]:
             chunk = os.read(fd, 1 << 16)
             if not chunk:
                 raise self._gone()
@@ -122,7 +136,7 @@ class Preforked:
             *lines, self._pending = self._pending.split(b"\n")
             for line in lines:
                 self._apply(json.loads(line))
-            if block:
+            if wait != 0:
                 return
 
     def _gone(self) -> ServerGone:

@@ -148,12 +148,11 @@ def run_pipeline(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
     with _SERVER_LOCK, tempfile.TemporaryDirectory(prefix="run-pipeline-") as tmp:
         out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
         child = _stage_server().launch(argv, env, Path(cwd), out, err)
-        deadline = time.monotonic() + 600
-        while child.poll() is None:
-            if time.monotonic() > deadline:
-                os.kill(child.pid, signal.SIGKILL)
-                raise subprocess.TimeoutExpired(["python", "-m", "pipeline", *argv], 600)
-            time.sleep(0.005)
+        try:
+            child.wait(600)
+        except subprocess.TimeoutExpired:
+            os.kill(child.pid, signal.SIGKILL)
+            raise subprocess.TimeoutExpired(["python", "-m", "pipeline", *argv], 600) from None
         text = {f: f.read_text(encoding="utf-8", errors="backslashreplace") for f in (out, err)}
     command = [sys.executable, "-m", "pipeline", *argv]
     return subprocess.CompletedProcess(command, child.returncode, text[out], text[err])

@@ -16,14 +16,6 @@ from pipeline.preforked import Preforked
 from tests.conftest import REPO, free_port
 
 
-def _wait(child, seconds: float = 60) -> int:
-    deadline = time.monotonic() + seconds
-    while child.poll() is None:
-        assert time.monotonic() < deadline, "the command did not end"
-        time.sleep(0.02)
-    return child.returncode
-
-
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -38,7 +30,7 @@ def test_a_child_runs_the_command_as_python_m_pipeline_would(tmp_path):
         ok = server.launch(["code", "--out", "recorded", "decode"], env, tmp_path, tmp_path / "ok")
         usage = server.launch(["code"], env, tmp_path, tmp_path / "usage")
         refused = server.launch(["code", "--out", "x", "nosuch"], env, tmp_path, tmp_path / "no")
-        codes = [_wait(c) for c in (ok, usage, refused)]
+        codes = [c.wait(60) for c in (ok, usage, refused)]
     assert codes == [0, 2, 2]
     record = json.loads((tmp_path / "recorded" / "decode.json").read_text())
     assert record["command"] == "decode" and "pipeline/decode/stage.py" in record["files"]
@@ -56,10 +48,10 @@ def test_a_child_can_keep_its_stderr_apart(tmp_path):
     out, err = tmp_path / "out", tmp_path / "err"
     with Preforked(["pipeline.code_command"], REPO) as server:
         ok = server.launch(["code", "--out", "recorded", "mask"], env, tmp_path, out, err)
-        assert _wait(ok) == 0
+        assert ok.wait(60) == 0
         assert "code of 1 commands recorded" in out.read_text() and err.read_text() == ""
         refused = server.launch(["code", "--out", "x", "nosuch"], env, tmp_path, out, err)
-        assert _wait(refused) == 2
+        assert refused.wait(60) == 2
     assert out.read_text() == "" and err.read_text().startswith("error: dvc.yaml: no command")
 
 
@@ -76,7 +68,7 @@ def test_children_ending_together_are_each_reported(tmp_path):
             )
             for k in range(8)
         ]
-        assert [_wait(c, 30) for c in children] == [0] * 8
+        assert [c.wait(30) for c in children] == [0] * 8
     assert len(list(tmp_path.glob("out*/mask.json"))) == 8
 
 

@@ -247,13 +247,6 @@ class Match:
         return float(np.mean([b - a + 1 for a, b in self.segments]))
 
 
-def _smallest(values: np.ndarray, count: int) -> np.ndarray:
-    """Indices of the ``count`` smallest values (in no particular order)."""
-    if len(values) <= count:
-        return np.arange(len(values))
-    return values.argpartition(count - 1)[:count]
-
-
 class _Problem:
     """The matching of one query: its features against the index.
 
@@ -284,15 +277,17 @@ class _Problem:
         if len(query) * N <= DENSE_DISTANCES and N <= 4096:
             squared = self.lifted_query @ index.lifted_features.T
             self.distances = np.sqrt(np.maximum(squared, 0.0))
-        self.short = np.array([(w.C_l + (L - r)) ** 2 if r < L else 0.0 for r in range(1, L + 1)])
-        self.short_state = np.tile(self.short, 2)[:, None]  # per flat (f, r)
+        short = [(w.C_l + (L - r)) ** 2 if r < L else 0.0 for r in range(1, L + 1)]
+        self.short_state = np.tile(short, 2)[:, None]  # e_s per flat (f, r)
         self.move_cost = np.array([w.C_r, w.C_s])[:, None]
 
-    def e_f(self, i: int, cand: np.ndarray) -> np.ndarray:
-        """Feature distances of query sample ``i`` to the candidates."""
+    def e_f(self, i: int, cand: np.ndarray, continued: np.ndarray) -> np.ndarray:
+        """Feature distances of query sample ``i`` to its candidates ``cand``: the k nearest
+        (whose distances the search gave), then ``continued``."""
         if self.distances is not None:
             return self.distances[i, cand]
-        return np.sqrt(np.maximum(self.index.lifted_features[cand] @ self.lifted_query[i], 0.0))
+        lifted = self.index.lifted_features[continued] @ self.lifted_query[i]
+        return np.concatenate([self.near_distance[i], np.sqrt(np.maximum(lifted, 0.0))])
 
     def _ends(self, D: np.ndarray) -> np.ndarray:
         """``(2L, K)`` each state's cost with its run ended there (``e_s``)."""
@@ -326,7 +321,7 @@ class _Problem:
         for i in range(1, n):
             prev = cand
             best = D.reshape(2 * L, K + 1).min(axis=0)[:K]
-            keep = prev[_smallest(best, w.beam)]
+            keep = prev[best.argpartition(w.beam - 1)[: w.beam]]
             continued = index.ahead[:, keep].ravel()
             cand = np.concatenate([self.near[i], continued])
             position[prev[::-1]] = backwards
@@ -342,19 +337,14 @@ class _Problem:
             np.minimum(moved[:, 0], moved[:, 1], out=new[1, 1:, :K])
             jumps = self._jumps(i, prev, self._ends(D).min(axis=0))
             new[0, 0, :k] = jumps.min(axis=0) + self.jump_base[i]
-            if self.distances is not None:
-                e = self.distances[i, cand]
-            else:
-                e = np.concatenate([self.near_distance[i], self.e_f(i, continued)])
-            new[:, :, :K] += e
+            new[:, :, :K] += self.e_f(i, cand, continued)
             D = new
             tables.append(D)
             cands.append(cand)
             sources.append(src)
-        final = D[:, :, :K] + self.short[None, :, None]
-        final += w.C_e * (index.length[cand] - 1 - index.sample[cand])
-        f, r, q = (int(v) for v in np.unravel_index(int(np.argmin(final)), final.shape))
-        cost = float(final[f, r, q])
+        final = self._ends(D) + w.C_e * (index.length[cand] - 1 - index.sample[cand])
+        state, q = (int(v) for v in np.unravel_index(int(np.argmin(final)), final.shape))
+        f, r, cost = state // L, state % L, float(final[state, q])
         if not np.isfinite(cost):
             raise ValueError("no sequence of library samples matches this query")
         picks = np.empty(n, np.int64)

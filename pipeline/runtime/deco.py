@@ -217,9 +217,11 @@ class DecoBrush(Brush):
         rows, cols = np.mgrid[0:h:GRID, 0:w:GRID]
         near = ndimage.binary_dilation(coverage > 0.02, iterations=MARGIN)[rows, cols]
         s = e.samples
-        dense = interp_rows(s.x, np.linspace(0, len(s.x) - 1, 8 * len(s.x)))
-        _, nearest = cKDTree(dense).query(np.stack([cols.ravel(), rows.ravel()], axis=1))
-        sigma = (nearest / 8.0).reshape(rows.shape)
+        along = np.linspace(0, len(s.x) - 1, 8 * len(s.x))
+        _, nearest = cKDTree(interp_rows(s.x, along)).query(
+            np.stack([cols.ravel(), rows.ravel()], axis=1)
+        )
+        sigma = along[nearest].reshape(rows.shape)
         return _Exemplar(
             tuple(source),
             tuple(lookup),
@@ -322,7 +324,7 @@ class DecoBrush(Brush):
         if lo > 0:
             take &= sig > 0
         if hi < n - 1:
-            take &= sig < data.sigma.max()
+            take &= sig < m - 1
         index = np.full(take.shape, -1, np.int64)
         index[take] = np.arange(int(take.sum()))
         rest = np.stack([xs[take], ys[take]], axis=1).astype(np.float64)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from pipeline.evaluation.deco_eval import evaluate_deco, shape_stats
 from pipeline.library import load
@@ -131,6 +132,37 @@ def test_deco_patterns_match_the_exemplars(vine):
     assert s["energy_vs_warp"] < 1.0
     assert 0.6 <= s["deco_long"]["ornaments_per_1000px_ratio"] <= 1.5
     assert s["deco_all"]["detached_hairlines"] == 0
+
+
+def _ink_beyond_ends(ink: np.ndarray, spine: np.ndarray) -> tuple[int, int]:
+    """Ink pixels whose nearest point of the (densified) spine is its first / its last."""
+    along = np.linspace(0, len(spine) - 1, 8 * len(spine))
+    at = np.arange(len(spine))
+    dense = np.stack([np.interp(along, at, spine[:, 0]), np.interp(along, at, spine[:, 1])], 1)
+    rows, cols = np.nonzero(ink)
+    _, nearest = cKDTree(dense).query(np.stack([cols, rows], 1))
+    return int((nearest == 0).sum()), int((nearest == len(dense) - 1).sum())
+
+
+@pytest.mark.xdist_group("builds")
+def test_an_exemplars_ends_come_with_the_querys_ends(vine):
+    """§4.5.1: the pattern beyond an exemplar's first and last spine sample (the vine's end
+    curl) is painted where the query ends. Along each exemplar's own spine the stroke holds
+    as much ink beyond its two ends as the exemplar (scaled to the stroke's width)."""
+    brush = DecoBrush(vine)
+    ratios = {0: [], 1: []}
+    for e in vine.exemplars:
+        s = e.samples
+        pressure = np.clip(s.thickness / s.thickness.max(), 0.05, 1.0)
+        stroke = brush.stroke(s.x.astype(np.float64), pressure, float(s.thickness.max()))
+        theirs = _ink_beyond_ends(e.alpha >= 0.5, s.x)
+        ours = _ink_beyond_ends(stroke.coverage >= 0.5, stroke.query.x - np.array(stroke.origin))
+        for end in (0, 1):
+            if theirs[end] > 30:
+                ratios[end].append(ours[end] / (theirs[end] * stroke.scale**2))
+    first, last = (float(np.median(ratios[k])) for k in (0, 1))
+    print(f"\nink beyond the ends ÷ the exemplars': first {first:.2f}, last {last:.2f}")
+    assert 0.7 <= first <= 1.4 and 0.7 <= last <= 1.4
 
 
 @pytest.mark.xdist_group("builds")

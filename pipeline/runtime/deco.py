@@ -100,6 +100,18 @@ class _Exemplar:
 
 
 @dataclass(frozen=True)
+class _Tables:
+    """All exemplars of a brush stacked (exemplar first, padded): level-0 orientation,
+    each exemplar's last row and column, and per level the global neighbourhood row of
+    every stroke pixel (-1: none) with the neighbourhoods themselves."""
+
+    orientation: np.ndarray  # (E, H, W, 2)
+    bounds: np.ndarray  # (E, 2) last row, last column of each exemplar's level 0
+    rows: tuple[np.ndarray, ...]  # per level (E, H_k, W_k) int64
+    hoods: tuple[np.ndarray, ...]  # per level (N_k, 25) float32, exemplar by exemplar
+
+
+@dataclass(frozen=True)
 class _Nearest:
     """Approximate nearest 5×5 neighbourhoods (§4.5.4, [101]): a k-d tree in the
     :data:`ANN_DIMS` principal components, its :data:`ANN_POOL` nearest re-ranked by the
@@ -234,16 +246,37 @@ class DecoBrush(Brush):
         )
 
     @cached_property
+    def _tables(self) -> _Tables:
+        """Every exemplar's orientation and neighbourhood rows in stacked arrays, so a
+        candidate of any exemplar is read in one indexing (no loop over exemplars)."""
+        first = [d.orientation.shape[:2] for d in self.data]
+        h0, w0 = (max(s[i] for s in first) for i in (0, 1))
+        orientation = np.zeros((len(self.data), h0, w0, 2), self.data[0].orientation.dtype)
+        for i, d in enumerate(self.data):
+            orientation[i, : first[i][0], : first[i][1]] = d.orientation
+        rows, hoods, bounds = [], [], np.array(first, np.int64) - 1
+        for k in range(LEVELS):
+            shapes = [d.lookup[k].shape for d in self.data]
+            table = np.full((len(self.data), *np.max(shapes, axis=0)), -1, np.int64)
+            start = 0
+            for i, d in enumerate(self.data):
+                own = d.lookup[k]
+                table[i, : own.shape[0], : own.shape[1]] = np.where(own >= 0, own + start, -1)
+                start += len(d.neighbourhoods[k])
+            rows.append(table)
+            hoods.append(np.concatenate([d.neighbourhoods[k] for d in self.data]))
+        return _Tables(orientation, bounds, tuple(rows), tuple(hoods))
+
+    @cached_property
     def _ann(self) -> list[_Nearest]:
         """Per level: approximate nearest neighbours over every exemplar's neighbourhoods."""
         out = []
         for k in range(LEVELS):
-            hoods = np.concatenate([d.neighbourhoods[k] for d in self.data])
             owner = np.concatenate(
                 [np.full(len(d.neighbourhoods[k]), i) for i, d in enumerate(self.data)]
             )
             pixels = np.concatenate([e.array(f"pixels_{k}") for e in self.exemplars])
-            out.append(_Nearest.of(hoods, owner, pixels))
+            out.append(_Nearest.of(self._tables.hoods[k], owner, pixels))
         return out
 
     # -- the stroke ------------------------------------------------------------------
@@ -400,7 +433,7 @@ class DecoBrush(Brush):
     def _intensity(self, ex, X, Y) -> np.ndarray:
         """Lightness-like intensity (1 paper, 0 ink) of a layout's pixels."""
         out = np.ones(ex.shape)
-        for e in np.unique(ex[ex >= 0]):
+        for e in _present(ex):
             m = ex == e
             cov = ndimage.map_coordinates(
                 self.data[e].coverage, [Y[m], X[m]], order=1, mode="constant", cval=0.0
@@ -435,7 +468,7 @@ class DecoBrush(Brush):
     def _values(self, field: Field, level: int) -> np.ndarray:
         """The level image of each pixel's exemplar at its coordinate (paper: ``paper``)."""
         out = np.full(field.shape, self.paper, np.float64)
-        for e in np.unique(field.exemplar[field.exemplar >= 0]):
+        for e in _present(field.exemplar):
             m = field.exemplar == e
             out[m] = ndimage.map_coordinates(
                 self.data[e].source[level], [field.y[m], field.x[m]], order=1, mode="nearest"
@@ -546,7 +579,7 @@ class DecoBrush(Brush):
 
     def _point_values(self, e, x, y, level) -> np.ndarray:
         out = np.empty(len(e))
-        for k in np.unique(e):
+        for k in _present(e):
             m = e == k
             out[m] = ndimage.map_coordinates(
                 self.data[k].source[level], [y[m], x[m]], order=1, mode="nearest"
@@ -585,15 +618,12 @@ class DecoBrush(Brush):
 
     def _offset(self, e, x, y, omega_q, dx, dy, level):
         """Output offset (dx, dy) expressed in exemplar px at ``(x, y)`` (J_eᵀ J_q)."""
-        oe = np.zeros((len(e), 2))
-        for k in np.unique(e[e >= 0]):
-            m = e == k
-            o = self.data[k].orientation
-            f = 2**level
-            oe[m] = o[
-                np.clip(np.round(y[m] * f).astype(int), 0, o.shape[0] - 1),
-                np.clip(np.round(x[m] * f).astype(int), 0, o.shape[1] - 1),
-            ]
+        t = self._tables
+        k = np.maximum(e, 0)
+        f = 2**level
+        r = np.clip(np.round(y * f).astype(np.int64), 0, t.bounds[k, 0])
+        c = np.clip(np.round(x * f).astype(np.int64), 0, t.bounds[k, 1])
+        oe = np.where((e >= 0)[:, None], t.orientation[k, r, c].astype(np.float64), 0.0)
         oe /= np.maximum(np.linalg.norm(oe, axis=1, keepdims=True), 1e-9)
         oq = omega_q / np.maximum(np.linalg.norm(omega_q, axis=1, keepdims=True), 1e-9)
         # Components of the offset along ω^q and across it, rebuilt along ω^e.
@@ -602,20 +632,18 @@ class DecoBrush(Brush):
         return along * oe[:, 0] - across * oe[:, 1], along * oe[:, 1] + across * oe[:, 0]
 
     def _hood_distance(self, e, x, y, hood, level):
+        """Distance from each ``hood`` to the exemplar neighbourhood at ``(e, x, y)``, and
+        whether there is one (a stroke pixel of that exemplar)."""
+        table = self._tables.rows[level]
+        r = np.round(y).astype(np.int64)
+        c = np.round(x).astype(np.int64)
+        inside = (e >= 0) & (r >= 0) & (c >= 0) & (r < table.shape[1]) & (c < table.shape[2])
+        row = np.full(len(e), -1)
+        row[inside] = table[e[inside], r[inside], c[inside]]
+        ok = row >= 0
         d = np.full(len(e), np.inf)
-        ok = np.zeros(len(e), bool)
-        for k in np.unique(e[e >= 0]):
-            m = np.flatnonzero(e == k)
-            table = self.data[k].lookup[level]
-            r = np.round(y[m]).astype(int)
-            c = np.round(x[m]).astype(int)
-            inside = (r >= 0) & (c >= 0) & (r < table.shape[0]) & (c < table.shape[1])
-            row = np.full(len(m), -1)
-            row[inside] = table[r[inside], c[inside]]
-            good = row >= 0
-            diff = self.data[k].neighbourhoods[level][row[good]] - hood[m[good]]
-            d[m[good]] = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-            ok[m[good]] = True
+        diff = self._tables.hoods[level][row[ok]] - hood[ok]
+        d[ok] = np.sqrt(np.einsum("ij,ij->i", diff, diff))
         return d, ok
 
     # -- output ----------------------------------------------------------------------
@@ -785,6 +813,17 @@ def without_specks(
     return np.where(around | specks, paper, values)
 
 
+def _present(exemplar: np.ndarray) -> np.ndarray:
+    """The exemplars (ascending) an array of exemplar indices names, -1 left out: a count,
+    not a sort (fields hold ~10⁵ pixels and a handful of exemplars).
+
+    >>> _present(np.array([[2, -1], [0, 2]])).tolist()
+    [0, 2]
+    """
+    e = exemplar[exemplar >= 0]
+    return np.flatnonzero(np.bincount(e)) if e.size else np.zeros(0, np.int64)
+
+
 def _smallest_piece(ink: np.ndarray) -> int:
     """Pixels of the smallest separate piece of ink of an exemplar."""
     labels, count = ndimage.label(ink, structure=np.ones((3, 3)))
@@ -807,10 +846,10 @@ def _arap(rest: np.ndarray, triangles: np.ndarray, start: np.ndarray, fixed: dic
     edges keep their rest vectors up to one rotation per vertex; ``fixed`` vertices stay
     (weighted :data:`SPINE_WEIGHT`)."""
     edges = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
-    edges = np.unique(np.sort(edges, axis=1), axis=0)
-    i, j = edges[:, 0], edges[:, 1]
     V = len(rest)
-    ones = np.ones(len(edges))
+    pairs = np.unique(np.min(edges, axis=1) * V + np.max(edges, axis=1))  # each edge once
+    i, j = pairs // V, pairs % V
+    ones = np.ones(len(pairs))
     adjacency = sparse.coo_matrix((ones, (i, j)), shape=(V, V))
     adjacency = (adjacency + adjacency.T).tocsr()
     degree = np.asarray(adjacency.sum(axis=1)).ravel()

@@ -107,7 +107,7 @@ class _Tables:
 
     orientation: np.ndarray  # (E, H, W, 2)
     bounds: np.ndarray  # (E, 2) last row, last column of each exemplar's level 0
-    rows: tuple[np.ndarray, ...]  # per level (E, H_k, W_k) int64
+    rows: tuple[np.ndarray, ...]  # per level (E, H_k, W_k) int32
     hoods: tuple[np.ndarray, ...]  # per level (N_k, 25) float32, exemplar by exemplar
 
 
@@ -257,7 +257,7 @@ class DecoBrush(Brush):
         rows, hoods, bounds = [], [], np.array(first, np.int64) - 1
         for k in range(LEVELS):
             shapes = [d.lookup[k].shape for d in self.data]
-            table = np.full((len(self.data), *np.max(shapes, axis=0)), -1, np.int64)
+            table = np.full((len(self.data), *np.max(shapes, axis=0)), -1, np.int32)
             start = 0
             for i, d in enumerate(self.data):
                 own = d.lookup[k]

@@ -42,6 +42,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--queries", type=int, default=60, help="pen: strokes of each other artist per library"
     )
+    p.add_argument(
+        "--offsets",
+        type=float,
+        nargs="+",
+        default=[0.0],
+        help="deco: shifts (px) of the long queries, each shift another stroke (default 0)",
+    )
     p.add_argument("--json", action="store_true")
 
 
@@ -164,7 +171,7 @@ def _deco(args: argparse.Namespace) -> int:
     libraries = _runtime_libraries(args.library, ("decorative",))
     results = []
     for library in libraries:
-        results.append(evaluate_deco(library))
+        results.append(evaluate_deco(library, offsets=tuple(args.offsets)))
         if not args.json:
             print(deco_report(results[-1]), flush=True)
     if args.json:

@@ -25,6 +25,8 @@ scikit-image skeletons: this is the build side, never the runtime.
 
 from __future__ import annotations
 
+from itertools import product
+
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
@@ -222,9 +224,13 @@ def _exemplar_shapes(library: Library) -> tuple[float, float, float, int]:
     return ornaments * per, broken * per, line_width, int(thin)
 
 
-def evaluate_deco(library: Library, hold_out: int | None = None, seed: int = 0) -> dict:
+def evaluate_deco(
+    library: Library, hold_out: int | None = None, seed: int = 0, offsets=(0.0,)
+) -> dict:
     """Every measure of the module docstring for one decorative library (``hold_out``: how
-    many exemplars to hold out in turn, default all)."""
+    many exemplars to hold out in turn, default all; ``offsets``: shifts, px along x and
+    y, of the long queries, each another stroke: a fraction of a pixel moves the work
+    grid under the path, and with it where seams leave their nubs)."""
     rng = np.random.default_rng(seed)
     hoods = _library_hoods(library)
     tree = cKDTree(np.concatenate(hoods))
@@ -233,12 +239,13 @@ def evaluate_deco(library: Library, hold_out: int | None = None, seed: int = 0) 
     deco, warp = DecoBrush(library), Brush(library)
     width = deco.median_thickness
     rows = []
-    for name, path in long_queries().items():
+    for (name, path), offset in product(long_queries().items(), offsets):
+        query = f"{name}+{offset:g}px" if offset else name
         for method, brush in (("deco", deco), ("warp", warp)):
-            stroke = brush.stroke(path + 2 * width, width=width)
+            stroke = brush.stroke(path + 2 * width + offset, width=width)
             scale = max(width, 1.0) / brush.median_thickness
             rows.append(
-                {"query": name, "method": method, **_measure(stroke, scale, tree, line_width, rng)}
+                {"query": query, "method": method, **_measure(stroke, scale, tree, line_width, rng)}
             )
     held = library.exemplars if hold_out is None else library.exemplars[:hold_out]
     for e in held:

@@ -117,8 +117,9 @@ def read_svc(text: str, where: str, px_per_unit: float) -> tuple[list[dict], tup
     """The strokes of an ``.svc`` recording, and the surface (px) they span."""
     lines = text.splitlines()
     first = next((k for k, line in enumerate(lines) if line.strip()), None)
-    if first is not None and re.fullmatch(r"\s*\d+\s*", lines[first]):
-        declared = int(lines[first])
+    count = None if first is None else re.fullmatch(r"[ \t]*([0-9]+)[ \t]*", lines[first])
+    if count is not None:
+        declared = int(count.group(1))
         lines[first] = "#"  # the count line; the others keep their numbers in errors
         held = sum(1 for line in lines if line.split("#", 1)[0].strip())
         if declared != held:

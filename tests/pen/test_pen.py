@@ -14,6 +14,7 @@ from pipeline.atomic import dumps_json
 from pipeline.formats.pen import RecordingError, parse_recording
 from pipeline.library import LibraryError, load
 from pipeline.library.pen_features import resample, shape_context_features, velocity_features
+from pipeline.pen.importers import read_svc
 from pipeline.pen.stage import run_pen_stage
 from pipeline.pen.strokes import library_strokes, remove_positional
 from pipeline.release.pen import assemble_pen_library
@@ -186,6 +187,17 @@ def test_cyn_and_svc_recordings_import_with_their_pose(pages, tmp_path):
     # .svc: tablet units (0.1 px each) to px, y flipped to point down.
     assert np.abs(np.diff(v.x) - np.diff(truth["x"])).max() < 0.11
     assert np.abs(np.diff(v.y) - np.diff(truth["y"])).max() < 0.11
+
+
+@pytest.mark.parametrize("count", ["\x1f3", "\u0663", "\uff13"])
+def test_an_svc_count_line_that_is_no_plain_number_is_refused_as_a_line(count):
+    """Found by the fuzz target: a count line with a separator character or a non-ASCII
+    digit is a line of the wrong format (its number named), never a ValueError."""
+    samples = "1000 2000 0 1 40 50 300\n1010 2004 7 1 41 50 400\n1020 2010 14 0 41 50 0\n"
+    with pytest.raises(RecordingError, match=r"page\.svc:1: "):
+        read_svc(f"{count}\n{samples}", "page.svc", 0.1)
+    strokes, _ = read_svc(f" 3\t\n{samples}", "page.svc", 0.1)
+    assert len(strokes) == 1 and len(strokes[0]["x"]) == 2
 
 
 def test_the_pen_stage_refuses_a_bad_page_whole(pages, tmp_path):

@@ -225,7 +225,10 @@ def _exemplar_shapes(library: Library) -> tuple[float, float, float, int]:
 
 
 def evaluate_deco(
-    library: Library, hold_out: int | None = None, seed: int = 0, offsets=(0.0,)
+    library: Library,
+    hold_out: int | None = None,
+    seed: int = 0,
+    offsets: tuple[float, ...] = (0.0,),
 ) -> dict:
     """Every measure of the module docstring for one decorative library (``hold_out``: how
     many exemplars to hold out in turn, default all; ``offsets``: shifts, px along x and

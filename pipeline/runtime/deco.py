@@ -468,11 +468,8 @@ class DecoBrush(Brush):
     def _values(self, field: Field, level: int) -> np.ndarray:
         """The level image of each pixel's exemplar at its coordinate (paper: ``paper``)."""
         out = np.full(field.shape, self.paper, np.float64)
-        for e in _present(field.exemplar):
-            m = field.exemplar == e
-            out[m] = ndimage.map_coordinates(
-                self.data[e].source[level], [field.y[m], field.x[m]], order=1, mode="nearest"
-            )
+        m = field.exemplar >= 0
+        out[m] = self._point_values(field.exemplar[m], field.x[m], field.y[m], level)
         return out
 
     def _synthesise(
@@ -578,6 +575,7 @@ class DecoBrush(Brush):
         )
 
     def _point_values(self, e, x, y, level) -> np.ndarray:
+        """The level image of exemplars ``e`` (all ≥ 0) at points ``(x, y)``."""
         out = np.empty(len(e))
         for k in _present(e):
             m = e == k

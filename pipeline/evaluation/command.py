@@ -37,7 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         nargs="+",
         help="runtime: released stroke, smear and smudge libraries; deco: decorative ones "
-        "(default: the latest release of every one under processed/libraries)",
+        "(default: the latest release of every one under processed/libraries); spines: "
+        "params.yaml library names (default: every one)",
     )
     p.add_argument(
         "--queries", type=int, default=60, help="pen: strokes of each other artist per library"
@@ -179,6 +180,44 @@ def _deco(args: argparse.Namespace) -> int:
     return 0
 
 
+def _spines(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.vectorize_eval import evaluate_spines, summarise_spines
+    from pipeline.params import load_params
+
+    entries = load_params("libraries")
+    names = [Path(p).name for p in args.library] if args.library else sorted(entries)
+    results = {}
+    for name in names:
+        if name not in entries:
+            raise InputError("params.yaml", f"no library {name!r}", "name one under its libraries:")
+        built = Path("processed/mask") / name, Path("processed/vectorize") / name
+        for folder in built:
+            if not folder.is_dir():
+                raise InputError(folder, "not built", f"run ./run pipeline repro vectorize@{name}")
+        try:
+            rows = evaluate_spines(*built, Path("raw") / entries[name]["session"])
+        except FileNotFoundError as exc:
+            fix = f"run ./run pipeline repro vectorize@{name}"
+            raise InputError(built[1], str(exc), fix) from None
+        results[name] = {**summarise_spines(rows), "per_exemplar": rows} if rows else None
+        if not args.json:
+            print(_spines_line(name, results[name]), flush=True)
+    if args.json:
+        print(json.dumps(results, indent=2, sort_keys=True))
+    return 0
+
+
+def _spines_line(name: str, result: dict | None) -> str:
+    if result is None:
+        return f"{name:16s} no simulator truth"
+    e, d = result["end_error_px"], result["mean_distance_px"]
+    return (
+        f"{name:16s} {result['exemplars']:3d} exemplars  end error px median {e['median']:6.2f}"
+        f" p90 {e['p90']:6.2f} max {e['max']:6.2f}   mean distance px median {d['median']:5.2f}"
+        f" max {d['max']:5.2f}"
+    )
+
+
 def _pen(args: argparse.Namespace) -> int:
     from pipeline.evaluation.pen_eval import evaluate_pen, pen_report
     from pipeline.params import load_params
@@ -194,6 +233,7 @@ EVALUATIONS: dict[str, Callable[[argparse.Namespace], int]] = {
     "runtime": _runtime,
     "pen": _pen,
     "deco": _deco,
+    "spines": _spines,
 }
 """What ``eval`` measures → how."""
 

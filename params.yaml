@@ -43,13 +43,13 @@ sessions:
 # for it: ink patterns have crisp edges (no bristle gaps to close, no pores to fill) and
 # lines thinner than a brush stroke.
 libraries:
-  dry_brush: {session: sample, captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
-  watercolour: {session: sample, captures: shape-watercolour, matte: glaze, kind: shape, version: 0.2.1, sdf: false}
-  charcoal: {session: sample, captures: shape-charcoal, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
-  vine: {session: sample, captures: decorative-vine, matte: opaque, kind: decorative, version: 0.3.0, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}}
-  scroll: {session: sample, captures: decorative-scroll, matte: opaque, kind: decorative, version: 0.3.0, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}}
-  chain: {session: sample, captures: decorative-chain, matte: opaque, kind: decorative, version: 0.3.0, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}}
-  real_dry_brush: {session: real_scan, captures: brushstroke, matte: opaque, kind: shape, version: 0.2.1, sdf: false}
+  dry_brush: {session: sample, captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.2.2, sdf: false}
+  watercolour: {session: sample, captures: shape-watercolour, matte: glaze, kind: shape, version: 0.2.2, sdf: false}
+  charcoal: {session: sample, captures: shape-charcoal, matte: opaque, kind: shape, version: 0.2.2, sdf: false}
+  vine: {session: sample, captures: decorative-vine, matte: opaque, kind: decorative, version: 0.3.1, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}, vectorize: {region_closing_px: 0, curl_radius: 8}}
+  scroll: {session: sample, captures: decorative-scroll, matte: opaque, kind: decorative, version: 0.3.1, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}, vectorize: {region_closing_px: 0, curl_radius: 8}}
+  chain: {session: sample, captures: decorative-chain, matte: opaque, kind: decorative, version: 0.3.1, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}, vectorize: {region_closing_px: 0, curl_radius: 8}}
+  real_dry_brush: {session: real_scan, captures: brushstroke, matte: opaque, kind: shape, version: 0.2.2, sdf: false}
 
 # Pigment libraries (kind pigment): the chart capture (session, file-name prefix) they are
 # fitted on.
@@ -59,9 +59,9 @@ pigments:
 # Interaction libraries (§3.5.2): smear (kind smear) and smudge (kind smudge) pairs, by
 # the session and file-name prefix of their captures.
 smears:
-  smear: {session: sample, captures: smear-red-blue, version: 0.1.1}
+  smear: {session: sample, captures: smear-red-blue, version: 0.1.2}
 smudges:
-  smudge: {session: sample, captures: smudge-blue, version: 0.1.1}
+  smudge: {session: sample, captures: smudge-blue, version: 0.1.2}
 
 # Pen libraries (kind pen, HelpingHand §2): each from a folder of recordings
 # (raw/pen/<artist>/ for an artist's own pages, drawn on the annotation server's /pen page or
@@ -126,6 +126,12 @@ vectorize:
   w_d: 40.0
   # The spine is solved in the mask closed by this radius (wide bristle gaps of real strokes).
   region_closing_px: 10
+  # Automatic end points are moved in off an end that curls tighter than this radius of
+  # curvature, in half-widths of the stroke (a decorative spiral or curl is an ornament
+  # hanging off the spine, §4.4.2); 0 keeps them. Decorative libraries: 8, with no closing
+  # (their crisp masks have no bristle gaps; closing fills spirals and the notches between
+  # leaf and stem). docs/stages/vectorize.md has the measurements.
+  curl_radius: 0
   # Graph = that region grown by this many px.
   band_px: 3
   # Edge tangent flow (Kang et al. 2007): kernel half size and passes.

@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from pipeline.session import add_library
+    from pipeline.session import INK_PATTERN_VALUES, add_library
 
     entry = {
         "session": args.session,
@@ -28,6 +28,7 @@ def main(args: argparse.Namespace) -> int:
         "kind": args.kind,
         "version": args.version,
         "sdf": args.sdf,
+        **(INK_PATTERN_VALUES if args.kind == "decorative" else {}),
     }
     add_library(args.name, entry)
     print(f"added library {args.name} (params.yaml: libraries.{args.name})")

@@ -170,6 +170,16 @@ def add_session(
     return folder
 
 
+INK_PATTERN_VALUES = {
+    "mask": {"closing_mm": 0.1, "max_hole_mm2": 0.3, "min_half_width_mm": 0.3},
+    "vectorize": {"region_closing_px": 0, "curl_radius": 8},
+}
+"""A decorative library's own ``mask:`` and ``vectorize:`` values (params.yaml): ink
+patterns have crisp edges, no bristle gaps to close or pores to fill, lines thinner than
+a brush stroke, and spirals and curls at their ends that the spine stops short of
+(docs/stages/mask.md, docs/stages/vectorize.md)."""
+
+
 def add_library(name: str, entry: dict, root: Path = Path(".")) -> Path:
     """Name a stroke library built from a session in params.yaml; make its annotation
     folder. ``entry``: ``session``, ``captures`` (file-name prefix), ``matte``, ``kind``,

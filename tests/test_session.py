@@ -13,7 +13,7 @@ from PIL import Image
 
 from pipeline.checkout import clone_checkout
 from pipeline.library import load
-from pipeline.session import add_entry
+from pipeline.session import INK_PATTERN_VALUES, add_entry
 from tests.conftest import REAL_SCAN, REPO, dvc, run_pipeline
 
 
@@ -45,6 +45,20 @@ def test_bad_sessions_and_libraries_are_refused_with_one_line(tmp_path):
         assert result.stderr.startswith("error: ") and message in result.stderr, result.stderr
         assert len(result.stderr.strip().splitlines()) == 1
     assert (clone / "params.yaml").read_text() == before
+
+
+def test_a_decorative_library_gets_the_ink_pattern_values_of_the_sample_ones(tmp_path):
+    sample = yaml.safe_load((REPO / "params.yaml").read_text())["libraries"]
+    for name in ("vine", "scroll", "chain"):
+        own = {section: sample[name][section] for section in INK_PATTERN_VALUES}
+        assert own == INK_PATTERN_VALUES, name
+    clone = clone_checkout(REPO, tmp_path / "clone")
+    args = ("library", "add", "ornaments", "--session", "real_scan", "--captures", "brush")
+    result = run_pipeline(*args, "--kind", "decorative", "--sdf", cwd=clone)
+    assert result.returncode == 0, result.stderr
+    entry = yaml.safe_load((clone / "params.yaml").read_text())["libraries"]["ornaments"]
+    assert {section: entry[section] for section in INK_PATTERN_VALUES} == INK_PATTERN_VALUES
+    assert entry["kind"] == "decorative" and entry["sdf"] is True
 
 
 def test_a_session_outside_a_dvc_repository_leaves_nothing_behind(tmp_path):

@@ -15,6 +15,9 @@ import cv2
 import numpy as np
 from skimage.graph import MCP_Geometric
 
+from pipeline.geometry import arc_length, resample_polyline
+from pipeline.vectorize.spine import smooth_polyline
+
 STRAIGHT_RATIO = 1.3
 """A region whose geodesic length is within this factor of its extent along its principal
 axis is treated as straight."""
@@ -120,3 +123,63 @@ def propose_endpoints(
         if paint[1] > paint[0]:
             ends.reverse()
     return ends[0], ends[1]
+
+
+CURL_START_HALF_WIDTHS = 3.0
+"""A curl is cut off an end only where it starts within this many half-widths of it."""
+
+
+def curl_free_span(path: np.ndarray, half_width: float, radius: float) -> tuple[int, int]:
+    """The part of a spine path between an end curl at either end (§4.4.2: the spine is
+    the pattern's main line; a spiral or curl at its end is an ornament hanging off it).
+
+    The path is resampled every px and smoothed over ``half_width``; from each end, a run
+    of samples bending tighter than ``radius × half_width`` (radius of curvature) that
+    starts within :data:`CURL_START_HALF_WIDTHS` half-widths of the end is a curl. A bend
+    further in, or the wiggle of a stem between its leaves, is not. At most 40 % of the
+    path goes at each end.
+
+    Parameters
+    ----------
+    path
+        ``(n, 2)`` points from start to end (the Dijkstra path between proposed ends).
+    half_width
+        The stroke's typical half-width (px) along the path.
+    radius
+        Tightest radius of curvature of the main line, in half-widths.
+
+    Returns
+    -------
+    ``(first, last, dense)``: ``dense`` the path resampled every px, ``first`` and
+    ``last`` the indices of the main line's ends in it.
+
+    A line whose end at (199, 0) winds into a spiral (its centre 30 px below) keeps the
+    line and loses the spiral, up to the spiral's first px, whose radius is close to 8
+    half-widths:
+
+    >>> line = np.stack([np.arange(200.0), np.zeros(200)], axis=1)
+    >>> t = np.linspace(0.0, 3 * np.pi, 300)
+    >>> r = 30.0 - 3.0 * t
+    >>> spiral = np.stack([199 + r * np.sin(t), 30.0 - r * np.cos(t)], axis=1)
+    >>> first, last, dense = curl_free_span(np.vstack([line, spiral[1:]]), 4.0, 8.0)
+    >>> junction = np.array([199.0, 0.0])
+    >>> first, bool(np.hypot(*(dense[last] - junction)) < 15.0), round(float(dense[-1, 1]))
+    (0, True, 32)
+    """
+    n = max(int(np.ceil(arc_length(path)[-1])) + 1, 3)
+    dense = resample_polyline(np.asarray(path, np.float64), n)
+    smooth = smooth_polyline(dense, max(half_width, 2.0))
+    d = np.gradient(smooth, axis=0)
+    turning = np.abs(np.gradient(np.unwrap(np.arctan2(d[:, 1], d[:, 0]))))
+    tight = turning > 1.0 / (radius * max(half_width, 1.0))
+    zone = int(0.4 * n)
+    start_within = int(CURL_START_HALF_WIDTHS * half_width) + 1
+
+    def curl_length(bends: np.ndarray) -> int:
+        begin = np.nonzero(bends[:start_within])[0]
+        if not len(begin):
+            return 0
+        ends = np.nonzero(~bends[begin[0] : zone])[0]
+        return int(begin[0] + (ends[0] if len(ends) else zone - begin[0]))
+
+    return curl_length(tight), n - 1 - curl_length(tight[::-1]), dense

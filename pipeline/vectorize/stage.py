@@ -38,7 +38,7 @@ from pipeline.morphology import fill_holes
 from pipeline.parallel import ItemResult, run_items
 from pipeline.png import write_png
 from pipeline.progress import report, sweep_stopped_run
-from pipeline.vectorize.endpoints import propose_endpoints
+from pipeline.vectorize.endpoints import curl_free_span, propose_endpoints
 from pipeline.vectorize.etf import edge_tangent_flow
 from pipeline.vectorize.ribs import greedy_ribs, outline_polygon
 from pipeline.vectorize.spine import (
@@ -46,6 +46,7 @@ from pipeline.vectorize.spine import (
     SpineResult,
     SpineWeights,
     resample_spine,
+    shortest_path,
     solve_spine,
     spine_graph,
 )
@@ -173,6 +174,11 @@ class PreparedExemplar:
         return ndimage.distance_transform_edt(~self.solid)
 
     @cached_property
+    def half_width(self) -> np.ndarray:
+        """Distance (px) of every pixel of the solid region from its edge."""
+        return ndimage.distance_transform_edt(self.solid)
+
+    @cached_property
     def graph(self) -> SpineGraph:
         """The Dijkstra solver's band graph over the solid region."""
         return spine_graph(self.solid, self.tangent, int(self.params["band_px"]))
@@ -181,6 +187,35 @@ class PreparedExemplar:
     def outline(self) -> np.ndarray:
         """The region's outline polygon (§3.5.1)."""
         return outline_polygon(self.region, int(self.params["outline_margin_px"]))
+
+
+def proposed_ends(
+    prepared: PreparedExemplar, alpha: np.ndarray, weights: SpineWeights
+) -> tuple[np.ndarray, np.ndarray]:
+    """Automatic start and end points; with ``curl_radius`` set (decorative libraries),
+    moved in off any curl or spiral the path between them ends in (§4.4.2: the spine is
+    the main line, its end ornaments hang off it).
+
+    Raises
+    ------
+    VectorizeError
+        An empty region.
+    """
+    try:
+        start, end = propose_endpoints(prepared.solid, alpha)
+    except ValueError as exc:
+        raise VectorizeError(prepared.where, str(exc), "check the mask") from exc
+    radius = float(prepared.params["curl_radius"])
+    if radius <= 0:
+        return start, end
+    try:
+        path, _ = shortest_path(prepared.graph, start, end, weights)
+    except ValueError as exc:
+        raise VectorizeError(prepared.where, str(exc), "fix the mask") from exc
+    cols, rows = np.round(path).astype(int).T
+    half_width = float(np.median(prepared.half_width[rows, cols]))
+    first, last, dense = curl_free_span(path, half_width, radius)
+    return dense[first], dense[last]
 
 
 def exemplar_spine(
@@ -202,14 +237,14 @@ def exemplar_spine(
         for k, name in ((0, "first spine"), (-1, "last spine")):
             _check_point(name, polyline[k], prepared, where)
         return solve_spine("hand_drawn", polyline), polyline[0], polyline[-1], "annotation"
+    weights = SpineWeights(
+        float(params["w_f"]), float(params["w_c"]), float(params["p"]), float(params["w_d"])
+    )
     if annotation is not None and annotation.start and annotation.end:
         start, end = np.array(annotation.start), np.array(annotation.end)
         source = "annotation"
     else:
-        try:
-            start, end = propose_endpoints(prepared.solid, alpha)
-        except ValueError as exc:
-            raise VectorizeError(where, str(exc), "check the mask") from exc
+        start, end = proposed_ends(prepared, alpha, weights)
         source = "proposal"
     _check_point("start", start, prepared, where)
     _check_point("end", end, prepared, where)
@@ -217,9 +252,6 @@ def exemplar_spine(
         raise VectorizeError(
             where, "the start and end points are the same", "click two different ends"
         )
-    weights = SpineWeights(
-        float(params["w_f"]), float(params["w_c"]), float(params["p"]), float(params["w_d"])
-    )
     try:
         spine = solve_spine(
             "dijkstra_etf",

@@ -37,5 +37,9 @@ def test_eval_spines_measures_every_vectorised_exemplar_of_the_sample(sample_bui
         assert measured[name]["exemplars"] == len(folders) == len(measured[name]["per_exemplar"])
     # Brush spines lie on the true brush path (test_mask_vectorize.py holds them to it).
     assert measured["charcoal"]["mean_distance_px"]["median"] < 3.0
+    # The vine's spines stop where its end curl begins (curl_radius; the proposal alone
+    # ran 21-28 px on into the curl) and follow its stem between the leaves.
+    assert measured["vine"]["end_error_px"]["median"] < 12.0
+    assert measured["vine"]["mean_distance_px"]["median"] < 4.5
     bad = run_pipeline("eval", "spines", "--library", "nope", cwd=clone)
     assert bad.returncode == 2 and bad.stderr.startswith("error: params.yaml: no library")

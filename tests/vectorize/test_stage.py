@@ -171,3 +171,43 @@ def test_annotation_files_round_trip_and_names_are_safe(tmp_path):
     path.write_text("{not json")
     with pytest.raises(AnnotationError, match="not valid JSON"):
         load_annotation(path)
+
+
+def _scroll_line(curl: bool) -> tuple[np.ndarray, np.ndarray]:
+    """An ink line 8 px wide along a gentle arc from (30, 150) to (250, 90), with (or
+    without) a spiral winding in from its end at (250, 90); the mask and that junction."""
+    s = np.linspace(0.0, 1.0, 200)
+    line = np.stack([30 + 220 * s, 150 - 60 * s - 30 * np.sin(np.pi * s)], axis=1)
+    points = [line]
+    if curl:
+        # Leaves the line's end along its direction and winds in round a centre 24 px
+        # (6 half-widths) to its side, 3 px closer per radian: rings 19 px apart, gaps of
+        # 10 px (wider than the band round the region, which must not bridge them).
+        u = (line[-1] - line[-2]) / np.linalg.norm(line[-1] - line[-2])
+        n = np.array([-u[1], u[0]])
+        centre = line[-1] + 24.0 * n
+        t = np.linspace(0.0, 2.2 * np.pi, 400)
+        r = 24.0 - 3.0 * t
+        phi = np.arctan2(-n[1], -n[0]) + t
+        points.append(centre + r[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1))
+    mask = np.zeros((220, 320), np.uint8)
+    for p in points:
+        cv2.polylines(mask, [np.round(p).astype(np.int32)], False, 1, 8)
+    return mask.astype(bool), line[-1]
+
+
+@pytest.mark.parametrize("curl", [True, False])
+def test_a_decorative_spine_stops_where_its_end_spiral_begins(curl):
+    mask, junction = _scroll_line(curl)
+    lightness = np.where(mask, 20.0, 100.0).astype(np.float32)
+    alpha = mask.astype(np.float32)
+    decorative = {**PARAMS, "region_closing_px": 0, "curl_radius": 8}
+    trimmed = vectorize_exemplar(lightness, alpha, mask, None, decorative).spine.curve
+    whole = vectorize_exemplar(lightness, alpha, mask, None, {**decorative, "curl_radius": 0})
+    gap = [min(np.linalg.norm(c[[0, -1]] - junction, axis=1)) for c in (trimmed, whole.spine.curve)]
+    print(f"\nspine end from the line's end (curl {curl}): {gap[0]:.1f} px, untrimmed {gap[1]:.1f}")
+    assert gap[0] < 10.0
+    if curl:
+        assert gap[1] > 15.0  # the proposal alone runs on into the spiral
+    else:
+        assert gap[0] == pytest.approx(gap[1], abs=0.5)  # nothing to trim: the same spine

@@ -20,15 +20,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--token", help="required off loopback (or PIPELINE_UI_TOKEN)")
 
 
+def vectorize_values(library: str) -> dict:
+    """A library's vectorize values from params.yaml, as its vectorize stage uses them; the
+    section's own for a mask folder params.yaml names no library for."""
+    from pipeline.params import library_params, load_params
+
+    named = library in (load_params("libraries") or {})
+    return library_params("vectorize", library if named else None)
+
+
 def main(args: argparse.Namespace) -> int:
     from pipeline.annotation.server import serve
-    from pipeline.params import load_params
 
     token = args.token or os.environ.get("PIPELINE_UI_TOKEN")
     return serve(
         args.masks,
         args.annotations,
-        load_params("vectorize"),
+        vectorize_values,
         args.host,
         args.port,
         token,

@@ -317,7 +317,7 @@ def add_pen_routes(app: FastAPI, pens: PenStore) -> None:
 def serve(
     masks: Path,
     annotations: Path,
-    params: dict,
+    params_of: Callable[[str], dict],
     host: str,
     port: int,
     token: str | None,
@@ -325,8 +325,9 @@ def serve(
 ) -> int:
     """Run the annotation server until interrupted; 2 when it must not start.
 
-    A bind to anything but loopback exposes the annotations to the network, so it needs
-    a token (then every API call must carry it).
+    ``params_of(library)``: the vectorize values the spine proposals of that library's
+    exemplars use. A bind to anything but loopback exposes the annotations to the network,
+    so it needs a token (then every API call must carry it).
     """
     import sys
 
@@ -352,7 +353,7 @@ def serve(
     app = create_app(
         ExemplarIndex(masks),
         AnnotationStore(annotations),
-        SpineService(params),
+        SpineService(params_of),
         pens=PenStore(pen),
         token=token or None,
         loopback_only=is_loopback(host),

@@ -69,15 +69,24 @@ def editable_vertices(curve: np.ndarray, tolerance_px: float = VERTEX_TOLERANCE_
 class SpineService:
     """Spine, ribs and outline of an exemplar folder for a (partial) annotation."""
 
-    def __init__(self, params: dict, cache_size: int = 16):
-        self.params = params
+    def __init__(self, params_of: Callable[[str], dict], cache_size: int = 16):
+        self._params_of = params_of
+        self._params: dict[str, dict] = {}
         self._images = _LRU(cache_size)
         self._prepared = _LRU(2 * cache_size)
+
+    def params(self, folder: Path) -> dict:
+        """The vectorize values of the exemplar's library (its folder's parent, as in
+        ``<masks>/<library>/<exemplar_id>/``): what the vectorize stage would use."""
+        library = Path(folder).parent.name
+        if library not in self._params:
+            self._params[library] = self._params_of(library)
+        return self._params[library]
 
     def _exemplar(self, folder: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         def load():
             lightness_L, alpha, mask = read_exemplar(folder)
-            return lightness_L, alpha, mask, exemplar_tangent(lightness_L, self.params)
+            return lightness_L, alpha, mask, exemplar_tangent(lightness_L, self.params(folder))
 
         return self._images.get(str(folder), load)
 
@@ -87,7 +96,8 @@ class SpineService:
         edits = [] if annotation is None else annotation.to_json()["mask_edits"]
         key = (str(folder), json.dumps(edits))
         return self._prepared.get(
-            key, lambda: PreparedExemplar(mask, tangent, annotation, self.params, str(folder))
+            key,
+            lambda: PreparedExemplar(mask, tangent, annotation, self.params(folder), str(folder)),
         )
 
     def propose(self, folder: Path, annotation: Annotation | None) -> dict:
@@ -126,7 +136,7 @@ class SpineService:
         spine, _, _, _ = exemplar_spine(prepared, alpha, annotation)
         samples, left, right = exemplar_ribs(prepared, spine)
         uv = uv_from_ribs(
-            samples, left, right, prepared.region, float(self.params["mba_finest_px"])
+            samples, left, right, prepared.region, float(prepared.params["mba_finest_px"])
         )
         valid = np.isfinite(uv[..., 0])
         rgba = np.zeros((*valid.shape, 4), np.uint8)

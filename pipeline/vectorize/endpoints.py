@@ -146,7 +146,7 @@ def curl_free_span(path: np.ndarray, half_width: float, radius: float) -> tuple[
     half_width
         The stroke's typical half-width (px) along the path.
     radius
-        Tightest radius of curvature of the main line, in half-widths.
+        Tightest radius of curvature of the main line, in half-widths (0: no curl is cut).
 
     Returns
     -------
@@ -171,7 +171,7 @@ def curl_free_span(path: np.ndarray, half_width: float, radius: float) -> tuple[
     smooth = smooth_polyline(dense, max(half_width, 2.0))
     d = np.gradient(smooth, axis=0)
     turning = np.abs(np.gradient(np.unwrap(np.arctan2(d[:, 1], d[:, 0]))))
-    tight = turning > 1.0 / (radius * max(half_width, 1.0))
+    tight = radius * max(half_width, 1.0) * turning > 1.0
     zone = int(0.4 * n)
     start_within = int(CURL_START_HALF_WIDTHS * half_width) + 1
 

@@ -515,7 +515,15 @@ def test_refining_a_decorative_stroke_changes_it_inside_the_scribble_only(
         mask = scribble_mask(np.asarray(points, float), width, (0, 0), (400, 900))
         return mask, ndimage.distance_transform_edt(~mask) > 24
 
-    add = {"mode": "add", "points": [[440, 142], [470, 138], [500, 140]], "width": 30}
+    def beside_the_stem(x: float) -> dict:
+        return {"mode": "add", "points": [[x, 142], [x + 30, 138], [x + 60, 140]], "width": 30}
+
+    # Where the painted vine left the most paper beside its stem (its leaves fall where
+    # the library's exemplars put them), of a few places along it.
+    add = min(
+        (beside_the_stem(x) for x in range(360, 561, 20)),
+        key=lambda s: _ink(before)[reach(s["points"], 30)[0]].mean(),
+    )
     response = _refine(url, "deco", add)
     assert response.status_code == 200, response.text
     after = _canvas(url, "deco")

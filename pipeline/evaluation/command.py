@@ -189,7 +189,8 @@ def _spines(args: argparse.Namespace) -> int:
     results = {}
     for name in names:
         if name not in entries:
-            raise InputError("params.yaml", f"no library {name!r}", "name one under its libraries:")
+            fix = "use a name under libraries: in params.yaml"
+            raise InputError("params.yaml", f"no library {name!r}", fix)
         built = Path("processed/mask") / name, Path("processed/vectorize") / name
         for folder in built:
             if not folder.is_dir():

@@ -129,7 +129,9 @@ CURL_START_HALF_WIDTHS = 3.0
 """A curl is cut off an end only where it starts within this many half-widths of it."""
 
 
-def curl_free_span(path: np.ndarray, half_width: float, radius: float) -> tuple[int, int]:
+def curl_free_span(
+    path: np.ndarray, half_width: float, radius: float
+) -> tuple[int, int, np.ndarray]:
     """The part of a spine path between an end curl at either end (§4.4.2: the spine is
     the pattern's main line; a spiral or curl at its end is an ornament hanging off it).
 
@@ -153,9 +155,9 @@ def curl_free_span(path: np.ndarray, half_width: float, radius: float) -> tuple[
     ``(first, last, dense)``: ``dense`` the path resampled every px, ``first`` and
     ``last`` the indices of the main line's ends in it.
 
-    A line whose end at (199, 0) winds into a spiral (its centre 30 px below) keeps the
-    line and loses the spiral, up to the spiral's first px, whose radius is close to 8
-    half-widths:
+    A line whose end at (199, 0) winds into a spiral (its centre 30 px below, its inner
+    end at y = 32) keeps the line and loses the spiral; the cut lies a little way into the
+    spiral's first turn, whose radius of 30 px is close to 8 half-widths of 4 px:
 
     >>> line = np.stack([np.arange(200.0), np.zeros(200)], axis=1)
     >>> t = np.linspace(0.0, 3 * np.pi, 300)

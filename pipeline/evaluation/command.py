@@ -195,11 +195,7 @@ def _spines(args: argparse.Namespace) -> int:
         for folder in built:
             if not folder.is_dir():
                 raise InputError(folder, "not built", f"run ./run pipeline repro vectorize@{name}")
-        try:
-            rows = evaluate_spines(*built, Path("raw") / entries[name]["session"])
-        except FileNotFoundError as exc:
-            fix = f"run ./run pipeline repro vectorize@{name}"
-            raise InputError(built[1], str(exc), fix) from None
+        rows = evaluate_spines(*built, Path("raw") / entries[name]["session"])
         results[name] = {**summarise_spines(rows), "per_exemplar": rows} if rows else None
         if not args.json:
             print(_spines_line(name, results[name]), flush=True)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.errors import InputError
 from pipeline.evaluation.mask_eval import true_exemplar, visible_true_spine
 from pipeline.evaluation.spine_eval import spine_distance
 
@@ -40,25 +41,40 @@ def end_errors(spine: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return straight if sum(straight) <= sum(crossed) else crossed
 
 
+def _read_json(path: Path, fix: str) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(path, "missing", fix) from None
+    except (OSError, ValueError) as exc:
+        raise InputError(path, f"unreadable ({type(exc).__name__})", fix) from None
+
+
 def evaluate_spines(mask_dir: Path, vector_dir: Path, truth_dir: Path) -> list[dict]:
     """Per exemplar of a library with truth: its id, ``end_errors_px``,
     ``mean_distance_px`` and ``max_distance_px`` (exemplars without truth are left out).
 
     Raises
     ------
-    FileNotFoundError
-        An exemplar of ``mask_dir`` that ``vector_dir`` does not hold.
+    InputError
+        A missing or unreadable ``exemplar.json``, truth or ``vector.json`` (named, with the
+        stage that writes it).
     """
     rows = []
     for folder in sorted(p for p in Path(mask_dir).iterdir() if (p / "exemplar.json").is_file()):
-        record = json.loads((folder / "exemplar.json").read_text())
+        record = _read_json(folder / "exemplar.json", "re-run the mask stage")
+        stem = record.get("source", {}).get("capture")
+        truth_path = Path(truth_dir) / f"{stem}.truth.json"
+        if stem is None or record.get("cell") is None or not truth_path.is_file():
+            continue
+        _read_json(truth_path, "simulate the capture again")
         entry = true_exemplar(Path(truth_dir), record)
         if entry is None:
             continue
-        vector = Path(vector_dir) / folder.name / "vector.json"
-        if not vector.is_file():
-            raise FileNotFoundError(f"{vector}: not vectorised; run the vectorize stage")
-        spine = np.array(json.loads(vector.read_text())["spine"], float)
+        vector = _read_json(
+            Path(vector_dir) / folder.name / "vector.json", "re-run the vectorize stage"
+        )
+        spine = np.array(vector["spine"], float)
         truth = visible_true_spine(entry, record)
         mean, largest = spine_distance(spine, truth)
         rows.append(

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
 
-from pipeline.evaluation.vectorize_eval import end_errors
+from pipeline.errors import InputError
+from pipeline.evaluation.vectorize_eval import end_errors, evaluate_spines
 from tests.conftest import run_pipeline
 
 
@@ -23,7 +25,7 @@ def test_end_errors_pair_the_ends_and_measure_a_shortened_spine():
 
 
 @pytest.mark.xdist_group("builds")  # in the worker that holds the sample builds
-def test_eval_spines_measures_every_vectorised_exemplar_of_the_sample(sample_builds):
+def test_eval_spines_measures_every_vectorised_exemplar_of_the_sample(sample_builds, tmp_path):
     clone = sample_builds["a"][0]
     result = run_pipeline("eval", "spines", "--json", cwd=clone)
     assert result.returncode == 0, result.stderr
@@ -43,3 +45,11 @@ def test_eval_spines_measures_every_vectorised_exemplar_of_the_sample(sample_bui
     assert measured["vine"]["mean_distance_px"]["median"] < 4.5
     bad = run_pipeline("eval", "spines", "--library", "nope", cwd=clone)
     assert bad.returncode == 2 and bad.stderr.startswith("error: params.yaml: no library")
+    # A vector.json that is not JSON (a stage killed mid-write by hand) is named, not a
+    # traceback; the clone itself is left as built.
+    one = next((clone / "processed" / "mask" / "vine").glob("*/exemplar.json")).parent
+    shutil.copytree(one, tmp_path / "mask" / one.name)
+    (tmp_path / "vectorize" / one.name).mkdir(parents=True)
+    (tmp_path / "vectorize" / one.name / "vector.json").write_text("{not json")
+    with pytest.raises(InputError, match=r"vector\.json: unreadable.*re-run the vectorize"):
+        evaluate_spines(tmp_path / "mask", tmp_path / "vectorize", clone / "raw" / "sample")

@@ -64,18 +64,19 @@ def evaluate_spines(mask_dir: Path, vector_dir: Path, truth_dir: Path) -> list[d
     for folder in sorted(p for p in Path(mask_dir).iterdir() if (p / "exemplar.json").is_file()):
         record = _read_json(folder / "exemplar.json", "re-run the mask stage")
         stem = record.get("source", {}).get("capture")
-        truth_path = Path(truth_dir) / f"{stem}.truth.json"
-        if stem is None or record.get("cell") is None or not truth_path.is_file():
-            continue
-        _read_json(truth_path, "simulate the capture again")
-        entry = true_exemplar(Path(truth_dir), record)
-        if entry is None:
+        try:
+            entry = true_exemplar(Path(truth_dir), record)
+            truth = None if entry is None else visible_true_spine(entry, record)
+        except (OSError, ValueError, KeyError) as exc:
+            where = Path(truth_dir) / f"{stem}.truth.json"
+            problem = f"unreadable ({type(exc).__name__})"
+            raise InputError(where, problem, "simulate the capture again") from None
+        if truth is None:
             continue
         vector = _read_json(
             Path(vector_dir) / folder.name / "vector.json", "re-run the vectorize stage"
         )
         spine = np.array(vector["spine"], float)
-        truth = visible_true_spine(entry, record)
         mean, largest = spine_distance(spine, truth)
         rows.append(
             {

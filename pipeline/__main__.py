@@ -1,5 +1,6 @@
 """Entry point: ``python -m pipeline <command>``."""
 
+import ctypes
 import os
 import sys
 
@@ -13,6 +14,25 @@ os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
 # count would change released bytes. ./run exports the same.
 os.environ.update(OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
 
-from pipeline.cli import main
+# Freed large arrays stay in the heap for the next ones. Above glibc's mmap threshold
+# (at most 32 MB by default) every large temporary is new memory from the kernel, zeroed
+# one 4 KB page fault at a time, and a fault costs ~1.5 us on a virtual machine: the sample
+# simulation spent 4.8 s of its 16 s in the kernel. The environment carries the values to
+# the processes a stage starts (glibc reads them at start-up); mallopt sets this one.
+# ./run exports the same.
+MALLOC = {"MALLOC_MMAP_THRESHOLD_": -3, "MALLOC_TRIM_THRESHOLD_": -1}
+"""glibc's variable and its mallopt parameter (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD)."""
+os.environ.setdefault("MALLOC_MMAP_THRESHOLD_", str(1 << 30))
+os.environ.setdefault("MALLOC_TRIM_THRESHOLD_", str(1 << 31))
+try:
+    libc = ctypes.CDLL("libc.so.6")
+except OSError:  # not glibc: its allocator keeps its own defaults
+    libc = None
+if libc is not None:
+    for name, parameter in MALLOC.items():
+        if os.environ[name].isdigit():
+            libc.mallopt(parameter, int(os.environ[name]))
+
+from pipeline.cli import main  # noqa: E402 (after the environment above is set)
 
 sys.exit(main())

@@ -8,7 +8,8 @@ and everything downstream of it once every stage upstream of it has succeeded, l
 remaining chain first, up to N commands at a time. For each stage it calls DVC's own steps
 of ``dvc repro`` (skip it if nothing it depends on changed, remove its outputs, restore
 them from the run cache when DVC has them, else run the command; then hash and cache the
-outputs and write the stage's entry of ``dvc.lock``); only the command runs elsewhere, a
+outputs and write the stage's entry of ``dvc.lock``, several stages' entries in one write:
+each write parses and dumps the whole file); only the command runs elsewhere, a
 ``python -m pipeline`` command in a child of :mod:`pipeline.preforked` (its imports done
 once for all stages), any other in DVC's shell. The outputs and ``dvc.lock`` are those of
 ``dvc repro``, byte for byte (each stage's outputs do not depend on the number of worker
@@ -182,6 +183,7 @@ def run_plan(
     finish: Callable[[str], None] = lambda stage: None,
     pool: Path | None = None,
     seconds: dict[str, float] | None = None,
+    idle: Callable[[], None] = lambda: None,
 ) -> Outcome:
     """Run the plan's stages, up to ``jobs`` at a time, each once all its upstream succeeded.
 
@@ -193,12 +195,16 @@ def run_plan(
     goes first. ``finish(stage)`` records a stage whose command succeeded; a
     :class:`StageError` it raises fails the stage. ``say`` receives the progress lines and
     each finished stage's output. A failed stage's downstream stages are not run; the
-    others are.
+    others are. ``idle()`` is called while every stage that can run is running (the
+    loop's own bookkeeping then delays no stage's start).
     """
     priority = chain_lengths(p, seconds)
     waiting = sorted(p.upstream, key=lambda s: (-priority[s], p.stages.index(s)))
     done: set[str] = set()
     running: dict[str, tuple[Running, float, Path, cores.Slot]] = {}
+    # The slots of stages that just ended, kept for the next ready stage: given back while
+    # the stage is recorded, a running stage's worker would take it first.
+    spare: list[cores.Slot] = []
     outcome = Outcome()
     total = len(waiting)
     while waiting or running:
@@ -209,7 +215,10 @@ def run_plan(
             say(f"[{_count(outcome, total)}/{total}] {s}: not run (a stage upstream failed)")
         ready = [s for s in waiting if p.upstream[s] <= done]
         while ready and len(running) < jobs:
-            slot = cores.take(pool, ready_first=False) if pool else cores.Slot(-1)
+            if spare:
+                slot = spare.pop()
+            else:
+                slot = cores.take(pool, ready_first=False) if pool else cores.Slot(-1)
             if slot is None:  # a stage's worker holds it: ask the stages to give it back
                 break
             s = ready.pop(0)
@@ -224,7 +233,7 @@ def run_plan(
                 say(f"[{_count(outcome, total)}/{total}] {s}: FAILED: {exc}")
                 break
             if isinstance(process, str):
-                slot.give_back()
+                spare.append(slot)
                 done.add(s)
                 outcome.unchanged.append(s)
                 say(f"[{_count(outcome, total)}/{total}] {s}: {process}")
@@ -232,6 +241,8 @@ def run_plan(
                 continue
             running[s] = (process, start, log, slot)
             say(f"[{_count(outcome, total)}/{total}] {s}: started")
+        while spare:  # no stage to start: the running stages' workers may take them
+            spare.pop().give_back()
         starved = bool(ready) and len(running) < jobs  # a ready stage waits for a core
         if pool:
             cores.mark_waiting(pool, starved)
@@ -239,11 +250,13 @@ def run_plan(
             if starved:  # the last workers of a stage that ended are giving cores back
                 time.sleep(0.02)
             continue
+        if not starved:
+            idle()
         finished = _wait_any(running, 0.02 if starved else None)
         if finished is None:  # try the waiting stage again
             continue
         process, start, log, slot = running.pop(finished)
-        slot.give_back()
+        spare.append(slot)
         say(_readable(log.read_text(errors="replace")).rstrip())
         log.unlink()
         verdict = f"FAILED (exit {process.returncode})"
@@ -294,6 +307,9 @@ def _readable(log: str) -> str:
     return "\n".join(line.rsplit("\r", 1)[-1] for line in log.splitlines() if line.strip())
 
 
+LOCK_WRITE_SECONDS = 15.0
+"""While stages run, ``dvc.lock`` is written at most this often (and once at the end)."""
+
 PIPELINE_COMMAND = ("python", "-m", "pipeline")
 """How a stage's command starts when :mod:`pipeline.preforked` may run it."""
 
@@ -312,6 +328,8 @@ class Project:
         from dvc.repo import Repo, lock_repo
 
         self.repo = Repo(str(root))
+        self.unwritten: list = []  # recorded stages whose dvc.lock entries are not written
+        self.written_at = time.perf_counter()
         self._lock = lock_repo(self.repo)
         self._lock.__enter__()
         try:
@@ -356,7 +374,8 @@ class Project:
 
     def record(self, name: str) -> None:
         """After a stage's command succeeded: hash and cache its outputs, save its run-cache
-        entry, write its entry of ``dvc.lock`` (``dvc repro``'s steps)."""
+        entry (``dvc repro``'s steps); its entry of ``dvc.lock`` waits for
+        :meth:`write_lock`."""
         from dvc.exceptions import DvcException
 
         stage = self.stages[name]
@@ -364,9 +383,30 @@ class Project:
             uncached = any(not o.use_cache for o in stage.outs if not (o.is_metric or o.is_plot))
             stage.save(run_cache=not uncached)
             stage.commit()
-            stage.dump(update_pipeline=False)
         except DvcException as exc:
             raise StageError(_first_line(exc)) from None
+        self.unwritten.append(stage)
+
+    def write_lock(self, older_than: float = 0.0) -> None:
+        """Write the ``dvc.lock`` entries of the stages recorded since the last write, in
+        the order they were recorded (``dvc repro``'s last step). DVC parses and dumps the
+        whole file for every write, with ruamel's pure-Python round trip (≈ 0.3 s for the
+        sample's), so with ``older_than`` nothing is written until that many seconds have
+        passed since the last write."""
+        from dvc.exceptions import DvcException
+
+        if not self.unwritten or time.perf_counter() - self.written_at < older_than:
+            return
+        by_file: dict[str, list] = {}
+        for stage in self.unwritten:
+            by_file.setdefault(stage.dvcfile.path, []).append(stage)
+        try:
+            for stages in by_file.values():
+                stages[0].dvcfile.dump_stages(stages, update_pipeline=False)
+        except DvcException as exc:
+            raise StageError(f"dvc.lock not written: {_first_line(exc)}") from None
+        self.unwritten = []
+        self.written_at = time.perf_counter()
 
 
 def _first_line(exc: Exception) -> str:
@@ -484,7 +524,20 @@ def repro(root: Path, targets: list[str], jobs: int, say: Callable[[str], None])
                     )
 
             timed = remembered_seconds(root)
-            outcome = run_plan(p, jobs, launch, say, logs, project.record, pool, timed)
+            try:
+                outcome = run_plan(
+                    p,
+                    jobs,
+                    launch,
+                    say,
+                    logs,
+                    project.record,
+                    pool,
+                    timed,
+                    idle=lambda: project.write_lock(older_than=LOCK_WRITE_SECONDS),
+                )
+            finally:  # interrupted too: what finished is in dvc.lock
+                project.write_lock()
             remember_seconds(root, outcome.seconds)
             return outcome
     finally:

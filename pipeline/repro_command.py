@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from pipeline.parallel import jobs
-    from pipeline.repro import repro
+    from pipeline.repro import StageError, repro
 
     root = Path.cwd()
     if not (root / "dvc.yaml").is_file():
@@ -44,6 +44,10 @@ def main(args: argparse.Namespace) -> int:
         problem = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError(
             root / "dvc.yaml", f"DVC cannot read the pipeline ({problem})", "fix it as DVC says"
+        ) from None
+    except StageError as exc:  # dvc.lock could not be written
+        raise InputError(
+            root / "dvc.lock", str(exc), "free the disk or fix it as DVC says"
         ) from None
     except KeyboardInterrupt:
         print(

@@ -6,8 +6,11 @@ the serial ``dvc repro`` of "b"."""
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -139,6 +142,47 @@ def test_a_stage_waits_for_the_core_a_stages_worker_holds(tmp_path):
     assert cores.take(pool, ready_first=False) is not None  # the stages' cores given back
 
 
+def test_a_stage_that_ends_hands_its_core_to_the_next_ready_one(tmp_path):
+    """While a stage that ended is recorded (DVC hashing and caching its outputs), its core
+    stays with ``repro`` for the stage it made ready; a running stage's worker asking for
+    cores all the while (holding each 0.5 s, as an item) does not get it first."""
+    events, lines = tmp_path / "events.jsonl", []
+    pool = cores.make_pool(tmp_path / "cores", 2)
+    stop = threading.Event()
+
+    def worker() -> None:  # items of 0.5 s, one more on every core it gets
+        held: list[tuple[cores.Slot, float]] = []
+        while not stop.is_set():
+            slot = cores.take(pool)
+            if slot is not None:
+                held.append((slot, time.perf_counter() + 0.5))
+            for item in [h for h in held if h[1] <= time.perf_counter()]:
+                item[0].give_back()
+                held.remove(item)
+            time.sleep(0.002)
+        for slot, _ in held:
+            slot.give_back()
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    try:
+        run_plan(
+            plan({"a": [], "b": ["a"]}, ["a", "b"]),
+            2,
+            _launcher(events),
+            lines.append,
+            tmp_path,
+            lambda stage: time.sleep(0.3),
+            pool,
+        )
+    finally:
+        stop.set()
+        thread.join()
+    spans = _spans(events)
+    delay = spans["b"][0] - spans["a"][1]  # the 0.3 s of recording a, and b's start
+    assert delay < 0.3 + 0.15, delay
+
+
 def test_a_failed_stage_costs_only_what_is_downstream(tmp_path):
     events, lines = tmp_path / "events.jsonl", []
     outcome = run_plan(
@@ -260,3 +304,33 @@ def test_a_project_built_by_repro_is_the_one_dvc_repro_builds(tmp_path):
     assert last.returncode == 0 and "up to date" in dvc("status", cwd=ours), last.stdout
     assert "code: outputs restored from DVC's run cache" in last.stdout, last.stdout
     assert "copy: unchanged" in last.stdout and "broken: outputs restored" in last.stdout
+
+
+def test_interrupted_the_stages_that_finished_are_in_dvc_lock(tmp_path):
+    """``dvc.lock`` is written for several stages at once (and at the end): a run stopped
+    by Ctrl-C still records every stage that finished, so the next run does not redo it."""
+    project = _project(tmp_path / "p")
+    (project / "dvc.yaml").write_text(
+        "stages:\n"
+        "  quick:\n    cmd: echo quick > quick.txt\n    deps: [in.txt]\n    outs: [quick.txt]\n"
+        "  slow:\n    cmd: sleep 60 && echo slow > slow.txt\n    deps: [in.txt]\n"
+        "    outs: [slow.txt]\n"
+    )
+    run = subprocess.Popen(
+        [sys.executable, "-m", "pipeline", "repro", "--jobs", "2"],
+        cwd=project,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dvc_environment(),
+    )
+    for line in run.stdout:
+        if "quick: done" in line:
+            break
+    time.sleep(0.3)
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 130 and err.startswith("error: interrupted"), err
+    lock = (project / "dvc.lock").read_text()
+    assert "quick:" in lock and "slow:" not in lock, lock
+    assert "quick" not in dvc("status", cwd=project) and "slow" in dvc("status", cwd=project)

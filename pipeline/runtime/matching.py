@@ -398,6 +398,12 @@ def optimal_sequence(
     return Match(flat, index.exemplar[flat], index.sample[flat], segments, cost)
 
 
+def _seam_distance(index: LibraryIndex, i, j) -> np.ndarray:
+    """What a jump from samples ``i`` to ``j`` costs beyond ``C_t`` (either may be an array)."""
+    d2 = ((index.seam[i] - index.seam[j]) ** 2).sum(axis=-1)
+    return d2 if index.seam_metric == "sqeuclidean" else np.sqrt(d2)
+
+
 def _spread(
     index: LibraryIndex,
     query: np.ndarray,
@@ -411,8 +417,11 @@ def _spread(
     A long featureless query (a straight line of constant width) matches one exemplar's
     interior best everywhere; the dynamic programme cannot see that a jump returns to a
     run it has used (its state is one sample), so it paints the same stretch again and
-    again. The best unused run is the one with the least summed feature distance along it
-    (plus ``C_e`` for a first or last segment's distance from its exemplar's ends).
+    again. The best unused run is the one with the least summed feature distance along it,
+    plus what its jumps cost beyond ``C_t`` (the distance of its first sample's seam vector
+    from the previous segment's last, of its last from the next segment's first: a run
+    that looks like its neighbours where it meets them), plus ``C_e`` for a first or last
+    segment's distance from its exemplar's ends.
     """
     N = len(index.features)
     used = np.zeros(N + 1, np.int64)  # prefix counts of used samples come from this
@@ -440,6 +449,10 @@ def _spread(
         distance = np.sqrt(np.maximum(d2, 0.0))  # (length, N)
         along = distance[np.arange(length)[None, :], starts[:, None] + np.arange(length)[None, :]]
         cost = along.sum(axis=1)
+        if a > 0:
+            cost += _seam_distance(index, flat[a - 1], starts)
+        if b < len(flat) - 1:
+            cost += _seam_distance(index, ends, flat[b + 1])
         if a == 0:
             cost += w.C_e * index.sample[starts]
         if b == len(flat) - 1:

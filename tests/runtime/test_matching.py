@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
 
 import numpy as np
@@ -51,6 +52,29 @@ def test_a_long_featureless_query_is_painted_from_many_runs_never_one_sample():
     # The first pick starts an exemplar and the last ends one (e_m).
     assert match.sample[0] == 0
     assert match.sample[-1] == index.length[match.flat[-1]] - 1
+
+
+def test_a_segment_moved_off_used_samples_looks_like_its_neighbours():
+    """Six dark exemplars and two light ones of the same shape, and a long straight query
+    that needs more than the light ones hold. A jump compares the ribs' lightness
+    profiles, and so does the choice of the unused run a segment moves to when it would
+    repaint another's samples (``_spread``): the stroke changes tone once, where the
+    light runs end; choosing by features alone it went light, dark, light, dark."""
+    rng = np.random.default_rng(3)
+    features, thickness, profiles = [], [], []
+    for e in range(8):
+        x, left, right = _straight(40 + 3 * e, 30.0 + e, bend=0.004 * (e - 4))
+        features.append(matching_features(x, left, right))
+        thickness.append(np.linalg.norm(left - right, axis=1))
+        tone = 0.8 if e in (3, 4) else 0.2  # the two straightest are the light ones
+        profiles.append(tone + rng.uniform(-0.05, 0.05, (len(x), 7)))
+    index = build_index(features, thickness, profiles)
+    x, left, right = _straight(200, 32.0)
+    query = normalise(matching_features(x, left, right), 32.0, DEFAULT_WEIGHTS)
+    match = optimal_sequence(index, query, np.zeros(len(x)))
+    tones = [int(match.exemplar[a]) in (3, 4) for a, _ in match.segments]
+    changes = sum(a != b for a, b in itertools.pairwise(tones))
+    assert len(tones) >= 4 and changes <= 1, tones
 
 
 def test_thickness_is_matched_by_its_shape_at_any_width():

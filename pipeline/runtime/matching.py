@@ -399,7 +399,8 @@ def optimal_sequence(
 
 
 def _seam_distance(index: LibraryIndex, i, j) -> np.ndarray:
-    """What a jump from samples ``i`` to ``j`` costs beyond ``C_t`` (either may be an array)."""
+    """The seam term of a jump from samples ``i`` to ``j`` (what it costs beyond ``C_t`` and
+    the query's turning there; either may be an array)."""
     d2 = ((index.seam[i] - index.seam[j]) ** 2).sum(axis=-1)
     return d2 if index.seam_metric == "sqeuclidean" else np.sqrt(d2)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 
@@ -38,3 +39,14 @@ class ContentError(InputError):
 
     def __str__(self) -> str:
         return self.problem
+
+
+def read_json(path: Path, fix: str) -> dict:
+    """A stage's JSON record, or an :class:`InputError` naming it (missing or unreadable)
+    with ``fix``."""
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(path, "missing", fix) from None
+    except (OSError, ValueError) as exc:
+        raise InputError(path, f"unreadable ({type(exc).__name__})", fix) from None

@@ -145,17 +145,17 @@ def test_a_stage_waits_for_the_core_a_stages_worker_holds(tmp_path):
 def test_a_stage_that_ends_hands_its_core_to_the_next_ready_one(tmp_path):
     """While a stage that ended is recorded (DVC hashing and caching its outputs), its core
     stays with ``repro`` for the stage it made ready; a running stage's worker asking for
-    cores all the while (holding each 0.5 s, as an item) does not get it first."""
+    cores all the while (holding each 2 s, as an item) does not get it first."""
     events, lines = tmp_path / "events.jsonl", []
     pool = cores.make_pool(tmp_path / "cores", 2)
     stop = threading.Event()
 
-    def worker() -> None:  # items of 0.5 s, one more on every core it gets
+    def worker() -> None:  # items of 2 s, one more on every core it gets
         held: list[tuple[cores.Slot, float]] = []
         while not stop.is_set():
             slot = cores.take(pool)
             if slot is not None:
-                held.append((slot, time.perf_counter() + 0.5))
+                held.append((slot, time.perf_counter() + 2.0))
             for item in [h for h in held if h[1] <= time.perf_counter()]:
                 item[0].give_back()
                 held.remove(item)
@@ -180,7 +180,7 @@ def test_a_stage_that_ends_hands_its_core_to_the_next_ready_one(tmp_path):
         thread.join()
     spans = _spans(events)
     delay = spans["b"][0] - spans["a"][1]  # the 0.3 s of recording a, and b's start
-    assert delay < 0.3 + 0.15, delay
+    assert delay < 0.3 + 0.7, delay  # a worker's item would hold it 2 s
 
 
 def test_a_failed_stage_costs_only_what_is_downstream(tmp_path):

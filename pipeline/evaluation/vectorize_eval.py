@@ -16,12 +16,11 @@ line; ornaments hang off it) shows as an end error of the ornament's size.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import InputError
+from pipeline.errors import InputError, read_json
 from pipeline.evaluation.mask_eval import true_exemplar, visible_true_spine
 from pipeline.evaluation.spine_eval import spine_distance
 
@@ -41,15 +40,6 @@ def end_errors(spine: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return straight if sum(straight) <= sum(crossed) else crossed
 
 
-def _read_json(path: Path, fix: str) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(path, "missing", fix) from None
-    except (OSError, ValueError) as exc:
-        raise InputError(path, f"unreadable ({type(exc).__name__})", fix) from None
-
-
 def evaluate_spines(mask_dir: Path, vector_dir: Path, truth_dir: Path) -> list[dict]:
     """Per exemplar of a library with truth: its id, ``end_errors_px``,
     ``mean_distance_px`` and ``max_distance_px`` (exemplars without truth are left out).
@@ -62,7 +52,7 @@ def evaluate_spines(mask_dir: Path, vector_dir: Path, truth_dir: Path) -> list[d
     """
     rows = []
     for folder in sorted(p for p in Path(mask_dir).iterdir() if (p / "exemplar.json").is_file()):
-        record = _read_json(folder / "exemplar.json", "re-run the mask stage")
+        record = read_json(folder / "exemplar.json", "re-run the mask stage")
         stem = record.get("source", {}).get("capture")
         try:
             entry = true_exemplar(Path(truth_dir), record)
@@ -73,7 +63,7 @@ def evaluate_spines(mask_dir: Path, vector_dir: Path, truth_dir: Path) -> list[d
             raise InputError(where, problem, "simulate the capture again") from None
         if truth is None:
             continue
-        vector = _read_json(
+        vector = read_json(
             Path(vector_dir) / folder.name / "vector.json", "re-run the vectorize stage"
         )
         spine = np.array(vector["spine"], float)

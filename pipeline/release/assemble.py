@@ -20,7 +20,6 @@ overwritten.
 from __future__ import annotations
 
 import functools
-import json
 import re
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -30,7 +29,7 @@ import OpenImageIO as oiio
 
 from pipeline.atomic import dumps_json
 from pipeline.contact_sheet import contact_sheet, thumbnail
-from pipeline.errors import InputError
+from pipeline.errors import InputError, read_json
 from pipeline.image_io import FIXED_DATETIME, read_grey, read_rgb8
 from pipeline.library.reader import KINDS, load
 from pipeline.parallel import ordered_map
@@ -77,10 +76,7 @@ def check_release_target(name: str, version: str, out_root: Path) -> Path:
     return Path(out_root) / name / version
 
 
-def _read_json(path: Path) -> dict:
-    if not path.is_file():
-        raise InputError(path, "missing", "run the stages before releasing (dvc repro)")
-    return json.loads(path.read_text())
+STAGES_FIX = "run the stages before releasing (dvc repro)"
 
 
 def assemble_library(
@@ -118,12 +114,12 @@ def assemble_library(
         for exemplar_id in ids:
             mask_dir = Path(stage_dirs["mask"]) / exemplar_id
             vector_dir = Path(stage_dirs["vectorize"]) / exemplar_id
-            record = _read_json(mask_dir / "exemplar.json")
+            record = read_json(mask_dir / "exemplar.json", STAGES_FIX)
             # The stage's rebuild key hashes the code that built it; the library records
             # what it holds, so a change of code that leaves the exemplar alone leaves it.
             vector = {
                 k: v
-                for k, v in _read_json(vector_dir / "vector.json").items()
+                for k, v in read_json(vector_dir / "vector.json", STAGES_FIX).items()
                 if k != "inputs_sha256"
             }
             put(

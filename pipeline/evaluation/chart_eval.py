@@ -14,7 +14,7 @@ from scipy.optimize import linprog
 
 from pipeline.colorimetry.colour_science import colour
 from pipeline.parallel import ordered_map
-from pipeline.pigment.fitting import fit
+from pipeline.pigment.fitting import N_BANDS, band_groups, band_weights, fit
 from pipeline.pigment.objectives import Chart
 from pipeline.pigment.prediction import predict
 
@@ -80,34 +80,73 @@ CHART_SEEDS = (1, 2, 3)
 METHODS = ("alpha", "rbf", "km")
 
 
-def _one_chart(job: tuple[str, int, int, str, int | None]) -> tuple[str, int, dict]:
+def band_floor(paints, table, weights, n_bands: int) -> float:
+    """Mean ΔE76 between a synthetic chart and the same chart computed from its five
+    paints' K and S averaged over ``n_bands`` bands: what a KM model at that many bands
+    misses even with the paints' own coefficients (a fitted model may do better, its
+    coefficients being free)."""
+    from pipeline.pigment.km import layer_reflectance
+    from pipeline.pigment.paints import PRIMARIES
+
+    primaries = paints.select(PRIMARIES)
+    groups = band_groups(len(paints.wavelengths_nm), n_bands)
+    A, S = (
+        np.stack([(table.concentrations @ v)[:, g].mean(axis=1) for g in groups], axis=1)
+        for v in (primaries.K, primaries.S)
+    )
+    bands = band_weights(weights, n_bands)
+    base = layer_reflectance(A, S, table.thickness, np.ones(n_bands))
+    over = layer_reflectance(A[None], S[None], table.thickness, base[:, None])
+    errors = np.concatenate(
+        [
+            np.linalg.norm(bands.Lab(base) - table.B, axis=-1).ravel(),
+            np.linalg.norm(bands.Lab(over) - table.C, axis=-1).ravel(),
+        ]
+    )
+    return float(errors.mean())
+
+
+def _one_chart(job: tuple[str, int, int, str, int | None, int]) -> tuple[str, int, dict]:
     from pipeline.pigment.paints import THICKNESS, d65_weights, read_paints, synthetic_chart
 
-    name, seed, n, paints_path, k = job
+    name, seed, n, paints_path, k, n_bands = job
     paints = read_paints(paints_path)
     weights = d65_weights(paints.wavelengths_nm)
     table = synthetic_chart(paints, n, THICKNESS[name], seed, weights)
     chart = Chart(table.B, table.C, table.S)
     results = {}
     for method in METHODS:
-        kwargs = {"weights": weights, "k": k} if method == "km" else {}
+        kwargs = {"weights": weights, "k": k, "n_bands": n_bands} if method == "km" else {}
         results[method] = hold_one_out(chart, method, **kwargs)
+    results["band_floor"] = band_floor(paints, table, weights, n_bands)
     return name, seed, results
 
 
 def evaluate_charts(
-    paints_path: str | None, n: int = 8, seeds=CHART_SEEDS, k: int | None = None
+    paints_path: str | None,
+    n: int = 8,
+    seeds=CHART_SEEDS,
+    k: int | None = None,
+    n_bands: int = N_BANDS,
 ) -> dict:
     """Hold-one-out on thin and thick synthetic charts, averaged over chart seeds; the
     charts are spread over every core (:func:`pipeline.parallel.ordered_map`). ``k``: the
-    KM model's primaries (None: chosen per fold, :func:`pipeline.pigment.fitting.fit_km`).
+    KM model's primaries (None: chosen per fold, :func:`pipeline.pigment.fitting.fit_km`);
+    ``n_bands``: its wavelength bands.
 
     Returns ``{"de76": {"thin": {"alpha": {"near", "outside", "all"}, ...}, ...},
-    "de2000": {...}, "per_seed": [...]}``.
+    "de2000": {...}, "band_floor": {"thin", "thick"}, "per_seed": [...]}``
+    (:func:`band_floor`, mean over the seeds).
     """
-    jobs = [(name, seed, n, paints_path, k) for name in ("thin", "thick") for seed in seeds]
+    jobs = [
+        (name, seed, n, paints_path, k, n_bands) for name in ("thin", "thick") for seed in seeds
+    ]
     done = list(ordered_map(_one_chart, jobs, desc="hold-one-out", unit="chart"))
-    out: dict = {"de76": {}, "de2000": {}, "per_seed": []}
+    out: dict = {"de76": {}, "de2000": {}, "per_seed": [], "bands": n_bands}
+    out["band_floor"] = {
+        name: float(np.mean([r["band_floor"] for c, _, r in done if c == name]))
+        for name in ("thin", "thick")
+    }
     for metric in ("de76", "de2000"):
         for name in ("thin", "thick"):
             out[metric][name] = {}

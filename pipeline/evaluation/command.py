@@ -33,6 +33,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="charts: primaries of the KM model, auto or 1-6 (default params.yaml: charts.k)",
     )
     p.add_argument(
+        "--bands",
+        type=int,
+        metavar="L",
+        help="charts: wavelength bands of the KM model, 3 to the paints' wavelengths "
+        "(default 8, as §5.5.3)",
+    )
+    p.add_argument(
         "--library",
         type=Path,
         nargs="+",
@@ -76,23 +83,35 @@ def _decode(args: argparse.Namespace) -> int:
 def _charts(args: argparse.Namespace) -> int:
     from pipeline.evaluation.chart_eval import evaluate_charts, table_5_1
     from pipeline.params import load_params
-    from pipeline.pigment.fitting import km_primaries
+    from pipeline.pigment.fitting import N_BANDS, km_primaries
     from pipeline.pigment.paints import read_paints
 
-    read_paints(args.paints)  # a clear error when missing
+    measured = len(read_paints(args.paints).wavelengths_nm)  # a clear error when missing
     if args.k is None:
         k = km_primaries(load_params("charts").get("k", "auto"))
     else:
         k = km_primaries(args.k, "--k")
-    result = evaluate_charts(args.paints, n=args.n, seeds=tuple(args.seeds), k=k)
+    bands = N_BANDS if args.bands is None else args.bands
+    if not 3 <= bands <= measured:
+        fix = f"give 3-{measured} (the paints are measured at {measured} wavelengths)"
+        raise InputError("--bands", f"{bands} bands", fix)
+    result = evaluate_charts(args.paints, n=args.n, seeds=tuple(args.seeds), k=k, n_bands=bands)
     if args.json:
         print(json.dumps(result, indent=2, sort_keys=True))
     else:
         said = "chosen per fold by validation on its training chart" if k is None else k
-        print(f"hold-one-out ΔE76, N = {args.n}, K = {said}, chart seeds {args.seeds} (mean):")
+        print(
+            f"hold-one-out ΔE76, N = {args.n}, K = {said}, {bands} bands, "
+            f"chart seeds {args.seeds} (mean):"
+        )
         print(table_5_1(result))
         for run in result["per_seed"]:
             print(f"  {run['chart']} seed {run['seed']}: KM primaries per fold {run['km_k']}")
+        floor = result["band_floor"]
+        print(
+            f"the paints' own K and S averaged over {bands} bands: "
+            f"thin {floor['thin']:.2f}, thick {floor['thick']:.2f} ΔE76 from the charts"
+        )
     return 0
 
 

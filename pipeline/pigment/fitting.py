@@ -85,9 +85,15 @@ def fit_rbf(chart: Chart) -> dict:
 N_BANDS = 8
 
 
+def band_groups(n_wavelengths: int, n_bands: int = N_BANDS) -> list[np.ndarray]:
+    """The wavelength samples of each of L uniformly spaced bands (in order, as even as
+    the count allows)."""
+    return np.array_split(np.arange(n_wavelengths), n_bands)
+
+
 def band_weights(weights: SpectralWeights, n_bands: int = N_BANDS) -> SpectralWeights:
     """L uniformly spaced wavelength bands: the XYZ weights summed over each band."""
-    groups = np.array_split(np.arange(len(weights.wavelengths_nm)), n_bands)
+    groups = band_groups(len(weights.wavelengths_nm), n_bands)
     return SpectralWeights(
         np.array([weights.wavelengths_nm[g].mean() for g in groups]),
         np.array([weights.matrix[g].sum(axis=0) for g in groups]),
@@ -133,8 +139,10 @@ def fit_km(
     restarts: int = 4,
     seed: int = 0,
     max_nfev: int = 300,
+    n_bands: int = N_BANDS,
 ) -> dict:
-    """Eq. 5.13–5.17 by bounded least squares from ``restarts`` random starts.
+    """Eq. 5.13–5.17 by bounded least squares from ``restarts`` random starts, at
+    ``n_bands`` wavelength bands (:func:`band_weights`).
 
     The starts are drawn in order from ``seed`` and solved on every core
     (:func:`pipeline.parallel.ordered_map`); the lowest cost wins, the first on a tie.
@@ -143,14 +151,16 @@ def fit_km(
     ``k_validation`` holds every candidate's error.
     """
     if k is None:
-        records = [fit_km(chart, weights, c, restarts, seed, max_nfev) for c in K_CANDIDATES]
+        records = [
+            fit_km(chart, weights, c, restarts, seed, max_nfev, n_bands) for c in K_CANDIDATES
+        ]
         errors = [validation_error(chart, record) for record in records]
         best = records[int(np.argmin(errors))]
         return {
             **best,
             "k_validation": {str(c): e for c, e in zip(K_CANDIDATES, errors, strict=True)},
         }
-    bands = band_weights(weights)
+    bands = band_weights(weights, n_bands)
     layout = KMLayout(len(chart.B), k, bands.matrix.shape[0])
     rng = np.random.default_rng(seed)
     starts = [

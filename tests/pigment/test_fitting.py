@@ -162,3 +162,34 @@ def test_km_primaries_setting():
     for bad in (0, 7, "four", 2.5, True):
         with pytest.raises(InputError, match="set auto or a whole number 1-6"):
             km_primaries(bad)
+
+
+def test_band_floor_is_what_averaging_the_paints_over_bands_loses(paints):
+    """`eval charts`' band floor: the chart from its own paints' K and S averaged over L
+    bands. Exact at the measured resolution, falling as bands are added, and at §5.5.3's
+    eight bands several ΔE76 on a thick chart."""
+    from pipeline.evaluation.chart_eval import band_floor
+    from pipeline.pigment.paints import THICKNESS, synthetic_chart
+
+    measured, weights = paints
+    table = synthetic_chart(measured, 6, THICKNESS["thick"], 2, weights)
+    floor = {n: band_floor(measured, table, weights, n) for n in (8, 16, 19, 38)}
+    assert floor[38] < 1e-9
+    assert floor[8] > floor[16] > floor[19] > 0
+    assert floor[8] > 3.0
+
+
+def test_eval_charts_refuses_bands_the_paints_do_not_have():
+    import subprocess
+    import sys
+
+    for bad in ("2", "39"):
+        result = subprocess.run(
+            [sys.executable, "-m", "pipeline", "eval", "charts", "--bands", bad],
+            capture_output=True,
+            text=True,
+        )
+        assert result.returncode == 2
+        assert result.stderr.strip().splitlines() == [
+            f"error: --bands: {bad} bands; give 3-38 (the paints are measured at 38 wavelengths)"
+        ]

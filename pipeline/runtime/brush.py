@@ -8,13 +8,17 @@
    (:mod:`pipeline.runtime.matching`);
 3. warping: each matched segment, extended a few samples into its neighbours, maps every
    query pixel ``(s, v)`` to the exemplar point on its own rib at the matched sample, where
-   lightness and coverage are sampled bilinearly (§3.6.2, through the uv the ribs define);
-4. merging: overlapping segments cross-fade linearly (alpha blending, §3.6.2);
+   lightness and coverage are sampled by cubic B-splines (§3.6.2, through the uv the ribs
+   define);
+4. merging: where segments overlap, lightness cross-fades linearly (§3.6.2's alpha
+   blending, weighted by each segment's coverage), and coverage changes hands at a seam
+   that wanders across the stroke (:func:`seam_weight`);
 5. colour (§3.6): ``L_f = L`` of the exemplar, ``a_f = χ a_t``, ``b_f = χ b_t`` with
    ``χ = (100 − L) / 100`` for the target colour ``(L_t, a_t, b_t)``; or ``shading="flat"``
    (the target colour itself, the exemplar giving coverage only — a glaze).
 
-Deterministic: no randomness anywhere; the same call gives the same arrays.
+Deterministic: a seam's wander is seeded by its place on the query; the same call gives
+the same arrays.
 """
 
 from __future__ import annotations
@@ -49,10 +53,36 @@ EXTENSION = 3
 """Samples a segment reaches into its neighbours; the cross-fade runs over the overlap."""
 PROFILE_POINTS = 7
 """Lightness samples across a rib: the appearance a jump compares (§3.6.1)."""
+SEAM_FEATHER = 0.35
+"""Query samples over which a seam between two segments fades (half of it each side)."""
 SHADINGS = ("exemplar", "flat")
 SPLINE_ORDER = 3
 """Exemplar images are sampled by cubic B-splines (§3.6.2's warp)."""
 PAPER_LAB = np.array([100.0, 0.0, 0.0])
+
+
+def seam_weight(s: np.ndarray, v: np.ndarray, boundary: float) -> np.ndarray:
+    """Weight of the segment that ends at ``boundary`` (a query sample position) against
+    the one that starts there, at rib position ``v`` (−1 one edge, +1 the other).
+
+    The seam does not cross the stroke straight: its position along the overlap wanders
+    with ``v`` (three sines of random phase, reproducible per boundary, within
+    ``EXTENSION − 1`` samples), and it fades over :data:`SEAM_FEATHER` samples. Each
+    streak of the medium ends at its own place, as bristles do, where a fade across the
+    whole overlap averaged two unlike textures into a pale, smooth band (§3.6.2).
+
+    >>> w = seam_weight(np.array([0.0, 10.0, 20.0]), np.zeros(3), 10.0)
+    >>> bool(w[0] == 1.0 and w[2] == 0.0)
+    True
+    """
+    rng = np.random.default_rng(round(4 * boundary))
+    phases = rng.uniform(0.0, 2 * np.pi, 3)
+    wander = sum(
+        amp * np.sin(freq * np.pi * v + phase)
+        for amp, freq, phase in zip((0.5, 0.3, 0.2), (1.3, 3.1, 6.7), phases, strict=True)
+    )
+    at = boundary + (EXTENSION - 1) * wander
+    return np.clip(0.5 - (s - at) / SEAM_FEATHER, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -256,15 +286,21 @@ class Brush:
         return Match(first + picks, np.full(n, longest), picks, ((0, n - 1),), 0.0)
 
     def _warp(self, query: Query, match: Match, pixels) -> tuple[np.ndarray, np.ndarray]:
-        """Lightness and coverage per query pixel: warped segments, cross-faded (§3.6.2)."""
+        """Lightness and coverage per query pixel: warped segments, merged (§3.6.2).
+
+        Lightness cross-fades linearly over each overlap, weighted by coverage, so that
+        where one segment has paper its lightness does not pale the other's paint.
+        Coverage is taken from either side of :func:`seam_weight`'s seam: paint is there
+        or not, as in the exemplars, where a linear fade of two unlike coverages (a
+        bristle gap on one side, paint on the other) laid a translucent band neither has.
+        """
         n = len(query)
-        total_w = np.zeros(len(pixels.s))
-        total_l = np.zeros(len(pixels.s))
-        total_a = np.zeros(len(pixels.s))
+        # Sums over segments, w the linear cross-fade's weights and w' the seams':
+        # Σ w, Σ w l, Σ w α, Σ w α l, Σ w', Σ w' α.
+        sums = np.zeros((6, len(pixels.s)))
         for a, b in match.segments:
             e = int(match.exemplar[a])
             samples = self.exemplars[e].samples
-            lightness, alpha = self.images[e]
             lo, hi = max(a - EXTENSION, 0), min(b + EXTENSION, n - 1)
             idx = np.arange(lo, hi + 1)
             # The segment's exemplar samples spread evenly over its query samples (a repeat
@@ -273,18 +309,19 @@ class Brush:
             rate = (last - first) / (b - a) if b > a else 1.0
             beta = first + rate * (idx - a)
             beta = np.clip(beta, 0, len(samples.x) - 1)
-            span = np.flatnonzero((pixels.s >= lo) & (pixels.s <= hi))
-            s_span = pixels.s[span]
-            ramp_in = np.clip((s_span - (a - EXTENSION)) / EXTENSION, 0, 1) if a > 0 else 1.0
-            ramp_out = np.clip(((b + EXTENSION) - s_span) / EXTENSION, 0, 1) if b < n - 1 else 1.0
-            weight = np.broadcast_to(np.minimum(ramp_in, ramp_out), s_span.shape)
-            positive = weight > 0
-            use, weight = span[positive], weight[positive]
-            if len(use) == 0:
+            use = np.flatnonzero((pixels.s >= lo) & (pixels.s <= hi))
+            s_use, v_use = pixels.s[use], pixels.v[use]
+            ramp_in = np.clip((s_use - (a - EXTENSION)) / EXTENSION, 0, 1) if a > 0 else 1.0
+            ramp_out = np.clip(((b + EXTENSION) - s_use) / EXTENSION, 0, 1) if b < n - 1 else 1.0
+            seam_in = 1.0 - seam_weight(s_use, v_use, a - 0.5) if a > 0 else 1.0
+            seam_out = seam_weight(s_use, v_use, b + 0.5) if b < n - 1 else 1.0
+            fade = np.broadcast_to(np.minimum(ramp_in, ramp_out), s_use.shape)
+            seam = np.broadcast_to(np.minimum(seam_in, seam_out), s_use.shape)
+            if not fade.any():
                 continue
-            at = np.interp(s_span[positive], idx, beta)
+            at = np.interp(s_use, idx, beta)
             x = interp_rows(samples.x, at)
-            v = pixels.v[use][:, None]
+            v = v_use[:, None]
             left, right = interp_rows(samples.l, at) - x, interp_rows(samples.r, at) - x
             pos = x + np.abs(v) * np.where(v >= 0, left, right)
             beyond = pixels.beyond[use]
@@ -294,15 +331,28 @@ class Brush:
                 half_e = 0.5 * (np.linalg.norm(left, axis=1) + np.linalg.norm(right, axis=1))
                 pos += (beyond * half_e)[:, None] * tangent
             coords = [pos[:, 1], pos[:, 0]]
-            total_w[use] += weight
-            for total, image in ((total_l, lightness), (total_a, alpha)):
-                sampled = map_coordinates(
-                    image, coords, order=SPLINE_ORDER, mode="nearest", prefilter=False
+            lightness, alpha = (
+                np.clip(
+                    map_coordinates(
+                        image, coords, order=SPLINE_ORDER, mode="nearest", prefilter=False
+                    ),
+                    0.0,
+                    1.0,
                 )
-                total[use] += weight * np.clip(sampled, 0.0, 1.0)
-        seen = total_w > 0
-        out_l = np.ones(len(total_w))
-        out_a = np.zeros(len(total_w))
-        out_l[seen] = total_l[seen] / total_w[seen]
-        out_a[seen] = total_a[seen] / total_w[seen]
+                for image in self.images[e]
+            )
+            sums[:, use] += (
+                fade,
+                fade * lightness,
+                fade * alpha,
+                fade * alpha * lightness,
+                seam,
+                seam * alpha,
+            )
+        w, wl, wa, wal, w_seam, w_seam_a = sums
+        out_l, out_a = np.ones(len(pixels.s)), np.zeros(len(pixels.s))
+        inked, plain, cut = wa > 1e-6, (w > 0) & (wa <= 1e-6), w_seam > 0
+        out_l[inked] = wal[inked] / wa[inked]
+        out_l[plain] = wl[plain] / w[plain]
+        out_a[cut] = w_seam_a[cut] / w_seam[cut]
         return out_l, out_a

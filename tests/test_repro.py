@@ -313,7 +313,7 @@ def test_interrupted_the_stages_that_finished_are_in_dvc_lock(tmp_path):
     (project / "dvc.yaml").write_text(
         "stages:\n"
         "  quick:\n    cmd: echo quick > quick.txt\n    deps: [in.txt]\n    outs: [quick.txt]\n"
-        "  slow:\n    cmd: sleep 60 && echo slow > slow.txt\n    deps: [in.txt]\n"
+        "  slow:\n    cmd: sleep 600 && echo slow > slow.txt\n    deps: [in.txt]\n"
         "    outs: [slow.txt]\n"
     )
     run = subprocess.Popen(
@@ -324,9 +324,12 @@ def test_interrupted_the_stages_that_finished_are_in_dvc_lock(tmp_path):
         text=True,
         env=dvc_environment(),
     )
+    said = []
     for line in run.stdout:
+        said.append(line)
         if "quick: done" in line:
             break
+    assert said and "quick: done" in said[-1], "".join(said)  # slow cannot end first
     time.sleep(0.3)
     run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=60)

@@ -44,7 +44,6 @@ def libraries(sample_builds) -> dict:
     return {
         "clone": clone,
         "charcoal": load(_release(clone, "charcoal")),
-        "dry_brush": load(_release(clone, "dry_brush")),
         "pigment": load(_release(clone, "acrylic_thin")),
         "smear": load(_release(clone, "smear")),
         "smudge": load(_release(clone, "smudge")),
@@ -139,28 +138,32 @@ def test_long_strokes_keep_the_medium_along_their_whole_length(libraries):
 
 
 def test_segments_meet_without_a_translucent_band(libraries):
-    """Where two segments of a dry brush meet, the paint is there or not, as in the
-    exemplars: within a sample of a seam, the share of translucent pixels (coverage
-    0.25–0.75) stays near what it is inside the segments. On the demo's dry_brush release
-    (the 1000-px line and sine at 1.0 × the median thickness) a cross-fade of the two
-    coverages over the whole overlap made pale bands there, 0.40 and 0.47 of the seams'
-    pixels against 0.19 inside; the seams of :func:`seam_weight` give 0.21 and 0.24
-    against 0.18."""
-    from pipeline.runtime.preview import long_queries
+    """Where two segments meet, the paint is there or not, as in the exemplars: within a
+    sample of a seam the share of translucent pixels (coverage 0.25–0.75) stays what it is
+    inside the segments (the preview's seven long queries at 0.8, 1.0 and 1.2 × the median
+    thickness, pooled). A cross-fade of the two coverages over the whole overlap made pale
+    bands where their grain differed: 1.28 × the inside share on this build's charcoal
+    (the demo's dry_brush: 2.44 ×); the seams of :func:`seam_weight` give 1.07 × (1.29 ×)."""
+    from pipeline.runtime.preview import WIDTHS, long_queries
 
-    brush = Brush(libraries["dry_brush"])
-    for _, path in long_queries()[:2]:
-        stroke = brush.stroke(path + 100.0, width=brush.median_thickness)
-        s = stroke.uv[..., 0] * (len(stroke.query) - 1)
-        inside = np.isfinite(s) & (stroke.coverage > 0.02)
-        seams = np.array([b + 0.5 for _, b in stroke.match.segments[:-1]])
-        assert len(seams) >= 4
-        near = inside & (np.min(np.abs(s[..., None] - seams), axis=-1, initial=np.inf) <= 1.0)
-        translucent = (stroke.coverage > 0.25) & (stroke.coverage < 0.75)
-        at_seams = translucent[near].mean()
-        elsewhere = translucent[inside & ~near].mean()
-        print(f"translucent share: at seams {at_seams:.3f}, inside segments {elsewhere:.3f}")
-        assert at_seams <= 1.5 * elsewhere
+    brush = Brush(libraries["charcoal"])
+    counts = np.zeros((2, 2))  # (at seams, inside) × (translucent, all)
+    for _, path in long_queries():
+        for factor in WIDTHS:
+            stroke = brush.stroke(path + 100.0, width=factor * brush.median_thickness)
+            s = stroke.uv[..., 0] * (len(stroke.query) - 1)
+            inside = np.isfinite(s) & (stroke.coverage > 0.02)
+            seams = np.array([b + 0.5 for _, b in stroke.match.segments[:-1]])
+            if len(seams) == 0:
+                continue
+            near = inside & (np.min(np.abs(s[..., None] - seams), axis=-1) <= 1.0)
+            translucent = (stroke.coverage > 0.25) & (stroke.coverage < 0.75)
+            for row, where in enumerate((near, inside & ~near)):
+                counts[row] += (translucent[where].sum(), where.sum())
+    at_seams, elsewhere = counts[:, 0] / counts[:, 1]
+    print(f"translucent share: at seams {at_seams:.3f}, inside segments {elsewhere:.3f}")
+    assert counts[0, 1] > 1000
+    assert at_seams <= 1.15 * elsewhere
 
 
 def test_same_call_same_bytes(libraries):

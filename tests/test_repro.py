@@ -323,6 +323,9 @@ def test_interrupted_the_stages_that_finished_are_in_dvc_lock(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         env=dvc_environment(),
+        # Ctrl-C as a terminal delivers it, even when this suite runs in the background
+        # (where the shell starts it with SIGINT ignored, and children inherit that).
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     said = []
     for line in run.stdout:

@@ -15,7 +15,17 @@ from scipy.optimize import linprog
 from pipeline.colorimetry.colour_science import colour
 from pipeline.parallel import ordered_map
 from pipeline.pigment.fitting import N_BANDS, band_groups, band_weights, fit
+from pipeline.pigment.km import SpectralWeights, layer_reflectance
 from pipeline.pigment.objectives import Chart
+from pipeline.pigment.paints import (
+    PRIMARIES,
+    THICKNESS,
+    ChartTable,
+    Paints,
+    d65_weights,
+    read_paints,
+    synthetic_chart,
+)
 from pipeline.pigment.prediction import predict
 
 TABLE_5_1 = {
@@ -80,14 +90,11 @@ CHART_SEEDS = (1, 2, 3)
 METHODS = ("alpha", "rbf", "km")
 
 
-def band_floor(paints, table, weights, n_bands: int) -> float:
+def band_floor(paints: Paints, table: ChartTable, weights: SpectralWeights, n_bands: int) -> float:
     """Mean ΔE76 between a synthetic chart and the same chart computed from its five
     paints' K and S averaged over ``n_bands`` bands: what a KM model at that many bands
     misses even with the paints' own coefficients (a fitted model may do better, its
     coefficients being free)."""
-    from pipeline.pigment.km import layer_reflectance
-    from pipeline.pigment.paints import PRIMARIES
-
     primaries = paints.select(PRIMARIES)
     groups = band_groups(len(paints.wavelengths_nm), n_bands)
     A, S = (
@@ -107,8 +114,6 @@ def band_floor(paints, table, weights, n_bands: int) -> float:
 
 
 def _one_chart(job: tuple[str, int, int, str, int | None, int]) -> tuple[str, int, dict]:
-    from pipeline.pigment.paints import THICKNESS, d65_weights, read_paints, synthetic_chart
-
     name, seed, n, paints_path, k, n_bands = job
     paints = read_paints(paints_path)
     weights = d65_weights(paints.wavelengths_nm)

@@ -68,8 +68,8 @@ def seam_weight(s: np.ndarray, v: np.ndarray, boundary: float) -> np.ndarray:
     The seam does not cross the stroke straight: its position along the overlap wanders
     with ``v`` (three sines of random phase, reproducible per boundary, within
     ``EXTENSION − 1`` samples), and it fades over :data:`SEAM_FEATHER` samples. Each
-    streak of the medium ends at its own place, as bristles do, where a fade across the
-    whole overlap averaged two unlike textures into a pale, smooth band (§3.6.2).
+    streak of the medium ends at its own place, as bristles do; a fade across the whole
+    overlap would average two unlike textures into a pale, smooth band (§3.6.2).
 
     >>> w = seam_weight(np.array([0.0, 10.0, 20.0]), np.zeros(3), 10.0)
     >>> bool(w[0] == 1.0 and w[2] == 0.0)
@@ -291,8 +291,8 @@ class Brush:
         Lightness cross-fades linearly over each overlap, weighted by coverage, so that
         where one segment has paper its lightness does not pale the other's paint.
         Coverage is taken from either side of :func:`seam_weight`'s seam: paint is there
-        or not, as in the exemplars, where a linear fade of two unlike coverages (a
-        bristle gap on one side, paint on the other) laid a translucent band neither has.
+        or not, as in the exemplars; a linear fade of two unlike coverages (a bristle gap
+        on one side, paint on the other) would lay a translucent band neither has.
         """
         n = len(query)
         # Sums over segments, w the linear cross-fade's weights and w' the seams':

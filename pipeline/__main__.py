@@ -20,16 +20,17 @@ os.environ.update(OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS
 # simulation spent 4.8 s of its 16 s in the kernel. The environment carries the values to
 # the processes a stage starts (glibc reads them at start-up); mallopt sets this one.
 # ./run exports the same.
-MALLOC = {"MALLOC_MMAP_THRESHOLD_": -3, "MALLOC_TRIM_THRESHOLD_": -1}
-"""glibc's variable and its mallopt parameter (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD)."""
-os.environ.setdefault("MALLOC_MMAP_THRESHOLD_", str(1 << 30))
-os.environ.setdefault("MALLOC_TRIM_THRESHOLD_", str(1 << 31))
+MALLOC = {"MALLOC_MMAP_THRESHOLD_": (-3, 1 << 30), "MALLOC_TRIM_THRESHOLD_": (-1, 1 << 31)}
+"""glibc's variable → its mallopt parameter (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD) and our
+value, bytes."""
+for name, (_, value) in MALLOC.items():
+    os.environ.setdefault(name, str(value))
 try:
     libc = ctypes.CDLL("libc.so.6")
 except OSError:  # not glibc: its allocator keeps its own defaults
     libc = None
 if libc is not None:
-    for name, parameter in MALLOC.items():
+    for name, (parameter, _) in MALLOC.items():
         if os.environ[name].isdigit():
             libc.mallopt(parameter, int(os.environ[name]))
 

@@ -25,7 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import gaussian_filter, map_coordinates
+from scipy.spatial import cKDTree
 
+from pipeline.geometry import resample_polyline
 from pipeline.library.reader import Library
 from pipeline.progress import progress as show_progress
 from pipeline.runtime.brush import STROKE_KINDS, Brush, Stroke
@@ -40,6 +42,8 @@ SIGMA = 2.0
 MAX_LAG = 40
 """Longest along-stroke lag (px) of the autocorrelation."""
 PARTS = ("first", "middle", "last")
+TANGENT_DENSITY = 8
+"""Points per path sample where the nearest point on the path is looked up."""
 MASK_THRESHOLD = 0.4
 """Coverage that counts as painted for the hold-one-out IoU (the mask stage's threshold)."""
 
@@ -105,20 +109,23 @@ def _correlation_length(residual: np.ndarray, mask: np.ndarray, tangent: np.ndar
     return float(MAX_LAG)
 
 
-def _tangent_field(x: np.ndarray, s_index: np.ndarray) -> np.ndarray:
-    """``(h, w, 2)`` the path's unit tangent at fractional sample indices ``s_index``."""
-    t = np.gradient(x, axis=0)
+def _tangent_field(x: np.ndarray, shape: tuple[int, int], origin=(0, 0)) -> np.ndarray:
+    """``(h, w, 2)`` the unit tangent of the path ``x`` (px) at each pixel's nearest point
+    on it, for a window of ``shape`` whose top-left is ``origin`` (x, y): "along the
+    stroke" is the path's direction, whatever texture coordinates a runtime lays."""
+    dense = resample_polyline(x, TANGENT_DENSITY * len(x))
+    t = np.gradient(dense, axis=0)
     t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
-    k = np.arange(len(x))
-    safe = np.where(np.isfinite(s_index), s_index, 0.0)
-    field = np.stack([np.interp(safe, k, t[:, 0]), np.interp(safe, k, t[:, 1])], axis=-1)
-    return field / np.maximum(np.linalg.norm(field, axis=-1, keepdims=True), 1e-12)
+    rows, cols = np.indices(shape)
+    points = np.stack([cols.ravel() + origin[0], rows.ravel() + origin[1]], axis=1)
+    nearest = cKDTree(dense).query(points)[1]
+    return t[nearest].reshape(*shape, 2)
 
 
 def stroke_texture(stroke: Stroke) -> Texture:
     """Texture statistics of a synthesised stroke (on white paper)."""
     u = stroke.uv[..., 0].astype(np.float64)
-    tangent = _tangent_field(stroke.query.x, u * (len(stroke.query) - 1))
+    tangent = _tangent_field(stroke.query.x, u.shape, stroke.origin)
     return texture(stroke.Lab[..., 0], stroke.coverage, u, tangent)
 
 
@@ -130,7 +137,7 @@ def exemplar_texture(exemplar) -> Texture:
     pixels = query_pixels(spine, shape)
     s = np.full(shape, np.nan)
     s[pixels.rows, pixels.cols] = pixels.s / max(len(smp.x) - 1, 1)
-    tangent = _tangent_field(smp.x, s * (len(smp.x) - 1))
+    tangent = _tangent_field(smp.x, shape)
     return texture(100.0 * exemplar.lightness, exemplar.alpha, s, tangent)
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.ndimage import map_coordinates, spline_filter
+from scipy.ndimage import map_coordinates, median_filter, spline_filter
 
 from pipeline.library.reader import Library, LibraryError
 from pipeline.runtime.colour import parse_colour
@@ -59,6 +59,8 @@ SHADINGS = ("exemplar", "flat")
 SPLINE_ORDER = 3
 """Exemplar images are sampled by cubic B-splines (§3.6.2's warp)."""
 PAPER_LAB = np.array([100.0, 0.0, 0.0])
+RIB_MEDIAN = 5
+"""Exemplar samples over which the warp's rib lengths are median-filtered (:func:`warp_ribs`)."""
 
 
 def seam_weight(s: np.ndarray, v: np.ndarray, boundary: float) -> np.ndarray:
@@ -135,6 +137,39 @@ def interp_rows(points: np.ndarray, at: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(at, k, points[:, c]) for c in range(2)], axis=1)
 
 
+def warp_ribs(samples) -> tuple[np.ndarray, np.ndarray]:
+    """An exemplar's rib ends (left, right) as the warp maps them: each side's length
+    median-filtered over :data:`RIB_MEDIAN` samples along the spine.
+
+    A rib runs from the spine to the mask's edge, and on a dry stroke that edge jumps
+    between a bristle's tip and a gap from one sample to the next (38, 13, 1, 28 px on one
+    scanned stroke); mapped end to end onto the query's even ribs, every streak near the
+    edge would zigzag with those jumps. Filtered, the jumps stay in the image as the
+    edge's own raggedness (§3.6.2).
+
+    >>> from types import SimpleNamespace
+    >>> x = np.stack([np.arange(5.0), np.zeros(5)], axis=1)
+    >>> l = x + [[0, 3], [0, 3], [0, 9], [0, 3], [0, 3]]
+    >>> left, right = warp_ribs(SimpleNamespace(x=x, l=l, r=x - [0, 2]))
+    >>> left[:, 1].tolist(), right[:, 1].tolist()
+    ([3.0, 3.0, 3.0, 3.0, 3.0], [-2.0, -2.0, -2.0, -2.0, -2.0])
+    """
+    tangent = np.gradient(samples.x, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    left_normal = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
+    ends = []
+    for end, normal in ((samples.l, left_normal), (samples.r, -left_normal)):
+        rib = end - samples.x
+        length = np.linalg.norm(rib, axis=1)
+        # A rib of no length has no direction of its own: the spine's normal stands in.
+        direction = np.where(
+            (length > 0.5)[:, None], rib / np.maximum(length, 1e-9)[:, None], normal
+        )
+        filtered = median_filter(length, RIB_MEDIAN, mode="nearest")
+        ends.append(samples.x + direction * filtered[:, None])
+    return ends[0], ends[1]
+
+
 class Brush:
     """A stroke library ready to paint: its samples indexed for matching (§3.6.1)."""
 
@@ -179,6 +214,7 @@ class Brush:
                 ).reshape(len(s.x), PROFILE_POINTS)
             )
             steps.append(np.linalg.norm(np.diff(s.x, axis=0), axis=1))
+        self.ribs = [warp_ribs(e.samples) for e in self.exemplars]
         self.index = build_index(features, thickness, profiles, weights)
         self.spacing = float(np.median(np.concatenate(steps)))
         self.median_thickness = float(np.median(np.concatenate(thickness)))
@@ -301,6 +337,7 @@ class Brush:
         for a, b in match.segments:
             e = int(match.exemplar[a])
             samples = self.exemplars[e].samples
+            rib_l, rib_r = self.ribs[e]
             lo, hi = max(a - EXTENSION, 0), min(b + EXTENSION, n - 1)
             idx = np.arange(lo, hi + 1)
             # The segment's exemplar samples spread evenly over its query samples (a repeat
@@ -322,7 +359,7 @@ class Brush:
             at = np.interp(s_use, idx, beta)
             x = interp_rows(samples.x, at)
             v = v_use[:, None]
-            left, right = interp_rows(samples.l, at) - x, interp_rows(samples.r, at) - x
+            left, right = interp_rows(rib_l, at) - x, interp_rows(rib_r, at) - x
             pos = x + np.abs(v) * np.where(v >= 0, left, right)
             beyond = pixels.beyond[use]
             if beyond.any():  # end caps continue past the exemplar sample along its spine

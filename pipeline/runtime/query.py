@@ -21,6 +21,12 @@ REACH = 1.15
 """Pixels up to this many half-thicknesses from the spine belong to the query region."""
 PROJECTION_CHUNK = 8192
 """Pixels projected onto the path at a time (64 KB per temporary)."""
+PARAMETER_SMOOTHING = 0.6
+"""σ of the Gaussian the path is smoothed with for ``s``, in half-thicknesses: its tightest
+turn then has a radius of about one half-thickness (:func:`query_pixels`)."""
+SMOOTHING_TOLERANCE = 0.5
+"""Sample steps: a smoothed path within this of the path leaves ``s`` to the path's own
+ribs."""
 
 
 @dataclass(frozen=True)
@@ -108,8 +114,14 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
     """(s, v) of every pixel within :data:`REACH` half-thicknesses of the path.
 
     With a canvas ``shape`` only pixels on it; with None, wherever the stroke reaches.
-    Each pixel is projected onto the path's segment next to its nearest sample; ``s`` is
-    the fractional sample index there, ``v`` the signed distance over the half-thickness.
+    Each pixel is projected onto the path's segment next to its nearest sample: ``v`` is
+    the signed distance there over the half-thickness, so the outline is the path's.
+    ``s``, the fractional sample index, is where the pixel lies on the ribs swept along
+    the path smoothed at the scale of its thickness (:func:`smoothed_path`,
+    :func:`_rib_sweep`): projected, every pixel of a corner's outer wedge lands on the
+    corner's one sample, and that sample's rib went round the corner as concentric rings
+    (on a gentle curve, as a step at every sample); where the path turns tighter than the
+    stroke is wide, the ribs of the path itself would cross inside the stroke.
     """
     x, half = query.x, query.thickness / 2
     reach = REACH * half + 1.0
@@ -120,16 +132,72 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
         x1, y1 = min(x1, shape[1] - 1), min(y1, shape[0] - 1)
         if x1 < x0 or y1 < y0:
             return QueryPixels(*(np.zeros(0, int),) * 2, *(np.zeros(0),) * 3)
-    # Only the band along the path is looked at (a bounding box is mostly empty): a disc of
-    # the local reach around every sample, plus half the sample step (+1 px of rounding),
-    # covers it. Painting the discs keeps each pixel's nearest sample as well (the band and
-    # then a k-d tree query of its pixels took 2.5x as long).
     H, W = y1 - y0 + 1, x1 - x0 + 1
+    step = float(np.max(np.linalg.norm(np.diff(x, axis=0), axis=1)))
+    radii = np.ceil(reach + step / 2 + 1)
+    nearest_d2, nearest_k = _nearest_samples(x - [x0, y0], radii, (H, W))
+    rows, cols = np.nonzero(np.isfinite(nearest_d2))
+    px, py = (cols + x0).astype(np.float64), (rows + y0).astype(np.float64)
+    nearest = nearest_k[rows, cols]
+    smooth = smoothed_path(x, half)
+    if np.max(np.linalg.norm(smooth - x, axis=1)) > SMOOTHING_TOLERANCE * step:
+        nearest_smooth = _descend(px, py, nearest, smooth)
+    else:  # the path's own ribs are as good
+        smooth, nearest_smooth = x, nearest
+    s, v, beyond = np.empty(len(px)), np.empty(len(px)), np.empty(len(px))
+    path, frame = _Segments.of(x), _Ribs.of(smooth)
+    # In chunks: some forty temporaries of a chunk stay in the heap and the cache, where
+    # whole-band ones (0.5 MB each) were fresh pages each stroke, 5000 page faults.
+    for a in range(0, len(px), PROJECTION_CHUNK):
+        b = a + PROJECTION_CHUNK
+        projected, v[a:b], beyond[a:b] = _project(px[a:b], py[a:b], nearest[a:b], path, half)
+        swept = _rib_sweep(px[a:b], py[a:b], nearest_smooth[a:b], frame)
+        cap = beyond[a:b] != 0  # an end cap keeps its end's sample
+        s[a:b] = np.where(~cap & np.isfinite(swept), swept, projected)
+    keep = v * v + beyond * beyond <= REACH * REACH
+    return QueryPixels(rows[keep] + y0, cols[keep] + x0, s[keep], v[keep], beyond[keep])
+
+
+def smoothed_path(x: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """The evenly spaced samples ``x`` under a Gaussian along the path of σ =
+    :data:`PARAMETER_SMOOTHING` × the half-thickness at each sample.
+
+    Beyond the ends the path is continued by point reflection through its end samples,
+    which keeps both ends and any straight stretch in place.
+
+    >>> line = np.stack([np.arange(10.0), np.zeros(10)], axis=1)
+    >>> bool(np.allclose(smoothed_path(line, np.full(10, 4.0)), line))
+    True
+    """
+    n = len(x)
+    step = float(np.median(np.linalg.norm(np.diff(x, axis=0), axis=1)))
+    sigma = np.maximum(PARAMETER_SMOOTHING * half / max(step, 1e-9), 1e-3)  # in samples
+    m = min(int(np.ceil(3 * sigma.max())), n - 1)
+    if m < 1:
+        return x
+    padded = np.concatenate([2 * x[0] - x[m:0:-1], x, 2 * x[-1] - x[-2 : -m - 2 : -1]])
+    total, weight = np.zeros_like(x), np.zeros(n)
+    for d in range(-m, m + 1):
+        w = np.exp(-0.5 * (d / sigma) ** 2)
+        total += w[:, None] * padded[m + d : m + d + n]
+        weight += w
+    return total / weight[:, None]
+
+
+def _nearest_samples(
+    centres: np.ndarray, radii: np.ndarray, size: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Squared distance to the nearest of ``centres`` (x, y px on a window of ``size``)
+    and its index, for the pixels within its radius of some centre (inf elsewhere).
+
+    Only the band along the path is looked at (a bounding box is mostly empty): a disc of
+    the local reach around every sample, plus half the sample step (+1 px of rounding),
+    covers it. Painting the discs keeps each pixel's nearest sample as well (the band and
+    then a k-d tree query of its pixels took 2.5x as long).
+    """
+    H, W = size
     nearest_d2 = np.full((H, W), np.inf)
     nearest_k = np.zeros((H, W), np.int64)
-    step = float(np.max(np.linalg.norm(np.diff(x, axis=0), axis=1)))
-    centres = x - [x0, y0]
-    radii = np.ceil(reach + step / 2 + 1)
     row_d2 = (np.arange(H)[None, :] - centres[:, 1:]) ** 2  # (n, H): every sample's rows
     col_d2 = (np.arange(W)[None, :] - centres[:, :1]) ** 2
     # d2 <= r² and d2 < the nearest so far, as one comparison against the smaller bound.
@@ -144,18 +212,87 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
         closer = d2 < np.minimum(window, bound[k])
         np.copyto(window, d2, where=closer)
         np.copyto(nearest_k[ya:yb, xa:xb], k, where=closer)
-    rows, cols = np.nonzero(np.isfinite(nearest_d2))
-    nearest = nearest_k[rows, cols]
-    px, py = (cols + x0).astype(np.float64), (rows + y0).astype(np.float64)
-    # In chunks: some forty temporaries of a chunk stay in the heap and the cache, where
-    # whole-band ones (0.5 MB each) were fresh pages each stroke, 5000 page faults.
-    s, v, beyond = np.empty(len(px)), np.empty(len(px)), np.empty(len(px))
-    path = _Segments.of(x)
-    for a in range(0, len(px), PROJECTION_CHUNK):
-        b = a + PROJECTION_CHUNK
-        s[a:b], v[a:b], beyond[a:b] = _project(px[a:b], py[a:b], nearest[a:b], path, half)
-    keep = v * v + beyond * beyond <= REACH * REACH
-    return QueryPixels(rows[keep] + y0, cols[keep] + x0, s[keep], v[keep], beyond[keep])
+    return nearest_d2, nearest_k
+
+
+def _descend(px: np.ndarray, py: np.ndarray, start: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """For each pixel, the sample of ``x`` nearest to it locally: from ``start``, step to
+    the neighbouring sample while it is nearer (the pixels still moving, each round)."""
+    k = start.copy()
+    d2 = (px - x[k, 0]) ** 2 + (py - x[k, 1]) ** 2
+    moving = np.arange(len(k))
+    while moving.size:
+        moved = np.zeros(len(moving), bool)
+        for step in (-1, 1):
+            candidate = np.clip(k[moving] + step, 0, len(x) - 1)
+            c2 = (px[moving] - x[candidate, 0]) ** 2 + (py[moving] - x[candidate, 1]) ** 2
+            nearer = c2 < d2[moving]
+            k[moving[nearer]], d2[moving[nearer]] = candidate[nearer], c2[nearer]
+            moved |= nearer
+        moving = moving[moved]
+    return k
+
+
+@dataclass(frozen=True)
+class _Ribs:
+    """A path's samples, segments and unit left normals, one coordinate per array."""
+
+    sx: np.ndarray
+    sy: np.ndarray
+    dx: np.ndarray
+    dy: np.ndarray
+    nx: np.ndarray
+    ny: np.ndarray
+
+    @classmethod
+    def of(cls, x: np.ndarray) -> _Ribs:
+        tangent = np.gradient(x, axis=0)
+        tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+        sx, sy = x[:, 0].copy(), x[:, 1].copy()
+        return cls(sx, sy, np.diff(sx), np.diff(sy), tangent[:, 1].copy(), -tangent[:, 0])
+
+
+def _rib_sweep(px: np.ndarray, py: np.ndarray, nearest: np.ndarray, ribs: _Ribs) -> np.ndarray:
+    """Fractional sample index of pixels on the ribs swept along a path.
+
+    Between samples a and a + 1 the rib runs along the normal interpolated linearly
+    between theirs, so the ribs sweep on around every sample without a gap: a projection
+    onto the segments leaves a wedge of one ``s`` outside every turn. For each of the
+    segments before and after a pixel's ``nearest`` sample, the ``t`` in [0, 1] whose rib
+    passes through the pixel solves ``(q − t D) × (n_a + t Δn) = 0`` (q the pixel from
+    sample a, D the segment), a quadratic; the root whose rib meets the path nearer the
+    pixel wins.
+    NaN where no rib of those segments passes through the pixel.
+
+    >>> line = _Ribs.of(np.stack([np.arange(5.0), np.zeros(5)], axis=1))
+    >>> swept = _rib_sweep(np.array([1.25, 2.5]), np.array([3.0, -2.0]), np.array([1, 2]), line)
+    >>> [round(float(s), 6) for s in swept]
+    [1.25, 2.5]
+    """
+    n = len(ribs.sx)
+    best_s, best_offset = np.full(len(px), np.nan), np.full(len(px), np.inf)
+    for first in (nearest - 1, nearest):
+        a = np.clip(first, 0, n - 2)
+        dx, dy = ribs.dx[a], ribs.dy[a]
+        nx, ny = ribs.nx[a], ribs.ny[a]
+        mx, my = ribs.nx[a + 1] - nx, ribs.ny[a + 1] - ny
+        qx, qy = px - ribs.sx[a], py - ribs.sy[a]
+        c2 = mx * dy - my * dx
+        c1 = (qx * my - qy * mx) - (dx * ny - dy * nx)
+        c0 = qx * ny - qy * nx
+        root = np.sqrt(np.maximum(c1 * c1 - 4 * c2 * c0, 0.0))
+        # The roots as half_sum / c2 and c0 / half_sum, neither by a difference of near-equals.
+        half_sum = -0.5 * (c1 + np.where(c1 >= 0, root, -root))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for t in (np.where(np.abs(c2) > 1e-12, half_sum / c2, np.nan), c0 / half_sum):
+                inside = (t >= -1e-9) & (t <= 1 + 1e-9)
+                t = np.clip(np.where(inside, t, 0.0), 0.0, 1.0)
+                off_x, off_y = qx - t * dx, qy - t * dy
+                offset = off_x * off_x + off_y * off_y  # squared distance along the rib
+                better = inside & (offset < best_offset)
+                best_offset = np.where(better, offset, best_offset)
+                best_s = np.where(better, a + t, best_s)
+    return best_s
 
 
 @dataclass(frozen=True)

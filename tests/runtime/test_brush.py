@@ -574,3 +574,25 @@ def test_end_caps_continue_the_stroke_parameterisation():
 def test_runtime_imports_nothing_from_the_build_side():
     build_side = ("cv2", "rawpy", "OpenImageIO", "pycolmap", "skimage", "dvc", "colour", "numba")
     assert imported("import pipeline.runtime", (*build_side, "fastapi")) == []
+
+
+def test_ribs_sweep_round_a_corner_tighter_than_the_stroke():
+    """Round a right-angled corner of a stroke 40 px wide, ``s`` runs on smoothly: on an
+    arc about the corner's outer side it rises through the turn (projected onto the path,
+    the whole outer wedge had the corner's one sample: its rib laid round as rings), and
+    on the outer half no two neighbouring pixels differ by more than a sample. (On the
+    inner side of so tight a turn the stroke overlaps itself and ``s`` must jump.)"""
+    from pipeline.runtime.query import make_query, pixels_uv, query_pixels
+
+    points = np.array([[40.0, 40.0], [140.0, 40.0], [140.0, 140.0]])
+    query = make_query(points, np.ones(3), width=40.0, spacing=4.0)
+    pixels = query_pixels(query, (200, 200))
+    uv = pixels_uv(query, pixels, (0, 0), (200, 200)).astype(np.float64)
+    s = np.where(uv[..., 1] >= 0, uv[..., 0] * (len(query) - 1), np.nan)  # left: outside
+    for axis in (0, 1):
+        assert np.nanmax(np.abs(np.diff(s, axis=axis))) <= 1.0
+    corner = int(np.argmin(np.linalg.norm(query.x - [140.0, 40.0], axis=1)))
+    angle = np.linspace(-np.pi / 2, 0.0, 19)  # the outer wedge: up (−y) round to right (+x)
+    arc = [s[round(40 + 16 * np.sin(a)), round(140 + 16 * np.cos(a))] for a in angle]
+    assert np.all(np.diff(arc) > 0)
+    assert arc[0] < corner - 1 and arc[-1] > corner + 1

@@ -152,7 +152,9 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
         b = a + PROJECTION_CHUNK
         projected, v[a:b], beyond[a:b] = _project(px[a:b], py[a:b], nearest[a:b], path, half)
         swept = _rib_sweep(px[a:b], py[a:b], nearest_smooth[a:b], frame)
-        cap = beyond[a:b] != 0  # an end cap keeps its end's sample
+        # An end cap keeps its end's sample; a pixel no rib of its two segments passes
+        # through (where ribs cross, inside a turn tighter than the smoothing) its projection.
+        cap = beyond[a:b] != 0
         s[a:b] = np.where(~cap & np.isfinite(swept), swept, projected)
     keep = v * v + beyond * beyond <= REACH * REACH
     return QueryPixels(rows[keep] + y0, cols[keep] + x0, s[keep], v[keep], beyond[keep])
@@ -261,8 +263,7 @@ def _rib_sweep(px: np.ndarray, py: np.ndarray, nearest: np.ndarray, ribs: _Ribs)
     segments before and after a pixel's ``nearest`` sample, the ``t`` in [0, 1] whose rib
     passes through the pixel solves ``(q − t D) × (n_a + t Δn) = 0`` (q the pixel from
     sample a, D the segment), a quadratic; the root whose rib meets the path nearer the
-    pixel wins.
-    NaN where no rib of those segments passes through the pixel.
+    pixel wins. NaN where no rib of those segments passes through the pixel.
 
     >>> line = _Ribs.of(np.stack([np.arange(5.0), np.zeros(5)], axis=1))
     >>> swept = _rib_sweep(np.array([1.25, 2.5]), np.array([3.0, -2.0]), np.array([1, 2]), line)

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from pipeline.geometry import arc_length, resample_polyline
 from pipeline.library.features import matching_features
@@ -24,6 +25,9 @@ PROJECTION_CHUNK = 8192
 PARAMETER_SMOOTHING = 0.6
 """σ of the Gaussian the path is smoothed with for ``s``, in half-thicknesses: its tightest
 turn then has a radius of about one half-thickness (:func:`query_pixels`)."""
+PASS_GAP = 2
+"""Samples without cover after which the next sample covering a pixel starts a new pass of
+the path over it (:func:`_nearest_samples`)."""
 SMOOTHING_TOLERANCE = 0.5
 """Sample steps: a smoothed path within this of the path leaves ``s`` to the path's own
 ribs."""
@@ -135,7 +139,8 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
     H, W = y1 - y0 + 1, x1 - x0 + 1
     step = float(np.max(np.linalg.norm(np.diff(x, axis=0), axis=1)))
     radii = np.ceil(reach + step / 2 + 1)
-    nearest_d2, nearest_k = _nearest_samples(x - [x0, y0], radii, (H, W))
+    body = half if _crosses_itself(x, half) else None
+    nearest_d2, nearest_k = _nearest_samples(x - [x0, y0], radii, (H, W), body)
     rows, cols = np.nonzero(np.isfinite(nearest_d2))
     px, py = (cols + x0).astype(np.float64), (rows + y0).astype(np.float64)
     nearest = nearest_k[rows, cols]
@@ -187,7 +192,7 @@ def smoothed_path(x: np.ndarray, half: np.ndarray) -> np.ndarray:
 
 
 def _nearest_samples(
-    centres: np.ndarray, radii: np.ndarray, size: tuple[int, int]
+    centres: np.ndarray, radii: np.ndarray, size: tuple[int, int], body: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Squared distance to the nearest of ``centres`` (x, y px on a window of ``size``)
     and its index, for the pixels within its radius of some centre (inf elsewhere).
@@ -196,10 +201,22 @@ def _nearest_samples(
     the local reach around every sample, plus half the sample step (+1 px of rounding),
     covers it. Painting the discs keeps each pixel's nearest sample as well (the band and
     then a k-d tree query of its pixels took 2.5x as long).
+
+    With ``body`` (px per sample), a path that comes back over itself lays its later pass
+    over the earlier one: the samples covering a pixel fall into passes (runs of samples
+    without a gap of more than :data:`PASS_GAP`), and of the passes whose nearest sample
+    lies within its ``body`` radius the last one gives the pixel its sample and distance
+    (the nearest sample's pass elsewhere). By the nearest sample alone each pixel of a crossing would
+    take whichever pass is nearer, and the two would meet along a straight cut.
     """
     H, W = size
     nearest_d2 = np.full((H, W), np.inf)
     nearest_k = np.zeros((H, W), np.int64)
+    if body is not None:
+        last_cover = np.full((H, W), -(PASS_GAP + 1), np.int64)
+        pass_d2 = np.full((H, W), np.inf)
+        latest_k = np.full((H, W), -1, np.int64)
+        body2 = body * body
     row_d2 = (np.arange(H)[None, :] - centres[:, 1:]) ** 2  # (n, H): every sample's rows
     col_d2 = (np.arange(W)[None, :] - centres[:, :1]) ** 2
     # d2 <= r² and d2 < the nearest so far, as one comparison against the smaller bound.
@@ -214,7 +231,34 @@ def _nearest_samples(
         closer = d2 < np.minimum(window, bound[k])
         np.copyto(window, d2, where=closer)
         np.copyto(nearest_k[ya:yb, xa:xb], k, where=closer)
+        if body is not None:
+            covered = d2 <= bound[k]
+            last, run = last_cover[ya:yb, xa:xb], pass_d2[ya:yb, xa:xb]
+            run[covered & (k - last > PASS_GAP)] = np.inf  # a new pass begins here
+            nearer = covered & (d2 < run)
+            np.copyto(run, d2, where=nearer)
+            np.copyto(latest_k[ya:yb, xa:xb], k, where=nearer & (d2 <= body2[k]))
+            np.copyto(last, k, where=covered)
+    if body is not None:
+        nearest_k = np.where(latest_k >= 0, latest_k, nearest_k)
+        rows, cols = np.nonzero(latest_k >= 0)
+        nearest_d2[rows, cols] = (
+            row_d2[nearest_k[rows, cols], rows] + col_d2[nearest_k[rows, cols], cols]
+        )
     return nearest_d2, nearest_k
+
+
+def _crosses_itself(x: np.ndarray, half: np.ndarray) -> bool:
+    """Whether the path comes back over itself: two samples whose half-thicknesses
+    overlap though they lie farther apart along the path than twice that."""
+    s = arc_length(x)
+    pairs = cKDTree(x).query_pairs(2 * float(half.max()), output_type="ndarray")
+    if not len(pairs):
+        return False
+    i, j = pairs[:, 0], pairs[:, 1]
+    reach = half[i] + half[j]
+    apart = np.linalg.norm(x[i] - x[j], axis=1) < reach
+    return bool(np.any(apart & (np.abs(s[i] - s[j]) > 2 * reach)))
 
 
 def _descend(px: np.ndarray, py: np.ndarray, start: np.ndarray, x: np.ndarray) -> np.ndarray:

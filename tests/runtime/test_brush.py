@@ -596,3 +596,21 @@ def test_ribs_sweep_round_a_corner_tighter_than_the_stroke():
     arc = [s[round(40 + 16 * np.sin(a)), round(140 + 16 * np.cos(a))] for a in angle]
     assert np.all(np.diff(arc) > 0)
     assert arc[0] < corner - 1 and arc[-1] > corner + 1
+
+
+def test_a_path_crossing_itself_lays_its_later_pass_over_the_earlier():
+    """A stroke 30 px wide runs right, turns up, left, and down across its own first leg:
+    at the crossing every pixel of the later, downward leg's body takes that leg's
+    samples. By the nearest sample alone the two legs split the crossing along its
+    diagonals, a straight cut through both."""
+    from pipeline.runtime.query import make_query, pixels_uv, query_pixels
+
+    points = np.array([[20.0, 100.0], [250.0, 100.0], [250.0, 20.0], [150.0, 20.0], [150.0, 180.0]])
+    query = make_query(points, np.ones(len(points)), width=30.0, spacing=3.0)
+    pixels = query_pixels(query, (220, 300))
+    s = pixels_uv(query, pixels, (0, 0), (220, 300))[..., 0].astype(np.float64)
+    s *= len(query) - 1
+    turn = int(np.argmin(np.linalg.norm(query.x - [150.0, 20.0], axis=1)))
+    crossing = s[88:113, 138:163]  # within 12 px of both legs' spines
+    assert np.all(crossing > turn)
+    assert np.all(s[100, 60:120] < turn)  # the first leg away from the crossing keeps its own

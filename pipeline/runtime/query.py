@@ -206,8 +206,9 @@ def _nearest_samples(
     over the earlier one: the samples covering a pixel fall into passes (runs of samples
     without a gap of more than :data:`PASS_GAP`), and of the passes whose nearest sample
     lies within its ``body`` radius the last one gives the pixel its sample and distance
-    (the nearest sample's pass elsewhere). By the nearest sample alone each pixel of a crossing would
-    take whichever pass is nearer, and the two would meet along a straight cut.
+    (the nearest sample's pass elsewhere). By the nearest sample alone each pixel of a
+    crossing would take whichever pass is nearer, and the two would meet along a straight
+    cut.
     """
     H, W = size
     nearest_d2 = np.full((H, W), np.inf)

@@ -331,6 +331,11 @@ class Brush:
         on one side, paint on the other) would lay a translucent band neither has.
         """
         n = len(query)
+        # A cap reaches past the exemplar's end sample as far as the query's past its own,
+        # in exemplar px (the texture scale is the query's sample step over the library's):
+        # the exemplar's own tip, where its end rib is often a pixel or two wide.
+        step = float(np.median(np.linalg.norm(np.diff(query.x, axis=0), axis=1)))
+        half_px = 0.5 * query.thickness * self.spacing / max(step, 1e-9)
         # Sums over segments, w the linear cross-fade's weights and w' the seams':
         # Σ w, Σ w l, Σ w α, Σ w α l, Σ w', Σ w' α.
         sums = np.zeros((6, len(pixels.s)))
@@ -365,8 +370,7 @@ class Brush:
             if beyond.any():  # end caps continue past the exemplar sample along its spine
                 tangent = interp_rows(np.gradient(samples.x, axis=0), at)
                 tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
-                half_e = 0.5 * (np.linalg.norm(left, axis=1) + np.linalg.norm(right, axis=1))
-                pos += (beyond * half_e)[:, None] * tangent
+                pos += (beyond * np.interp(s_use, np.arange(n), half_px))[:, None] * tangent
             coords = [pos[:, 1], pos[:, 0]]
             lightness, alpha = (
                 np.clip(

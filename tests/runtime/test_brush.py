@@ -614,3 +614,40 @@ def test_a_path_crossing_itself_lays_its_later_pass_over_the_earlier():
     crossing = s[88:113, 138:163]  # within 12 px of both legs' spines
     assert np.all(crossing > turn)
     assert np.all(s[100, 60:120] < turn)  # the first leg away from the crossing keeps its own
+
+
+def test_an_end_cap_paints_the_exemplars_tip_at_the_strokes_scale():
+    """An exemplar whose spine ends where its ribs have narrowed to a pixel, with its tip
+    (dark and light bars across the stroke) beyond: a blunt query's end cap reaches as far
+    past the exemplar's end sample as the query reaches past its own, at the texture's
+    scale, and carries the bars. Scaled by the end rib, the whole cap came from a pixel or
+    two of the exemplar: one flat tone."""
+    from types import SimpleNamespace
+
+    from pipeline.library.features import matching_features
+    from pipeline.library.reader import Samples
+
+    xs = np.linspace(20.0, 300.0, 71)
+    half = np.where(xs > 292.0, 1.0, 20.0)  # the last two ribs a pixel long
+    x = np.stack([xs, np.full_like(xs, 50.0)], axis=1)
+    across = np.stack([0 * half, half], axis=1)
+    left, right = x - across, x + across  # left is (t_y, −t_x): up
+    rows, cols = np.mgrid[0:100, 0:400]
+    inside = (np.abs(rows - 50) <= 20) & (cols >= 20) & (cols <= 340)
+    bars = np.where((cols // 6) % 2 == 0, 0.2, 0.6)
+    lightness = np.where(inside, np.where(cols > 300, bars, 0.3), 1.0).astype(np.float32)
+    exemplar = SimpleNamespace(
+        id="e",
+        lightness=lightness,
+        alpha=inside.astype(np.float32),
+        samples=Samples(x, left, right, np.linspace(0, 1, len(xs))),
+        features=matching_features(x, left, right),
+    )
+    library = SimpleNamespace(kind="shape", exemplars=[exemplar], path=Path("synthetic"))
+    brush = Brush(library)
+    stroke = brush.stroke(np.array([[100.0, 100.0], [400.0, 100.0]]), None, 40.0, "#000000")
+    canvas = Canvas(500, 200)
+    canvas.paint(stroke)
+    cap = canvas.coverage[80:121, 405:425] > 0.6
+    assert cap.sum() > 100
+    assert canvas.Lab[80:121, 405:425, 0][cap].std() > 5.0

@@ -125,7 +125,9 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
     :func:`_rib_sweep`): projected, every pixel of a corner's outer wedge lands on the
     corner's one sample, and that sample's rib went round the corner as concentric rings
     (on a gentle curve, as a step at every sample); where the path turns tighter than the
-    stroke is wide, the ribs of the path itself would cross inside the stroke.
+    stroke is wide, the ribs of the path itself would cross inside the stroke. Where the
+    path comes back over a place it covered, a pixel within the later pass's
+    half-thickness belongs to that pass (:func:`_nearest_samples`).
     """
     x, half = query.x, query.thickness / 2
     reach = REACH * half + 1.0

@@ -23,6 +23,12 @@ def arc_length(points: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
 
 
+def unit_tangents(points: np.ndarray) -> np.ndarray:
+    """``(n, 2)`` unit tangents of a polyline: central differences, one-sided at the ends."""
+    t = np.gradient(points, axis=0)
+    return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+
+
 def resample_polyline(points: np.ndarray, n: int) -> np.ndarray:
     """``n`` points evenly spaced in arc length along a polyline."""
     s = arc_length(points)

@@ -27,7 +27,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter, map_coordinates
 from scipy.spatial import cKDTree
 
-from pipeline.geometry import resample_polyline
+from pipeline.geometry import resample_polyline, unit_tangents
 from pipeline.library.reader import Library
 from pipeline.progress import progress as show_progress
 from pipeline.runtime.brush import STROKE_KINDS, Brush, Stroke
@@ -114,8 +114,7 @@ def _tangent_field(x: np.ndarray, shape: tuple[int, int], origin=(0, 0)) -> np.n
     on it, for a window of ``shape`` whose top-left is ``origin`` (x, y): "along the
     stroke" is the path's direction, whatever texture coordinates a runtime lays."""
     dense = resample_polyline(x, TANGENT_DENSITY * len(x))
-    t = np.gradient(dense, axis=0)
-    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+    t = unit_tangents(dense)
     rows, cols = np.indices(shape)
     points = np.stack([cols.ravel() + origin[0], rows.ravel() + origin[1]], axis=1)
     nearest = cKDTree(dense).query(points)[1]

@@ -42,6 +42,7 @@ from pipeline.runtime.matching import (
 from pipeline.runtime.query import (
     Query,
     check_path,
+    left_normals,
     make_query,
     pixels_uv,
     query_pixels,
@@ -154,9 +155,7 @@ def warp_ribs(samples) -> tuple[np.ndarray, np.ndarray]:
     >>> left[:, 1].tolist(), right[:, 1].tolist()
     ([3.0, 3.0, 3.0, 3.0, 3.0], [-2.0, -2.0, -2.0, -2.0, -2.0])
     """
-    tangent = np.gradient(samples.x, axis=0)
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
-    left_normal = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
+    left_normal = left_normals(samples.x)
     ends = []
     for end, normal in ((samples.l, left_normal), (samples.r, -left_normal)):
         rib = end - samples.x

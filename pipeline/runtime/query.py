@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from pipeline.geometry import arc_length, resample_polyline
+from pipeline.geometry import arc_length, resample_polyline, unit_tangents
 from pipeline.library.features import matching_features
 
 REACH = 1.15
@@ -81,12 +81,16 @@ def make_query(
     x = resample_polyline(points, n)
     lam = width * np.interp(np.linspace(0, s[-1], n), s, pressure)
     lam = np.maximum(lam, 1.0)
-    t = np.gradient(x, axis=0)
-    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
-    left_normal = np.stack([t[:, 1], -t[:, 0]], axis=1)
+    left_normal = left_normals(x)
     l = x + left_normal * lam[:, None] / 2  # noqa: E741
     r = x - left_normal * lam[:, None] / 2
     return Query(x, l, r, lam, matching_features(x, l, r))
+
+
+def left_normals(x: np.ndarray) -> np.ndarray:
+    """``(n, 2)`` unit left normals ``(t_y, −t_x)`` of the path's samples, as in the library."""
+    t = unit_tangents(x)
+    return np.stack([t[:, 1], -t[:, 0]], axis=1)
 
 
 @dataclass(frozen=True)
@@ -207,10 +211,10 @@ def _nearest_samples(
     With ``body`` (px per sample), a path that comes back over itself lays its later pass
     over the earlier one: the samples covering a pixel fall into passes (runs of samples
     without a gap of more than :data:`PASS_GAP`), and of the passes whose nearest sample
-    lies within its ``body`` radius the last one gives the pixel its sample and distance
-    (the nearest sample's pass elsewhere). By the nearest sample alone each pixel of a
-    crossing would take whichever pass is nearer, and the two would meet along a straight
-    cut.
+    lies within its ``body`` radius the last one gives the pixel its sample (the nearest
+    sample's pass elsewhere; the distance stays the nearest sample's). By the nearest
+    sample alone each pixel of a crossing would take whichever pass is nearer, and the two
+    would meet along a straight cut.
     """
     H, W = size
     nearest_d2 = np.full((H, W), np.inf)
@@ -244,10 +248,6 @@ def _nearest_samples(
             np.copyto(last, k, where=covered)
     if body is not None:
         nearest_k = np.where(latest_k >= 0, latest_k, nearest_k)
-        rows, cols = np.nonzero(latest_k >= 0)
-        nearest_d2[rows, cols] = (
-            row_d2[nearest_k[rows, cols], rows] + col_d2[nearest_k[rows, cols], cols]
-        )
     return nearest_d2, nearest_k
 
 
@@ -295,10 +295,9 @@ class _Ribs:
 
     @classmethod
     def of(cls, x: np.ndarray) -> _Ribs:
-        tangent = np.gradient(x, axis=0)
-        tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+        normal = left_normals(x)
         sx, sy = x[:, 0].copy(), x[:, 1].copy()
-        return cls(sx, sy, np.diff(sx), np.diff(sy), tangent[:, 1].copy(), -tangent[:, 0])
+        return cls(sx, sy, np.diff(sx), np.diff(sy), normal[:, 0].copy(), normal[:, 1].copy())
 
 
 def _rib_sweep(px: np.ndarray, py: np.ndarray, nearest: np.ndarray, ribs: _Ribs) -> np.ndarray:

@@ -58,6 +58,11 @@ class Texture:
     correlation_length: float
 
 
+def measured_pixels(coverage: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """The pixels whose texture is measured: covered more than ``COVERED``, on the stroke."""
+    return (coverage > COVERED) & np.isfinite(s)
+
+
 def texture(L: np.ndarray, coverage: np.ndarray, s: np.ndarray, tangent: np.ndarray) -> Texture:
     """Texture statistics of a stroke image.
 
@@ -70,10 +75,10 @@ def texture(L: np.ndarray, coverage: np.ndarray, s: np.ndarray, tangent: np.ndar
     s
         ``(h, w)`` position along the stroke in [0, 1] (NaN off it).
     tangent
-        ``(h, w, 2)`` unit (x, y) direction of the stroke at each pixel.
+        ``(h, w, 2)`` unit (x, y) direction of the stroke at each measured pixel.
     """
     residual = L - gaussian_filter(L, SIGMA)
-    mask = (coverage > COVERED) & np.isfinite(s)
+    mask = measured_pixels(coverage, s)
     if mask.sum() < 50:
         raise ValueError("fewer than 50 covered pixels: no texture to measure")
     hf = float(residual[mask].std())
@@ -97,7 +102,7 @@ def _correlation_length(residual: np.ndarray, mask: np.ndarray, tangent: np.ndar
     previous = 1.0
     for lag in range(1, MAX_LAG + 1):
         y, x = rows + lag * ty, cols + lag * tx
-        inside = map_coordinates(mask.astype(np.float32), [y, x], order=0, cval=0.0) > 0
+        inside = _lookup(mask, y, x)
         if inside.sum() < 20:
             return float(lag)
         r1 = map_coordinates(residual, [y[inside], x[inside]], order=1)
@@ -109,22 +114,32 @@ def _correlation_length(residual: np.ndarray, mask: np.ndarray, tangent: np.ndar
     return float(MAX_LAG)
 
 
-def _tangent_field(x: np.ndarray, shape: tuple[int, int], origin=(0, 0)) -> np.ndarray:
+def _lookup(mask: np.ndarray, y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``mask`` at the pixels nearest to (y, x); false outside it."""
+    i, j = np.floor(y + 0.5).astype(np.intp), np.floor(x + 0.5).astype(np.intp)
+    inside = (i >= 0) & (i < mask.shape[0]) & (j >= 0) & (j < mask.shape[1])
+    inside[inside] = mask[i[inside], j[inside]]
+    return inside
+
+
+def _tangent_field(x: np.ndarray, where: np.ndarray, origin=(0, 0)) -> np.ndarray:
     """``(h, w, 2)`` the unit tangent of the path ``x`` (px) at each pixel's nearest point
-    on it, for a window of ``shape`` whose top-left is ``origin`` (x, y): "along the
-    stroke" is the path's direction, whatever texture coordinates a runtime lays."""
+    on it, for the pixels ``where`` is true in a window whose top-left is ``origin`` (x, y;
+    zero elsewhere): "along the stroke" is the path's direction, whatever texture
+    coordinates a runtime lays."""
     dense = resample_polyline(x, TANGENT_DENSITY * len(x))
     t = unit_tangents(dense)
-    rows, cols = np.indices(shape)
-    points = np.stack([cols.ravel() + origin[0], rows.ravel() + origin[1]], axis=1)
-    nearest = cKDTree(dense).query(points)[1]
-    return t[nearest].reshape(*shape, 2)
+    rows, cols = np.nonzero(where)
+    nearest = cKDTree(dense).query(np.stack([cols + origin[0], rows + origin[1]], axis=1))[1]
+    field = np.zeros((*where.shape, 2))
+    field[rows, cols] = t[nearest]
+    return field
 
 
 def stroke_texture(stroke: Stroke) -> Texture:
     """Texture statistics of a synthesised stroke (on white paper)."""
     u = stroke.uv[..., 0].astype(np.float64)
-    tangent = _tangent_field(stroke.query.x, u.shape, stroke.origin)
+    tangent = _tangent_field(stroke.query.x, measured_pixels(stroke.coverage, u), stroke.origin)
     return texture(stroke.Lab[..., 0], stroke.coverage, u, tangent)
 
 
@@ -136,7 +151,7 @@ def exemplar_texture(exemplar) -> Texture:
     pixels = query_pixels(spine, shape)
     s = np.full(shape, np.nan)
     s[pixels.rows, pixels.cols] = pixels.s / max(len(smp.x) - 1, 1)
-    tangent = _tangent_field(smp.x, shape)
+    tangent = _tangent_field(smp.x, measured_pixels(exemplar.alpha, s))
     return texture(100.0 * exemplar.lightness, exemplar.alpha, s, tangent)
 
 

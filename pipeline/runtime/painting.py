@@ -211,9 +211,6 @@ def check_painted_stroke(stroke: object, painting: Painting, where: str) -> dict
         checked = check_stroke(stroke, where)
     except ValueError as exc:
         raise PaintingError(str(exc)) from None
-    limit = 2 * MAX_CANVAS_PX
-    if np.abs(checked["points"]).max() > limit:
-        raise PaintingError(f"{where}: a point lies beyond {limit} px")
     stroke_id = stroke.get("id")
     if stroke_id is not None and (not isinstance(stroke_id, str) or not STROKE_ID.match(stroke_id)):
         raise PaintingError(f"{where}: id must be 1-64 letters, digits, '-' or '_'")

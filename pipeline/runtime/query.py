@@ -18,6 +18,8 @@ from scipy.spatial import cKDTree
 from pipeline.geometry import arc_length, resample_polyline, unit_tangents
 from pipeline.library.features import matching_features
 
+MAX_COORDINATE_PX = 16384
+"""A path's coordinates lie within ± this (a canvas is at most this wide)."""
 REACH = 1.15
 """Pixels up to this many half-thicknesses from the spine belong to the query region."""
 PROJECTION_CHUNK = 8192
@@ -54,6 +56,8 @@ def check_path(points: np.ndarray, pressure: np.ndarray | None) -> tuple[np.ndar
         raise ValueError(f"a path is a list of (x, y) points; got an array of shape {points.shape}")
     if not np.all(np.isfinite(points)):
         raise ValueError("the path has NaN or infinite coordinates")
+    if np.abs(points).max() > MAX_COORDINATE_PX:
+        raise ValueError(f"a point lies beyond {MAX_COORDINATE_PX} px")
     if len(points) < 2 or arc_length(points)[-1] < 1.0:
         raise ValueError("the path needs at least two distinct points (a stroke has a length)")
     if pressure is None:

@@ -82,8 +82,6 @@ def check_stroke(stroke: object, where: str) -> dict:
         points, pressure = check_path(points, pressure)
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}") from None
-    if np.abs(points).max() > MAX_CANVAS_PX:
-        raise ValueError(f"{where}: a point lies beyond {MAX_CANVAS_PX} px")
     width = stroke.get("width")
     if width is not None and (
         isinstance(width, bool)

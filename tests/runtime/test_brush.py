@@ -481,6 +481,7 @@ def test_bad_input_is_refused_clearly(libraries):
         ([[10, 10]], "at least two distinct points"),
         ([[10, 10], [10, 10]], "at least two distinct points"),
         ([[10, np.nan], [90, 40]], "NaN"),
+        ([[10, 10], [1e308, 40]], "beyond 16384 px"),
     ]
     for points, message in cases:
         with pytest.raises(ValueError, match=message):
@@ -534,6 +535,11 @@ def test_render_command(libraries, tmp_path):
     path.write_text(json.dumps({"points": [[30, 60]]}))
     bad = run_pipeline("render", "--library", library, "--path", path, "--out", tmp_path / "p.png")
     assert bad.returncode == 2 and "two distinct points" in bad.stderr
+    path.write_text(json.dumps({"points": [[30, 60], [1e308, 60]]}))
+    far = run_pipeline("render", "--library", library, "--path", path, "--out", tmp_path / "p.png")
+    assert far.returncode == 2 and far.stderr.splitlines() == [
+        f"error: {path}: stroke 0: a point lies beyond 16384 px"
+    ]  # one line: no overflow warning before it
     assert not (tmp_path / "p.png").exists()
 
 

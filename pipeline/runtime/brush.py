@@ -12,7 +12,7 @@
    define);
 4. merging: where segments overlap, lightness cross-fades linearly (§3.6.2's alpha
    blending, weighted by each segment's coverage), and coverage changes hands at a seam
-   that wanders across the stroke (:func:`seam_weight`);
+   that wanders along the stroke, streak by streak (:func:`seam_weight`);
 5. colour (§3.6): ``L_f = L`` of the exemplar, ``a_f = χ a_t``, ``b_f = χ b_t`` with
    ``χ = (100 − L) / 100`` for the target colour ``(L_t, a_t, b_t)``; or ``shading="flat"``
    (the target colour itself, the exemplar giving coverage only — a glaze).
@@ -23,6 +23,7 @@ the same arrays.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -54,6 +55,12 @@ EXTENSION = 3
 """Samples a segment reaches into its neighbours; the cross-fade runs over the overlap."""
 PROFILE_POINTS = 7
 """Lightness samples across a rib: the appearance a jump compares (§3.6.1)."""
+SEAM_REACH = 8.0
+"""Samples either side of a boundary its seam may wander (:func:`seam_weight`)."""
+STREAK_PX = 3.0
+"""Exemplar px across the stroke between the random places where streaks end at a seam."""
+STREAK_CELLS = 1000
+"""Streak cells each side of the spine: 3000 exemplar px, wider than any exemplar."""
 SEAM_FEATHER = 0.35
 """Query samples over which a seam between two segments fades (half of it each side)."""
 SHADINGS = ("exemplar", "flat")
@@ -64,28 +71,51 @@ RIB_MEDIAN = 5
 """Exemplar samples over which the warp's rib lengths are median-filtered (:func:`warp_ribs`)."""
 
 
-def seam_weight(s: np.ndarray, v: np.ndarray, boundary: float) -> np.ndarray:
+def seam_weight(
+    s: np.ndarray, v: np.ndarray, across: np.ndarray, boundary: float, reach: float
+) -> np.ndarray:
     """Weight of the segment that ends at ``boundary`` (a query sample position) against
-    the one that starts there, at rib position ``v`` (−1 one edge, +1 the other).
+    the one that starts there, at rib position ``v`` (−1 one edge, +1 the other),
+    ``across`` exemplar px from the spine.
 
-    The seam does not cross the stroke straight: its position along the overlap wanders
-    with ``v`` (three sines of random phase, reproducible per boundary, within
-    ``EXTENSION − 1`` samples), and it fades over :data:`SEAM_FEATHER` samples. Each
-    streak of the medium ends at its own place, as bristles do; a fade across the whole
-    overlap would average two unlike textures into a pale, smooth band (§3.6.2).
+    The seam does not cross the stroke straight: its position wanders up to ``reach``
+    samples either side of the boundary, half of it smoothly with ``v`` (three sines of
+    random phase) and half streak by streak (a random value every :data:`STREAK_PX` across,
+    interpolated between them), reproducibly per boundary; it fades over
+    :data:`SEAM_FEATHER` samples. Each streak of the medium ends at its own place, as
+    bristles touch down one by one (a seam straight across would cut a dry stretch off
+    square against a solid one); a fade across the whole overlap would average two unlike
+    textures into a pale, smooth band (§3.6.2).
 
-    >>> w = seam_weight(np.array([0.0, 10.0, 20.0]), np.zeros(3), 10.0)
+    >>> w = seam_weight(np.array([0.0, 10.0, 20.0]), np.zeros(3), np.zeros(3), 10.0, 8.0)
     >>> bool(w[0] == 1.0 and w[2] == 0.0)
     True
     """
     rng = np.random.default_rng(round(4 * boundary))
     phases = rng.uniform(0.0, 2 * np.pi, 3)
-    wander = sum(
+    smooth = sum(
         amp * np.sin(freq * np.pi * v + phase)
         for amp, freq, phase in zip((0.5, 0.3, 0.2), (1.3, 3.1, 6.7), phases, strict=True)
     )
-    at = boundary + (EXTENSION - 1) * wander
+    cells = rng.uniform(-1.0, 1.0, 2 * STREAK_CELLS + 1)
+    cell = np.clip(across / STREAK_PX + STREAK_CELLS, 0, 2 * STREAK_CELLS)
+    streaks = np.interp(cell, np.arange(2 * STREAK_CELLS + 1), cells)
+    at = boundary + reach * 0.5 * (smooth + streaks)
     return np.clip(0.5 - (s - at) / SEAM_FEATHER, 0.0, 1.0)
+
+
+def seam_reaches(segments: tuple[tuple[int, int], ...]) -> list[float]:
+    """How far (samples) each boundary's seam may wander: :data:`SEAM_REACH`, or less
+    beside a short segment, so that a segment's two seams never cross.
+
+    >>> seam_reaches(((0, 39), (40, 44), (45, 99)))
+    [2.0, 2.0]
+    """
+    lengths = [b - a + 1 for a, b in segments]
+    return [
+        min(SEAM_REACH, 0.5 * (min(first, second) - 1))
+        for first, second in itertools.pairwise(lengths)
+    ]
 
 
 @dataclass(frozen=True)
@@ -338,11 +368,15 @@ class Brush:
         # Sums over segments, w the linear cross-fade's weights and w' the seams':
         # Σ w, Σ w l, Σ w α, Σ w α l, Σ w', Σ w' α.
         sums = np.zeros((6, len(pixels.s)))
-        for a, b in match.segments:
+        reaches = seam_reaches(match.segments)
+        for k, (a, b) in enumerate(match.segments):
             e = int(match.exemplar[a])
             samples = self.exemplars[e].samples
             rib_l, rib_r = self.ribs[e]
-            lo, hi = max(a - EXTENSION, 0), min(b + EXTENSION, n - 1)
+            # Samples warped: the overlaps, and as far as either seam wanders.
+            before = max(EXTENSION, reaches[k - 1] + 1) if k > 0 else 0
+            after = max(EXTENSION, reaches[k] + 1) if k < len(reaches) else 0
+            lo, hi = max(a - int(np.ceil(before)), 0), min(b + int(np.ceil(after)), n - 1)
             idx = np.arange(lo, hi + 1)
             # The segment's exemplar samples spread evenly over its query samples (a repeat
             # or a skip stretches the whole segment a little, never one sample a lot).
@@ -354,12 +388,17 @@ class Brush:
             s_use, v_use = pixels.s[use], pixels.v[use]
             ramp_in = np.clip((s_use - (a - EXTENSION)) / EXTENSION, 0, 1) if a > 0 else 1.0
             ramp_out = np.clip(((b + EXTENSION) - s_use) / EXTENSION, 0, 1) if b < n - 1 else 1.0
-            seam_in = 1.0 - seam_weight(s_use, v_use, a - 0.5) if a > 0 else 1.0
-            seam_out = seam_weight(s_use, v_use, b + 0.5) if b < n - 1 else 1.0
+            across = v_use * np.interp(s_use, np.arange(n), half_px)
+            seam_in = 1 - seam_weight(s_use, v_use, across, a - 0.5, reaches[k - 1]) if k else 1.0
+            seam_out = (
+                seam_weight(s_use, v_use, across, b + 0.5, reaches[k]) if k < len(reaches) else 1.0
+            )
             fade = np.broadcast_to(np.minimum(ramp_in, ramp_out), s_use.shape)
             seam = np.broadcast_to(np.minimum(seam_in, seam_out), s_use.shape)
-            if not fade.any():
+            keep = np.flatnonzero((fade > 0) | (seam > 0))  # the pixels it paints or tones
+            if len(keep) == 0:
                 continue
+            use, s_use, v_use, fade, seam = (q[keep] for q in (use, s_use, v_use, fade, seam))
             at = np.interp(s_use, idx, beta)
             x = interp_rows(samples.x, at)
             v = v_use[:, None]
@@ -381,11 +420,14 @@ class Brush:
                 )
                 for image in self.images[e]
             )
+            # Past the cross-fade, where this segment's seam reaches, its paint keeps its
+            # own lightness.
+            tone = fade + 1e-3 * seam
             sums[:, use] += (
-                fade,
-                fade * lightness,
-                fade * alpha,
-                fade * alpha * lightness,
+                tone,
+                tone * lightness,
+                tone * alpha,
+                tone * alpha * lightness,
                 seam,
                 seam * alpha,
             )

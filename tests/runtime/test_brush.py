@@ -657,3 +657,65 @@ def test_an_end_cap_paints_the_exemplars_tip_at_the_strokes_scale():
     cap = canvas.coverage[80:121, 405:425] > 0.6
     assert cap.sum() > 100
     assert canvas.Lab[80:121, 405:425, 0][cap].std() > 5.0
+
+
+def test_a_dry_stretch_meets_a_solid_one_streak_by_streak():
+    """A dry exemplar (paper streaks along it, 3 px of paper every 6) matched beside a
+    solid one: each streak of paper ends at its own place, spread over several samples, as
+    bristles touch down one by one (here: the ends' interquartile range 5.05 samples,
+    neighbouring streaks' ends a median 3.2 apart). A seam wandering smoothly with the rib
+    position within ±2 samples cut the dry stretch off nearly square (1.65 and 0.6). Away
+    from the boundary each segment's paint is its own."""
+    from types import SimpleNamespace
+
+    from pipeline.library.features import matching_features
+    from pipeline.library.reader import Samples
+    from pipeline.runtime.matching import Match
+    from pipeline.runtime.query import make_query, query_pixels
+
+    xs = np.linspace(20.0, 320.0, 61)
+    x = np.stack([xs, np.full_like(xs, 60.0)], axis=1)
+    across = np.array([0.0, 40.0])
+    left, right = x - across, x + across
+    rows, cols = np.mgrid[0:120, 0:340]
+    inside = (np.abs(rows - 60) <= 40) & (cols >= 20) & (cols <= 320)
+    streaks = inside & ((rows // 3) % 2 == 0)
+    exemplars = [
+        SimpleNamespace(
+            id=name,
+            lightness=np.where(alpha, 0.2, 1.0).astype(np.float32),
+            alpha=alpha.astype(np.float32),
+            samples=Samples(x, left, right, np.linspace(0, 1, len(xs))),
+            features=matching_features(x, left, right),
+        )
+        for name, alpha in (("dry", streaks), ("solid", inside))
+    ]
+    brush = Brush(SimpleNamespace(kind="shape", exemplars=exemplars, path=Path("synthetic")))
+    t = np.linspace(0.0, 1.0, 200)
+    query = make_query(np.stack([40 + 590 * t, 100 + 0 * t], 1), np.ones(200), 80.0, 5.0)
+    n, half = len(query), len(query) // 2
+    sample = np.r_[np.arange(half) + 5, np.arange(n - half) + 5] % 61
+    exemplar = np.r_[np.zeros(half, int), np.ones(n - half, int)]
+    match = Match(sample, exemplar, sample, ((0, half - 1), (half, n - 1)), 0.0)
+    pixels = query_pixels(query, None)
+    _, coverage = brush._warp(query, match, pixels)
+    boundary = half - 0.5
+    ends, rows_px = [], []
+    for v in np.unique(np.round(pixels.v[np.abs(pixels.v) < 0.9] * 40)):
+        row = (np.round(pixels.v * 40) == v) & (np.abs(pixels.s - boundary) <= 12)
+        s, c = pixels.s[row], coverage[row]
+        order = np.argsort(s)
+        s, c = s[order], c[order]
+        if c[s < boundary - 9].max() < 0.5:  # a paper streak of the dry exemplar
+            ends.append(s[c < 0.5].max())
+            rows_px.append(v)
+    q1, q3 = np.percentile(ends, [25, 75])
+    streak_ends = [np.median(g) for g in np.split(ends, np.flatnonzero(np.diff(rows_px) > 1) + 1)]
+    apart = np.median(np.abs(np.diff(streak_ends)))
+    print(
+        f"paper rows {len(ends)} in {len(streak_ends)} streaks, their ends' interquartile"
+        f" range {q3 - q1:.2f} samples, neighbouring streaks' ends {apart:.2f} apart"
+    )
+    assert len(streak_ends) >= 10
+    assert q3 - q1 >= 3.0 and apart >= 1.5
+    assert boundary - 9 <= min(ends) and max(ends) <= boundary + 9

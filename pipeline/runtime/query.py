@@ -160,7 +160,8 @@ def query_pixels(query: Query, shape: tuple[int, int] | None) -> QueryPixels:
     else:  # the path's own ribs are as good
         smooth, nearest_smooth = x, nearest
     s, v, beyond = np.empty(len(px)), np.empty(len(px)), np.empty(len(px))
-    path, frame = _Segments.of(x), _Ribs.of(smooth)
+    path = _Segments.of(x)
+    frame = path if smooth is x else _Segments.of(smooth)
     # In chunks: some forty temporaries of a chunk stay in the heap and the cache, where
     # whole-band ones (0.5 MB each) were fresh pages each stroke, 5000 page faults.
     for a in range(0, len(px), PROJECTION_CHUNK):
@@ -286,25 +287,7 @@ def _descend(px: np.ndarray, py: np.ndarray, start: np.ndarray, x: np.ndarray) -
     return k
 
 
-@dataclass(frozen=True)
-class _Ribs:
-    """A path's samples, segments and unit left normals, one coordinate per array."""
-
-    sx: np.ndarray
-    sy: np.ndarray
-    dx: np.ndarray
-    dy: np.ndarray
-    nx: np.ndarray
-    ny: np.ndarray
-
-    @classmethod
-    def of(cls, x: np.ndarray) -> _Ribs:
-        normal = left_normals(x)
-        sx, sy = x[:, 0].copy(), x[:, 1].copy()
-        return cls(sx, sy, np.diff(sx), np.diff(sy), normal[:, 0].copy(), normal[:, 1].copy())
-
-
-def _rib_sweep(px: np.ndarray, py: np.ndarray, nearest: np.ndarray, ribs: _Ribs) -> np.ndarray:
+def _rib_sweep(px: np.ndarray, py: np.ndarray, nearest: np.ndarray, ribs: _Segments) -> np.ndarray:
     """Fractional sample index of pixels on the ribs swept along a path.
 
     Between samples a and a + 1 the rib runs along the normal interpolated linearly
@@ -315,7 +298,7 @@ def _rib_sweep(px: np.ndarray, py: np.ndarray, nearest: np.ndarray, ribs: _Ribs)
     sample a, D the segment), a quadratic; the root whose rib meets the path nearer the
     pixel wins. NaN where no rib of those segments passes through the pixel.
 
-    >>> line = _Ribs.of(np.stack([np.arange(5.0), np.zeros(5)], axis=1))
+    >>> line = _Segments.of(np.stack([np.arange(5.0), np.zeros(5)], axis=1))
     >>> swept = _rib_sweep(np.array([1.25, 2.5]), np.array([3.0, -2.0]), np.array([1, 2]), line)
     >>> [round(float(s), 6) for s in swept]
     [1.25, 2.5]
@@ -348,20 +331,24 @@ def _rib_sweep(px: np.ndarray, py: np.ndarray, nearest: np.ndarray, ribs: _Ribs)
 
 @dataclass(frozen=True)
 class _Segments:
-    """A path's samples and segments, one coordinate per array (numpy's ``(m, 2)`` gathers
-    and axis-1 sums cost several times the same work on flat arrays)."""
+    """A path's samples, segments and unit left normals, one coordinate per array (numpy's
+    ``(m, 2)`` gathers and axis-1 sums cost several times the same work on flat arrays)."""
 
     sx: np.ndarray
     sy: np.ndarray
     dx: np.ndarray
     dy: np.ndarray
     length: np.ndarray
+    nx: np.ndarray
+    ny: np.ndarray
 
     @classmethod
     def of(cls, x: np.ndarray) -> _Segments:
         sx, sy = x[:, 0].copy(), x[:, 1].copy()
         dx, dy = np.diff(sx), np.diff(sy)
-        return cls(sx, sy, dx, dy, np.maximum(np.sqrt(dx * dx + dy * dy), 1e-6))
+        normal = left_normals(x)
+        length = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-6)
+        return cls(sx, sy, dx, dy, length, normal[:, 0].copy(), normal[:, 1].copy())
 
 
 def _project(

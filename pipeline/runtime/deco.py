@@ -37,6 +37,7 @@ from functools import cached_property
 import maxflow
 import numpy as np
 from scipy import ndimage, sparse
+from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
@@ -58,6 +59,9 @@ OVERLAP = 4
 """Samples each segment reaches into its neighbours: the graph cut's overlap."""
 GRID = 2
 """Spacing of the ARAP mesh's vertices, work px."""
+ORNAMENT_BAND = 1.5
+"""Stem half-widths from the spine beyond which ink belongs to an ornament (a leaf, a ring,
+a curl) rather than to the stem (:func:`ornament_places`)."""
 MARGIN = 8
 """Paper (work px) a segment's mesh keeps around the ink: the SDF stays honest near it."""
 ARAP_ITERATIONS = 4
@@ -97,6 +101,9 @@ class _Exemplar:
     grid: tuple[np.ndarray, np.ndarray]  # (rows, cols) of the mesh grid's vertices
     sigma: np.ndarray  # per grid vertex: the fractional spine sample nearest it
     near: np.ndarray  # per grid vertex: within MARGIN px of ink (what a mesh covers)
+    place: np.ndarray  # per grid vertex: where along the spine its ornament sits (or sigma)
+    ornament: np.ndarray  # per grid vertex: part of an ornament (or its margin)
+    off_stem: np.ndarray  # per grid vertex: part of an ornament away from the stem
 
 
 @dataclass(frozen=True)
@@ -211,6 +218,8 @@ class DecoBrush(Brush):
         self.sdf = "sdf_0" in first._npz.files
         self.data = [self._prepare(e) for e in self.exemplars]
         self.paper = CLIP if self.sdf else 1.0
+        self.level = 0.0 if self.sdf else 0.5
+        """Ink is below this value of the level images (the SDF's zero, or mid-grey)."""
         self.smallest_piece = min(_smallest_piece(d.coverage >= 0.5) for d in self.data)
 
     def _prepare(self, e) -> _Exemplar:
@@ -230,10 +239,14 @@ class DecoBrush(Brush):
         near = ndimage.binary_dilation(coverage > 0.02, iterations=MARGIN)[rows, cols]
         s = e.samples
         along = np.linspace(0, len(s.x) - 1, 8 * len(s.x))
-        _, nearest = cKDTree(interp_rows(s.x, along)).query(
+        distance, nearest = cKDTree(interp_rows(s.x, along)).query(
             np.stack([cols.ravel(), rows.ravel()], axis=1)
         )
         sigma = along[nearest].reshape(rows.shape)
+        distance = distance.reshape(rows.shape)
+        place, ornament, off_stem = ornament_places(
+            coverage >= 0.5, s.x, (rows, cols), sigma, distance
+        )
         return _Exemplar(
             tuple(source),
             tuple(lookup),
@@ -243,6 +256,9 @@ class DecoBrush(Brush):
             (rows, cols),
             sigma,
             near,
+            place,
+            ornament,
+            off_stem,
         )
 
     @cached_property
@@ -314,7 +330,13 @@ class DecoBrush(Brush):
         hi = np.ceil(np.max([m.max(axis=0) for m, _ in layers], axis=0)) + 3
         shape = (int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1)
         field = self._cut([self._raster(mesh, tri, shape, lo) for mesh, tri in layers])
-        field = self._synthesise(field, levels=LEVELS)
+        # Correction leaves the ink under the query's spine as the layout lays it: where
+        # a thin line meets a bold one no exemplar neighbourhood fits, and the nearest
+        # one could be paper across the whole line.
+        spine = _polyline_mask(query.x - lo, shape)
+        field = self._synthesise(
+            field, levels=LEVELS, hold=spine & (self._values(field, 0) < self.level)
+        )
         segments = tuple(
             {
                 "query_samples": [a, b],
@@ -347,17 +369,22 @@ class DecoBrush(Brush):
         beta_lo, beta_hi = first + rate * (lo - a), first + rate * (hi - a)
         if beta_lo > beta_hi:
             beta_lo, beta_hi = beta_hi, beta_lo
-        # The exemplar's grid vertices whose nearest spine sample lies in the segment; the
-        # pattern beyond the spine's first / last sample (an end curl) goes with a segment
-        # that paints the query's own first / last sample, and with no other (§4.5.1: an
-        # exemplar's end belongs at the query's ends).
+        # The exemplar's grid vertices whose nearest spine sample lies in the segment and
+        # its overlaps; an ornament's whole, where it sits in the segment itself (so the
+        # overlap between two segments holds the ornaments of one). The pattern beyond
+        # the spine's first / last sample (an end curl) goes with a segment that paints
+        # the query's own first / last sample, and with no other (§4.5.1: an exemplar's
+        # end belongs at the query's ends).
         ys, xs = data.grid
-        sig = data.sigma
-        take = (sig >= beta_lo - 0.5) & (sig <= beta_hi + 0.5) & data.near
-        if lo > 0:
-            take &= sig > 0
-        if hi < n - 1:
-            take &= sig < m - 1
+        sig, place = data.sigma, data.place
+        own = sorted((first - 0.5 * rate, last + 0.5 * rate))  # query samples a - ½ to b + ½
+
+        def beside_ends(where: np.ndarray) -> np.ndarray:
+            return ((where > 0) | (lo == 0)) & ((where < m - 1) | (hi == n - 1))
+
+        ornament = data.ornament & (place >= own[0]) & (place <= own[1]) & beside_ends(place)
+        stem = ~data.off_stem & (sig >= beta_lo - 0.5) & (sig <= beta_hi + 0.5) & beside_ends(sig)
+        take = (ornament | stem) & data.near
         index = np.full(take.shape, -1, np.int64)
         index[take] = np.arange(int(take.sum()))
         rest = np.stack([xs[take], ys[take]], axis=1).astype(np.float64)
@@ -473,7 +500,12 @@ class DecoBrush(Brush):
         return out
 
     def _synthesise(
-        self, field: Field, levels: int, active: np.ndarray | None = None, target=None
+        self,
+        field: Field,
+        levels: int,
+        active: np.ndarray | None = None,
+        target=None,
+        hold: np.ndarray | None = None,
     ) -> Field:
         """Correct ``field`` from level ``levels - 1`` up to level 0 (§4.5.4).
 
@@ -482,7 +514,8 @@ class DecoBrush(Brush):
         ARAP warp there needs no repair, and inheriting it would only round it). With
         ``active`` (level-0 bool) only those pixels are corrected and the rest is locked,
         exactly; ``target`` (level-0 values, NaN: none) is what the first correction
-        matches inside it instead of the field's own values (a refinement's scribbles).
+        matches inside it instead of the field's own values (a refinement's scribbles);
+        ``hold`` (level-0 bool) pixels are never corrected.
         """
         current = _downsample(field, levels - 1)
         changed = np.zeros(current.shape, bool)
@@ -491,6 +524,8 @@ class DecoBrush(Brush):
                 region = _shrink(active, level)
             else:
                 region = current.seam | ndimage.binary_dilation(changed)
+            if hold is not None:
+                region = region & ~_shrink(hold, level)
             goal = None if target is None else _shrink_values(target, level)
             current, moved = self._correct(current, level, region, goal)
             changed |= moved
@@ -653,8 +688,10 @@ class DecoBrush(Brush):
         before)`` bool masks and the values painted before it — paper where erased
         whatever the field holds, ``before`` where locked, and no piece of ink the
         scribble asked for or that reaches locked ink taken for a speck."""
-        level = 0.0 if self.sdf else 0.5
-        values, keep = self._values(field, 0), None
+        level = self.level
+        values = self._values(field, 0)
+        # The pieces the query's spine runs through are the stroke's own, never specks.
+        keep = _polyline_mask(query.x / scale - np.array(work_origin), field.shape)
         if self.sdf:
             values = ndimage.gaussian_filter(values, SDF_SMOOTHING, mode="nearest")
         if refinement is not None:
@@ -665,7 +702,7 @@ class DecoBrush(Brush):
                 cut = np.minimum(inside, self.paper) if self.sdf else np.clip(0.5 + inside, 0, 1)
                 values = np.maximum(values, cut)
             values = np.where(locked, before, values)
-            keep = add | (locked & (before < level))
+            keep |= add | (locked & (before < level))
         values = without_specks(values, level, 0.5 * self.smallest_piece, self.paper, keep)
         lo = np.array(work_origin) * scale
         x0, y0 = int(np.floor(lo[0])), int(np.floor(lo[1]))
@@ -766,6 +803,90 @@ class DecoBrush(Brush):
         )
 
 
+def ornament_places(
+    ink: np.ndarray,
+    spine: np.ndarray,
+    grid: tuple[np.ndarray, np.ndarray],
+    sigma: np.ndarray,
+    distance: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where along the spine each mesh vertex goes with a segment (§4.5.1, §4.5.3).
+
+    The stem is cut between segments wherever their overlap's graph cut runs, but an
+    ornament cut by a segment's end is a half leaf with a straight edge, or a broken ring.
+    Ink farther than :data:`ORNAMENT_BAND` stem half-widths from the spine is grouped into
+    ornaments (pieces of at least a disc of that radius; each grown back into the stem
+    ink it springs from, and pieces that meet there, the two arcs of a ring, joined), and
+    every vertex of an ornament, or of the margin nearest it, takes the ornament's median
+    spine place: a segment takes an ornament whole or not at all.
+
+    Parameters
+    ----------
+    ink
+        Level-0 ink mask of the exemplar.
+    spine
+        ``(m, 2)`` spine samples (x, y).
+    grid
+        ``(rows, cols)`` of the mesh vertices.
+    sigma, distance
+        Per vertex: the fractional spine sample nearest it and the distance to it, px.
+
+    Returns
+    -------
+    place, ornament, off_stem
+        Per vertex: the spine place a segment selects it by (``sigma`` on the stem),
+        whether it is part of an ornament, and whether it lies beyond the band (an
+        ornament's own, which only goes with the ornament).
+    """
+    rows, cols = grid
+    h, w = ink.shape
+    ends = np.round(spine).astype(np.int64)
+    depth = ndimage.distance_transform_edt(ink)
+    half = float(np.median(depth[np.clip(ends[:, 1], 0, h - 1), np.clip(ends[:, 0], 0, w - 1)]))
+    on = ink[rows, cols]
+    band = ORNAMENT_BAND * max(half, GRID)
+    labels, count = ndimage.label(on & (distance > band), np.ones((3, 3)))
+    if count:
+        sizes = np.bincount(labels.ravel(), minlength=count + 1)
+        labels[sizes[labels] * GRID**2 < np.pi * band**2] = 0
+    # Grown back over the band into the stem ink it springs from (within its own span of
+    # the spine, so that it does not run along the stem), one grid step at a time.
+    index = np.arange(labels.max() + 1)
+    span_lo = ndimage.minimum(sigma, labels, index) - 0.5
+    span_hi = ndimage.maximum(sigma, labels, index) + 0.5
+    for _ in range(int(np.ceil(band / GRID)) + 1):
+        grown = ndimage.grey_dilation(labels, size=(3, 3))
+        add = (labels == 0) & on & (grown > 0)
+        add &= (sigma >= span_lo[grown]) & (sigma <= span_hi[grown])
+        if not add.any():
+            break
+        labels[add] = grown[add]
+    # Pieces that meet are one ornament: the connected components of touching labels.
+    H, W = labels.shape
+    pairs = [np.zeros((0, 2), np.int64)]
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = labels[: H - dy, max(-dx, 0) : W - max(dx, 0)]
+        b = labels[dy:, max(dx, 0) : W - max(-dx, 0)]
+        meet = (a > 0) & (b > 0) & (a != b)
+        pairs.append(np.stack([a[meet], b[meet]], axis=1))
+    pairs = np.concatenate(pairs)
+    graph = sparse.coo_matrix(
+        (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(labels.max() + 1,) * 2
+    )
+    _, joined = connected_components(graph, directed=False)
+    labels = np.where(labels > 0, joined[labels] + 1, 0)
+    # The margin goes with the ink nearest it where that is an ornament's own, away from
+    # the stem (the stem's margin is the stem's).
+    _, (near_r, near_c) = ndimage.distance_transform_edt(~on, return_indices=True)
+    proper = np.where(distance > band, labels, 0)
+    labels = np.where(on, labels, proper[near_r, near_c])
+    place = sigma.copy()
+    for k in np.unique(labels[labels > 0]):
+        member = labels == k
+        place[member] = np.median(sigma[member & on])
+    return place, labels > 0, (labels > 0) & (distance > band)
+
+
 def scribble_mask(
     points: np.ndarray, width: float, origin: tuple[int, int], shape: tuple[int, int]
 ) -> np.ndarray:
@@ -793,8 +914,8 @@ def without_specks(
 ) -> np.ndarray:
     """``values`` (ink below ``level``) with ``paper`` in place of every separate piece of
     ink smaller than ``smallest`` px, and of the paper ring around it: a speck a seam's
-    synthesis left where no exemplar has one. Pieces touching ``keep`` (ink a refinement
-    asked for) stay; with fewer than two pieces nothing changes."""
+    synthesis left where no exemplar has one. Pieces touching ``keep`` (the query's spine,
+    ink a refinement asked for) stay; with fewer than two pieces nothing changes."""
     ink = values < level
     labels, count = ndimage.label(ink, structure=np.ones((3, 3)))
     if count < 2:
@@ -941,6 +1062,17 @@ def _centres(shape: tuple[int, int], level: int) -> tuple[np.ndarray, np.ndarray
     return np.minimum(np.arange(0, h, f) + f // 2, h - 1), np.minimum(
         np.arange(0, w, f) + f // 2, w - 1
     )
+
+
+def _polyline_mask(points: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """The pixels a polyline ``(n, 2)`` (x, y) passes through, sampled every half pixel."""
+    length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    at = np.interp(np.arange(0.0, length[-1] + 0.5, 0.5), length, np.arange(len(points)))
+    xy = np.round(interp_rows(points, at)).astype(np.int64)
+    inside = (xy[:, 0] >= 0) & (xy[:, 1] >= 0) & (xy[:, 0] < shape[1]) & (xy[:, 1] < shape[0])
+    mask = np.zeros(shape, bool)
+    mask[xy[inside, 1], xy[inside, 0]] = True
+    return mask
 
 
 def _shrink(mask: np.ndarray, level: int) -> np.ndarray:

@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from pipeline.evaluation.deco_eval import evaluate_deco, shape_stats
 from pipeline.library import load
-from pipeline.runtime.deco import DecoBrush, _arap, _graph_cut, without_specks
+from pipeline.runtime.deco import (
+    GRID,
+    DecoBrush,
+    _arap,
+    _graph_cut,
+    ornament_places,
+    without_specks,
+)
+from pipeline.runtime.preview import long_queries
 from pipeline.runtime.svg import level_set
 
 CHROMIUM = "/usr/bin/chromium"
@@ -108,6 +119,37 @@ def test_specks_go_and_asked_for_ink_stays():
     keep = np.zeros_like(values, bool)
     keep[30, 65] = True
     assert np.array_equal(without_specks(values, 0.0, 50, 12.7, keep), values)
+
+
+def test_a_leaf_and_a_ring_go_whole_with_one_segment():
+    """§4.5.1/§4.5.3: every vertex of a leaf beside the stem, and of both arcs of a ring
+    round it, is selected by one place along the spine (so a segment takes it whole or
+    not at all); the stem elsewhere by its own nearest spine sample."""
+    h, w = 64, 200
+    rows, cols = np.mgrid[0:h, 0:w]
+    stem = np.abs(rows - 32) <= 3
+    leaf = np.hypot(rows - 14, cols - 60) <= 10
+    stalk = (np.abs(cols - 60) <= 2) & (rows >= 14) & (rows <= 32)
+    ring = np.abs(np.hypot(rows - 32, cols - 140) - 15) <= 2.5
+    ink = stem | leaf | stalk | ring
+    spine = np.stack([np.arange(0.0, 200.0, 6.0), np.full(34, 32.0)], axis=1)
+    gr, gc = np.mgrid[0:h:GRID, 0:w:GRID]
+    along = np.linspace(0, len(spine) - 1, 8 * len(spine))
+    dense = np.stack(
+        [np.interp(along, np.arange(len(spine)), spine[:, 0]), np.full(len(along), 32.0)], 1
+    )
+    distance, nearest = cKDTree(dense).query(np.stack([gc.ravel(), gr.ravel()], 1))
+    sigma, distance = along[nearest].reshape(gr.shape), distance.reshape(gr.shape)
+    place, ornament, off_stem = ornament_places(ink, spine, (gr, gc), sigma, distance)
+    on = ink[gr, gc]
+    leaf_v = leaf[gr, gc] & (gr < 24)
+    assert ornament[leaf_v].all() and off_stem[leaf_v].all()
+    assert np.ptp(place[leaf_v]) == 0 and 9.0 <= place[leaf_v][0] <= 11.0  # x 54-66 px
+    arcs = ring[gr, gc] & (np.abs(gr - 32) > 8)
+    assert ornament[arcs].all() and np.ptp(place[arcs]) == 0
+    assert 22.0 <= place[arcs][0] <= 24.7  # the ring's centre, x 140 px
+    far = on & (np.abs(gc - 100) < 8)
+    assert not ornament[far].any() and np.array_equal(place[far], sigma[far])
 
 
 @pytest.fixture(scope="module")
@@ -263,3 +305,21 @@ def test_svg_in_chromium_matches_the_png(vine, tmp_path):
     iou = (ink_png & ink_svg).sum() / (ink_png | ink_svg).sum()
     print(f"\nSVG in Chromium vs PNG: IoU {iou:.3f}")
     assert ink_png.sum() > 2000 and iou > 0.95
+
+
+@pytest.mark.xdist_group("builds")
+def test_a_pattern_along_a_long_query_is_one_piece(vine):
+    """The pattern's line runs unbroken from end to end: along the line, the sine wave and
+    the sparse zigzag, at 0.8, 1.0 and 1.2 × the median thickness and three sub-pixel
+    shifts, the painted ink is one connected piece, as every exemplar is. (Coordinate
+    synthesis leaves the ink under the query's spine as the layout lays it, and no piece
+    the spine runs through is taken for a speck; on the demo's chain library the runtime
+    before broke 2 of these 27 strokes, and 3 of 45 with the dense zigzag and the curve.)"""
+    brush = DecoBrush(vine)
+    width = brush.median_thickness
+    for (name, path), shift, factor in itertools.product(
+        long_queries()[:3], (0.0, 0.5, 1.1), (0.8, 1.0, 1.2)
+    ):
+        stroke = brush.stroke(path + 2 * width + shift, width=factor * width)
+        pieces = ndimage.label(stroke.coverage >= 0.5, np.ones((3, 3)))[1]
+        assert pieces == 1, f"{name} at {factor} × +{shift} px: {pieces} pieces"

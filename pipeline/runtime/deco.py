@@ -849,32 +849,7 @@ def ornament_places(
     if count:
         sizes = np.bincount(labels.ravel(), minlength=count + 1)
         labels[sizes[labels] * GRID**2 < np.pi * band**2] = 0
-    # Grown back over the band into the stem ink it springs from (within its own span of
-    # the spine, so that it does not run along the stem), one grid step at a time.
-    index = np.arange(labels.max() + 1)
-    span_lo = ndimage.minimum(sigma, labels, index) - 0.5
-    span_hi = ndimage.maximum(sigma, labels, index) + 0.5
-    for _ in range(int(np.ceil(band / GRID)) + 1):
-        grown = ndimage.grey_dilation(labels, size=(3, 3))
-        add = (labels == 0) & on & (grown > 0)
-        add &= (sigma >= span_lo[grown]) & (sigma <= span_hi[grown])
-        if not add.any():
-            break
-        labels[add] = grown[add]
-    # Pieces that meet are one ornament: the connected components of touching labels.
-    H, W = labels.shape
-    pairs = [np.zeros((0, 2), np.int64)]
-    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = labels[: H - dy, max(-dx, 0) : W - max(dx, 0)]
-        b = labels[dy:, max(dx, 0) : W - max(-dx, 0)]
-        meet = (a > 0) & (b > 0) & (a != b)
-        pairs.append(np.stack([a[meet], b[meet]], axis=1))
-    pairs = np.concatenate(pairs)
-    graph = sparse.coo_matrix(
-        (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(labels.max() + 1,) * 2
-    )
-    _, joined = connected_components(graph, directed=False)
-    labels = np.where(labels > 0, joined[labels] + 1, 0)
+    labels = _touching_joined(_grown_back(labels, on, sigma, int(np.ceil(band / GRID)) + 1))
     # The margin goes with the ink nearest it where that is an ornament's own, away from
     # the stem (the stem's margin is the stem's).
     _, (near_r, near_c) = ndimage.distance_transform_edt(~on, return_indices=True)
@@ -885,6 +860,42 @@ def ornament_places(
         member = labels == k
         place[member] = np.median(sigma[member & on])
     return place, labels > 0, (labels > 0) & (distance > band)
+
+
+def _grown_back(labels: np.ndarray, on: np.ndarray, sigma: np.ndarray, steps: int) -> np.ndarray:
+    """Ornament ``labels`` grown into the unlabelled ink ``on`` they spring from, one grid
+    step at a time for up to ``steps``, each within its own span of the spine (``sigma``
+    ± half a sample), so that it does not run along the stem."""
+    labels = labels.copy()
+    index = np.arange(labels.max() + 1)
+    span_lo = ndimage.minimum(sigma, labels, index) - 0.5
+    span_hi = ndimage.maximum(sigma, labels, index) + 0.5
+    for _ in range(steps):
+        grown = ndimage.grey_dilation(labels, size=(3, 3))
+        add = (labels == 0) & on & (grown > 0)
+        add &= (sigma >= span_lo[grown]) & (sigma <= span_hi[grown])
+        if not add.any():
+            break
+        labels[add] = grown[add]
+    return labels
+
+
+def _touching_joined(labels: np.ndarray) -> np.ndarray:
+    """``labels`` with every set of pieces that touch (8-connected) made one label: the
+    two arcs of a ring, grown back to the stem, meet there."""
+    h, w = labels.shape
+    pairs = [np.zeros((0, 2), np.int64)]
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = labels[: h - dy, max(-dx, 0) : w - max(dx, 0)]
+        b = labels[dy:, max(dx, 0) : w - max(-dx, 0)]
+        meet = (a > 0) & (b > 0) & (a != b)
+        pairs.append(np.stack([a[meet], b[meet]], axis=1))
+    pairs = np.concatenate(pairs)
+    graph = sparse.coo_matrix(
+        (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(labels.max() + 1,) * 2
+    )
+    _, joined = connected_components(graph, directed=False)
+    return np.where(labels > 0, joined[labels] + 1, 0)
 
 
 def scribble_mask(

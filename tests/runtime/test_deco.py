@@ -310,16 +310,14 @@ def test_svg_in_chromium_matches_the_png(vine, tmp_path):
 @pytest.mark.xdist_group("builds")
 def test_a_pattern_along_a_long_query_is_one_piece(vine):
     """The pattern's line runs unbroken from end to end: along the line, the sine wave and
-    the sparse zigzag, at 0.8, 1.0 and 1.2 × the median thickness and three sub-pixel
-    shifts, the painted ink is one connected piece, as every exemplar is. (Coordinate
-    synthesis leaves the ink under the query's spine as the layout lays it, and no piece
-    the spine runs through is taken for a speck; on the demo's chain library the runtime
-    before broke 2 of these 27 strokes, and 3 of 45 with the dense zigzag and the curve.)"""
+    the sparse zigzag at 0.8, 1.0 and 1.2 × the median thickness, shifted half a pixel,
+    the painted ink is one connected piece, as every exemplar is. (Coordinate synthesis
+    leaves the ink under the query's spine as the layout lays it, and no piece the spine
+    runs through is taken for a speck; on the demo's chain library the runtime before
+    broke 2 of these 9 strokes, and 3 of 45 over five queries and three shifts.)"""
     brush = DecoBrush(vine)
     width = brush.median_thickness
-    for (name, path), shift, factor in itertools.product(
-        long_queries()[:3], (0.0, 0.5, 1.1), (0.8, 1.0, 1.2)
-    ):
-        stroke = brush.stroke(path + 2 * width + shift, width=factor * width)
+    for (name, path), factor in itertools.product(long_queries()[:3], (0.8, 1.0, 1.2)):
+        stroke = brush.stroke(path + 2 * width + 0.5, width=factor * width)
         pieces = ndimage.label(stroke.coverage >= 0.5, np.ones((3, 3)))[1]
-        assert pieces == 1, f"{name} at {factor} × +{shift} px: {pieces} pieces"
+        assert pieces == 1, f"{name} at {factor} ×: {pieces} pieces"

@@ -41,6 +41,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
+from pipeline.geometry import arc_length, unit_tangents
 from pipeline.library.reader import Library, LibraryError
 from pipeline.runtime.brush import Brush, Stroke, interp_rows
 from pipeline.runtime.colour import parse_colour
@@ -191,11 +192,6 @@ def _rotation(c: np.ndarray, s: np.ndarray, vectors: np.ndarray) -> np.ndarray:
         [c * vectors[..., 0] - s * vectors[..., 1], s * vectors[..., 0] + c * vectors[..., 1]],
         axis=-1,
     )
-
-
-def _tangents(points: np.ndarray) -> np.ndarray:
-    t = np.gradient(points, axis=0)
-    return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
 
 
 class DecoBrush(Brush):
@@ -399,8 +395,8 @@ class DecoBrush(Brush):
         # Frame map: the vertex's offset in the exemplar's spine frame at its sigma, laid
         # in the query's frame at the matching query sample.
         t = np.clip(a + (sigma - first) / rate, 0, n - 1)
-        spine_e, tan_e = interp_rows(samples.x, sigma), interp_rows(_tangents(samples.x), sigma)
-        spine_q, tan_q = interp_rows(query.x, t), interp_rows(_tangents(query.x), t)
+        spine_e, tan_e = interp_rows(samples.x, sigma), interp_rows(unit_tangents(samples.x), sigma)
+        spine_q, tan_q = interp_rows(query.x, t), interp_rows(unit_tangents(query.x), t)
         d = rest - spine_e
         along = (d * tan_e).sum(1)
         across = d[:, 0] * -tan_e[:, 1] + d[:, 1] * tan_e[:, 0]
@@ -1077,7 +1073,7 @@ def _centres(shape: tuple[int, int], level: int) -> tuple[np.ndarray, np.ndarray
 
 def _polyline_mask(points: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """The pixels a polyline ``(n, 2)`` (x, y) passes through, sampled every half pixel."""
-    length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    length = arc_length(points)
     at = np.interp(np.arange(0.0, length[-1] + 0.5, 0.5), length, np.arange(len(points)))
     xy = np.round(interp_rows(points, at)).astype(np.int64)
     inside = (xy[:, 0] >= 0) & (xy[:, 1] >= 0) & (xy[:, 0] < shape[1]) & (xy[:, 1] < shape[0])

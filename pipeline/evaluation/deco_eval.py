@@ -19,6 +19,10 @@ spine (the library without it), for DecoBrush and for the warp-only path
   both counts plus one half (so a ratio exists where the exemplars have none).
 - ``detached_hairlines``: components apart from the largest whose mean width is under
   half the exemplars' thinnest line; the exemplars' own count is reported beside it.
+- ``line_width_step_ratio``: the widest step of the main line's width between
+  neighbouring spine samples (:func:`pipeline.runtime.deco.line_half_width`, exemplar px,
+  the middle 80 % of the spine), the median over strokes ÷ the median over exemplars: a
+  seam between exemplars of unlike line weight is a step the exemplars do not have.
 
 scikit-image skeletons: this is the build side, never the runtime.
 """
@@ -35,7 +39,7 @@ from skimage.morphology import skeletonize
 from pipeline.library.reader import Library
 from pipeline.precompute.fields import oriented_neighbourhoods, signed_distance
 from pipeline.runtime.brush import Brush, Stroke
-from pipeline.runtime.deco import CLIP, DecoBrush
+from pipeline.runtime.deco import CLIP, DecoBrush, line_half_width
 from pipeline.runtime.preview import long_queries as preview_queries
 
 SAMPLES_PER_STROKE = 4000
@@ -196,11 +200,22 @@ def _sdf_of(stroke: Stroke) -> np.ndarray:
 # -- the evaluation --------------------------------------------------------------------
 
 
+def line_step(ink: np.ndarray, spine: np.ndarray, scale: float = 1.0) -> float:
+    """The widest change of the main line's width (px ÷ ``scale``) between neighbouring
+    samples of ``spine`` (px of ``ink``) over the middle 80 % of it."""
+    width = 2.0 * line_half_width(ink, spine) / scale
+    n = len(width)
+    middle = width[int(0.1 * n) : max(int(0.9 * n), int(0.1 * n) + 2)]
+    return float(np.abs(np.diff(middle)).max()) if len(middle) > 1 else 0.0
+
+
 def _measure(stroke: Stroke, scale: float, tree, line_width: float, rng) -> dict:
     sdf = _sdf_of(stroke)
     stats = shape_stats(sdf < 0, line_width * scale)
     spine_px = float(np.linalg.norm(np.diff(stroke.query.x, axis=0), axis=1).sum()) / scale
+    spine = stroke.query.x - np.array(stroke.origin)
     return {
+        "line_step_px": line_step(sdf < 0, spine, scale),
         "energy": stroke_energy(sdf, scale, _direction(stroke), tree, rng),
         "ornaments_per_1000px": 1000.0 * stats["ornaments"] / spine_px,
         "broken_per_1000px": 1000.0 * stats["broken_ends"] / spine_px,
@@ -239,6 +254,9 @@ def evaluate_deco(
     tree = cKDTree(np.concatenate(hoods))
     base_energy = exemplar_energy(hoods, rng)
     ex_orn, ex_broken, line_width, ex_thin = _exemplar_shapes(library)
+    ex_step = float(
+        np.median([line_step(e.array("sdf_0") < 0, e.samples.x) for e in library.exemplars])
+    )
     deco, warp = DecoBrush(library), Brush(library)
     width = deco.median_thickness
     rows = []
@@ -287,6 +305,8 @@ def evaluate_deco(
                 )
                 / (ex_broken + 0.5),
                 "detached_hairlines": int(sum(r["thin_components"] for r in chosen)),
+                "line_width_step_ratio": float(np.median([r["line_step_px"] for r in chosen]))
+                / max(ex_step, 1e-9),
             }
     deco_all, warp_all = summary["deco_all"], summary["warp_all"]
     summary["energy_vs_warp"] = (
@@ -301,6 +321,7 @@ def evaluate_deco(
             "broken_ends_per_1000px": ex_broken,
             "thin_components": ex_thin,
             "line_width_px": line_width,
+            "line_step_px": ex_step,
         },
         "summary": summary,
         "strokes": rows,
@@ -318,6 +339,7 @@ def deco_report(result: dict) -> str:
             f"  {key:14s} energy {s['neighbourhood_energy_ratio']:.2f}  ornaments "
             f"{s['ornaments_per_1000px_ratio']:.2f}  broken ends "
             f"{s['broken_ends_per_1000px_ratio']:.2f}  hairlines {s['detached_hairlines']}"
+            f"  line-width steps {s['line_width_step_ratio']:.2f}"
         )
     lines.append(f"  energy deco / warp {result['summary']['energy_vs_warp']:.2f}")
     return "\n".join(lines)

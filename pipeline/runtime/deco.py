@@ -65,6 +65,10 @@ ORNAMENT_BAND = 1.5
 a curl) rather than to the stem (:func:`ornament_places`)."""
 MARGIN = 8
 """Paper (work px) a segment's mesh keeps around the ink: the SDF stays honest near it."""
+LINE_WINDOW = 15
+"""Spine samples over which :func:`line_half_width` takes its lower quartile."""
+MAX_LINE_GAIN = 1.6
+"""The most a segment's main line is widened (or 1/1.6 narrowed) to meet its neighbour's."""
 ARAP_ITERATIONS = 4
 FRAME_WEIGHT = 1e-2
 """Weight pulling every vertex towards the spine frame's placement."""
@@ -105,6 +109,7 @@ class _Exemplar:
     place: np.ndarray  # per grid vertex: where along the spine its ornament sits (or sigma)
     ornament: np.ndarray  # per grid vertex: part of an ornament (or its margin)
     off_stem: np.ndarray  # per grid vertex: part of an ornament away from the stem
+    half_width: np.ndarray  # per spine sample: the main line's half-width (px)
 
 
 @dataclass(frozen=True)
@@ -255,6 +260,7 @@ class DecoBrush(Brush):
             place,
             ornament,
             off_stem,
+            line_half_width(coverage >= 0.5, s.x),
         )
 
     @cached_property
@@ -321,7 +327,11 @@ class DecoBrush(Brush):
         query = make_query(points / scale, pressure, width / scale, self.spacing)
         features = normalise(query.features, float(np.median(query.thickness)), self.weights)
         match = optimal_sequence(self.index, features, query.features[:, 7], self.weights)
-        layers = [self._layer(query, match, a, b) for a, b in match.segments]
+        gains = self._line_gains(match)
+        layers = [
+            self._layer(query, match, a, b, gain)
+            for (a, b), gain in zip(match.segments, gains, strict=True)
+        ]
         lo = np.floor(np.min([m.min(axis=0) for m, _ in layers], axis=0)) - 3
         hi = np.ceil(np.max([m.max(axis=0) for m, _ in layers], axis=0)) + 3
         shape = (int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1)
@@ -352,8 +362,32 @@ class DecoBrush(Brush):
             field, (float(lo[0]), float(lo[1])), scale, colour, segments, match, canvas_query
         )
 
-    def _layer(self, query: Query, match, a: int, b: int):
-        """One segment's ARAP-deformed mesh: ((V, 2) work positions, triangles + rest)."""
+    def _line_gains(self, match) -> list[tuple[float, float]]:
+        """Per segment, the factor its main line's width is scaled by at its first and
+        last query sample, so that two segments meet at one width: the geometric mean of
+        their half-widths where they meet (1 at the query's own ends). Exemplars of unlike
+        line weight otherwise meet in a step (the scroll) or a neck (the chain)."""
+        ends = []
+        for a, b in match.segments:
+            d = self.data[int(match.exemplar[a])]
+            m = len(d.half_width) - 1
+            ends.append(
+                [
+                    float(np.interp(np.clip(match.sample[t], 0, m), np.arange(m + 1), d.half_width))
+                    for t in (a, b)
+                ]
+            )
+        gains = [[1.0, 1.0] for _ in ends]
+        for j in range(len(ends) - 1):
+            meet = float(np.sqrt(ends[j][1] * ends[j + 1][0]))
+            gains[j][1] = meet / ends[j][1]
+            gains[j + 1][0] = meet / ends[j + 1][0]
+        return [tuple(np.clip(g, 1 / MAX_LINE_GAIN, MAX_LINE_GAIN)) for g in gains]
+
+    def _layer(self, query: Query, match, a: int, b: int, gain=(1.0, 1.0)):
+        """One segment's ARAP-deformed mesh: ((V, 2) work positions, triangles + rest);
+        its main line's width scaled by ``gain`` (first, last query sample, linear in
+        between; :meth:`_line_gains`), ornaments moved out with its edge, not scaled."""
         n = len(query)
         e = int(match.exemplar[a])
         data, samples = self.data[e], self.exemplars[e].samples
@@ -400,6 +434,14 @@ class DecoBrush(Brush):
         d = rest - spine_e
         along = (d * tan_e).sum(1)
         across = d[:, 0] * -tan_e[:, 1] + d[:, 1] * tan_e[:, 0]
+        # The main line widened by the segment's gain, what lies beyond its edge moved out
+        # with it: the shape ARAP keeps, and where the frame map lays it.
+        g = np.interp(t, [a, max(b, a + 1e-9)], gain)
+        half = np.interp(sigma, np.arange(m), data.half_width)
+        wider = np.where(np.abs(across) <= half, across * (g - 1), np.sign(across) * half * (g - 1))
+        normal_e = np.stack([-tan_e[:, 1], tan_e[:, 0]], axis=1)
+        shape = rest + wider[:, None] * normal_e / np.linalg.norm(normal_e, axis=1, keepdims=True)
+        across = across + wider
         normal_q = np.stack([-tan_q[:, 1], tan_q[:, 0]], axis=1)
         start = spine_q + along[:, None] * tan_q + across[:, None] * normal_q
         # The spine: each vertex nearest a query sample's exemplar point stays on it.
@@ -407,7 +449,7 @@ class DecoBrush(Brush):
         beta = np.clip(first + rate * (qs - a), 0, m - 1)
         anchors = cKDTree(rest).query(interp_rows(samples.x, beta))[1]
         fixed = {int(v): query.x[q] for v, q in zip(anchors, qs, strict=True)}
-        mesh = _arap(rest, triangles, start, fixed)
+        mesh = _arap(shape, triangles, start, fixed)
         return mesh, (triangles, rest, e)
 
     def _raster(self, mesh, tri, shape, origin) -> tuple[np.ndarray, ...]:
@@ -856,6 +898,26 @@ def ornament_places(
         member = labels == k
         place[member] = np.median(sigma[member & on])
     return place, labels > 0, (labels > 0) & (distance > band)
+
+
+def line_half_width(ink: np.ndarray, spine: np.ndarray) -> np.ndarray:
+    """The main line's half-width (px) at each spine sample: the distance from the sample
+    to paper, its lower quartile over :data:`LINE_WINDOW` samples (a leaf or a ring
+    joining the line widens the distance there, not the line). The last
+    :data:`LINE_WINDOW` // 2 samples at either end take the value inside them: a spine
+    ends on its line's rounded tip, whose narrowing is the end's, not the line's weight.
+
+    >>> ink = np.zeros((20, 40), bool); ink[8:13, :] = True
+    >>> line_half_width(ink, np.array([[5.0, 10.0], [20.0, 10.0], [35.0, 10.0]])).tolist()
+    [3.0, 3.0, 3.0]
+    """
+    distance = ndimage.distance_transform_edt(np.pad(ink, 1))[1:-1, 1:-1]
+    rows = np.clip(np.round(spine[:, 1]).astype(int), 0, ink.shape[0] - 1)
+    cols = np.clip(np.round(spine[:, 0]).astype(int), 0, ink.shape[1] - 1)
+    raw = np.maximum(distance[rows, cols], 0.5)
+    end = min(LINE_WINDOW // 2, (len(raw) - 1) // 2)
+    raw[:end], raw[len(raw) - end :] = raw[end], raw[len(raw) - end - 1]
+    return ndimage.percentile_filter(raw, 25, size=LINE_WINDOW, mode="nearest")
 
 
 def _grown_back(labels: np.ndarray, on: np.ndarray, sigma: np.ndarray, steps: int) -> np.ndarray:

@@ -19,7 +19,9 @@ from pipeline.runtime.deco import (
     ornament_places,
     without_specks,
 )
+from pipeline.runtime.matching import Match
 from pipeline.runtime.preview import long_queries
+from pipeline.runtime.query import make_query
 from pipeline.runtime.svg import level_set
 
 CHROMIUM = "/usr/bin/chromium"
@@ -174,6 +176,55 @@ def test_deco_patterns_match_the_exemplars(vine):
     assert s["energy_vs_warp"] < 1.0
     assert 0.6 <= s["deco_long"]["ornaments_per_1000px_ratio"] <= 1.5
     assert s["deco_all"]["detached_hairlines"] == 0
+
+
+@pytest.mark.xdist_group("builds")
+def test_segments_of_unlike_line_weight_meet_at_one_width(vine):
+    """The vine's thinnest and boldest stems laid one after the other along a straight
+    query: at the seam both segments' main lines take one half-width (the geometric mean of
+    theirs), the query's own ends keep their exemplar's; in the thin segment's deformed
+    mesh near the seam the stem is widened by its gain, and what lies beyond its edge (a
+    leaf, the paper round it) is moved out by the stem's change, not scaled."""
+    brush = DecoBrush(vine)
+    mid = [
+        float(np.median(d.half_width[len(d.half_width) // 4 : -len(d.half_width) // 4]))
+        for d in brush.data
+    ]
+    thin, bold = int(np.argmin(mid)), int(np.argmax(mid))
+    n, half_n = 40, 20
+    m_thin, m_bold = len(brush.data[thin].half_width), len(brush.data[bold].half_width)
+    samples = np.r_[
+        np.arange(m_thin // 2 - half_n, m_thin // 2), np.arange(m_bold // 2, m_bold // 2 + half_n)
+    ]
+    exemplars = np.r_[np.full(half_n, thin), np.full(half_n, bold)]
+    match = Match(np.zeros(n, int), exemplars, samples, ((0, half_n - 1), (half_n, n - 1)), 0.0)
+    (start_a, end_a), (start_b, end_b) = brush._line_gains(match)
+    hw_a = brush.data[thin].half_width[samples[half_n - 1]]
+    hw_b = brush.data[bold].half_width[samples[half_n]]
+    print(f"\nstems at the seam {hw_a:.1f} / {hw_b:.1f} px, gains {end_a:.3f} / {start_b:.3f}")
+    assert hw_b / hw_a > 1.2  # unlike enough for the check to mean something
+    assert start_a == end_b == 1.0
+    assert hw_a * end_a == pytest.approx(hw_b * start_b) == pytest.approx(np.sqrt(hw_a * hw_b))
+
+    points = np.stack([np.arange(n) * brush.spacing, np.zeros(n)], axis=1)
+    query = make_query(points, np.ones(n), brush.median_thickness, brush.spacing)
+    plain, _ = brush._layer(query, match, 0, half_n - 1)
+    wide, _ = brush._layer(query, match, 0, half_n - 1, (start_a, end_a))
+    along = np.linspace(0, n - 1, 8 * n)
+    dense = np.stack([np.interp(along, np.arange(n), query.x[:, k]) for k in (0, 1)], axis=1)
+    d_plain, d_wide = (cKDTree(dense).query(mesh)[0] for mesh in (plain, wide))
+    near_seam = np.abs(plain[:, 0] - query.x[half_n - 1, 0]) < 2 * brush.spacing
+    stem = near_seam & (d_plain > 0.3 * hw_a) & (d_plain < 0.9 * hw_a)
+    leaf = near_seam & (d_plain > 2.5 * hw_a)
+    widened = float(np.median(d_wide[stem] / d_plain[stem]))
+    moved = float(np.median(d_wide[leaf] - d_plain[leaf]))
+    print(
+        f"stem widened {widened:.3f} (gain {end_a:.3f}), leaf moved {moved:.2f} px "
+        f"(stem change {hw_a * (end_a - 1):.2f})"
+    )
+    assert stem.sum() >= 10 and leaf.sum() >= 10
+    assert widened == pytest.approx(end_a, abs=0.03)
+    assert moved == pytest.approx(hw_a * (end_a - 1), abs=0.25)
 
 
 def _ink_beyond_ends(ink: np.ndarray, spine: np.ndarray) -> tuple[int, int]:

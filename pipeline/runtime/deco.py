@@ -11,6 +11,8 @@
    exemplar segment — the whole pattern around it, leaves and curls included, not just
    the rib — with its spine vertices fixed on the query spine and every other vertex
    placed by a few local/global ARAP iterations (one sparse factorisation per segment);
+   each segment's main line scaled across the spine so that neighbours meet at one width
+   (:meth:`DecoBrush._line_gains`: exemplars of unlike line weight would meet in a step);
 3. graph cut (§4.5.3, Eq. 4.1–4.2, C = 0.02, w_c = 0.01, PyMaxflow): where two deformed
    segments overlap, the least-cost seam, which avoids cutting through ink;
 4. hierarchical coordinate synthesis (§4.5.4, Lefebvre and Hoppe): every output pixel
@@ -365,8 +367,10 @@ class DecoBrush(Brush):
     def _line_gains(self, match) -> list[tuple[float, float]]:
         """Per segment, the factor its main line's width is scaled by at its first and
         last query sample, so that two segments meet at one width: the geometric mean of
-        their half-widths where they meet (1 at the query's own ends). Exemplars of unlike
-        line weight otherwise meet in a step (the scroll) or a neck (the chain)."""
+        their half-widths where they meet (1 at the query's own ends), at most
+        :data:`MAX_LINE_GAIN` either way. §4.5.2 deforms each segment at its exemplar's
+        scale; exemplars of unlike line weight then meet in a step (the scroll) or a neck
+        (the chain)."""
         ends = []
         for a, b in match.segments:
             d = self.data[int(match.exemplar[a])]

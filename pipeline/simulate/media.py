@@ -19,9 +19,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import cKDTree
 
 from pipeline.capture.sheet import Rect
 from pipeline.colorimetry.spectra import WAVELENGTHS_NM
@@ -124,59 +124,68 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-x))
 
 
-CELLS_PER_REACH = 6
-"""Cells of :func:`within_reach`'s occupancy grid per ``reach``: finer cells pass fewer
-far points on to the k-d tree, at a larger stencil."""
-
-
-def within_reach(spine: np.ndarray, points: np.ndarray, reach: float) -> np.ndarray:
-    """True for every point within ``reach`` of a spine point (and a few beyond it).
-
-    A grid of cells ``reach / CELLS_PER_REACH`` wide marks every cell whose nearest corner
-    lies within ``reach`` of a spine point's cell, so no point within ``reach`` is missed.
-    A k-d tree answers a far point nearly as slowly as a near one (≈ 0.4 against 0.5 µs
-    here), and most of a stroke's bounding box is far from it.
-    """
-    cell = reach / CELLS_PER_REACH
-    origin = spine.min(axis=0) - reach
-    shape = (np.floor((spine.max(axis=0) + reach - origin) / cell).astype(int) + 1)[::-1]
-    r = CELLS_PER_REACH + 1
-    dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
-    gap = np.hypot(np.maximum(np.abs(dx) - 1, 0), np.maximum(np.abs(dy) - 1, 0)) * cell
-    spine_cells = np.floor((spine - origin) / cell).astype(int)
-    marked = np.zeros(shape, bool)
-    marked[
-        np.clip(spine_cells[:, 1, None] + dy[gap <= reach], 0, shape[0] - 1),
-        np.clip(spine_cells[:, 0, None] + dx[gap <= reach], 0, shape[1] - 1),
-    ] = True
-    cells = np.floor((points - origin) / cell).astype(int)
-    on_grid = np.all((cells >= 0) & (cells < shape[::-1]), axis=1)
-    near = np.zeros(len(points), bool)
-    near[on_grid] = marked[cells[on_grid, 1], cells[on_grid, 0]]
-    return near
-
-
 def spine_coordinates(
     spine: np.ndarray, points: np.ndarray, reach: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distance to a dense spine, index of the nearest spine point and side (±1) per point.
 
-    Points beyond ``reach`` get distance ``2 reach`` and index 0 (outside any stroke).
-    Only points :func:`within_reach` are looked up in the k-d tree (twice as fast, the same
-    answers).
+    Points beyond ``reach`` get distance ``2 reach`` and index 0 (outside any stroke). The
+    spine points are bucketed in square cells ``reach / 2`` wide, so every spine point
+    within ``reach`` of a point lies in the 5 × 5 cells around the point's own
+    (:func:`_nearest_in_cells`); of equally near spine points the first is taken.
     """
-    dist = np.full(len(points), 2 * reach)
-    idx = np.zeros(len(points), np.intp)
-    near = np.flatnonzero(within_reach(spine, points, reach))
-    found_dist, found_idx = cKDTree(
-        spine, leafsize=32, compact_nodes=False, balanced_tree=False
-    ).query(points[near], distance_upper_bound=reach)
-    found = np.isfinite(found_dist)  # beyond reach: outside the stroke whatever its texture
-    dist[near[found]], idx[near[found]] = found_dist[found], found_idx[found]
+    cell = reach / 2.0
+    origin = spine.min(axis=0) - reach
+    size = np.floor((spine.max(axis=0) + reach - origin) / cell).astype(np.int64) + 1
+    at = np.floor((spine - origin) / cell).astype(np.int64)
+    bucket = at[:, 1] * size[0] + at[:, 0]
+    order = np.argsort(bucket, kind="stable")
+    starts = np.searchsorted(bucket[order], np.arange(size[0] * size[1] + 1))
     tangent = np.gradient(spine, axis=0)
     tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-    rel = points - spine[idx]
-    side = np.sign(tangent[idx, 0] * rel[:, 1] - tangent[idx, 1] * rel[:, 0])
+    return _nearest_in_cells(
+        np.ascontiguousarray(spine, np.float64),
+        np.ascontiguousarray(tangent, np.float64),
+        np.ascontiguousarray(points, np.float64),
+        float(reach),
+        order,
+        starts,
+        origin,
+        float(cell),
+        size,
+    )
+
+
+@numba.njit(cache=True)
+def _nearest_in_cells(spine, tangent, points, reach, order, starts, origin, cell, size):
+    """Per point the nearest spine point within ``reach`` (distance, index) among the
+    5 × 5 buckets around the point's own (``order``: spine indices by bucket, ``starts``:
+    each bucket's first position in it), ``(2 reach, 0)`` where there is none, and the
+    side of that spine point's ``tangent`` the point lies on."""
+    n = len(points)
+    dist = np.full(n, 2.0 * reach)
+    idx = np.zeros(n, np.int64)
+    side = np.empty(n)
+    for i in range(n):
+        px, py = points[i, 0], points[i, 1]
+        cx = int(np.floor((px - origin[0]) / cell))
+        cy = int(np.floor((py - origin[1]) / cell))
+        best, found = np.inf, -1
+        for gy in range(max(cy - 2, 0), min(cy + 3, size[1])):
+            for gx in range(max(cx - 2, 0), min(cx + 3, size[0])):
+                b = gy * size[0] + gx
+                for k in range(starts[b], starts[b + 1]):
+                    j = order[k]
+                    dx = px - spine[j, 0]
+                    dy = py - spine[j, 1]
+                    d = dx * dx + dy * dy
+                    if d < best or (d == best and j < found):
+                        best, found = d, j
+        if found >= 0 and best < reach * reach:
+            dist[i] = np.sqrt(best)
+            idx[i] = found
+        j = idx[i]
+        side[i] = np.sign(tangent[j, 0] * (py - spine[j, 1]) - tangent[j, 1] * (px - spine[j, 0]))
     return dist, idx, side
 
 

@@ -39,7 +39,7 @@ from skimage.morphology import skeletonize
 from pipeline.library.reader import Library
 from pipeline.precompute.fields import oriented_neighbourhoods, signed_distance
 from pipeline.runtime.brush import Brush, Stroke
-from pipeline.runtime.deco import CLIP, DecoBrush, line_half_width
+from pipeline.runtime.deco import CLIP, DecoBrush, line_half_width, spine_depth
 from pipeline.runtime.preview import long_queries as preview_queries
 
 SAMPLES_PER_STROKE = 4000
@@ -203,7 +203,7 @@ def _sdf_of(stroke: Stroke) -> np.ndarray:
 def line_step(ink: np.ndarray, spine: np.ndarray, scale: float = 1.0) -> float:
     """The widest change of the main line's width (px ÷ ``scale``) between neighbouring
     samples of ``spine`` (px of ``ink``) over the middle 80 % of it."""
-    width = 2.0 * line_half_width(ink, spine) / scale
+    width = 2.0 * line_half_width(spine_depth(ink, spine)) / scale
     n = len(width)
     middle = width[int(0.1 * n) : max(int(0.9 * n), int(0.1 * n) + 2)]
     return float(np.abs(np.diff(middle)).max()) if len(middle) > 1 else 0.0

@@ -247,8 +247,9 @@ class DecoBrush(Brush):
         )
         sigma = along[nearest].reshape(rows.shape)
         distance = distance.reshape(rows.shape)
+        depth = spine_depth(coverage >= 0.5, s.x)
         place, ornament, off_stem = ornament_places(
-            coverage >= 0.5, s.x, (rows, cols), sigma, distance
+            coverage >= 0.5, depth, (rows, cols), sigma, distance
         )
         return _Exemplar(
             tuple(source),
@@ -262,7 +263,7 @@ class DecoBrush(Brush):
             place,
             ornament,
             off_stem,
-            line_half_width(coverage >= 0.5, s.x),
+            line_half_width(depth),
         )
 
     @cached_property
@@ -374,13 +375,7 @@ class DecoBrush(Brush):
         ends = []
         for a, b in match.segments:
             d = self.data[int(match.exemplar[a])]
-            m = len(d.half_width) - 1
-            ends.append(
-                [
-                    float(np.interp(np.clip(match.sample[t], 0, m), np.arange(m + 1), d.half_width))
-                    for t in (a, b)
-                ]
-            )
+            ends.append([float(d.half_width[int(match.sample[t])]) for t in (a, b)])
         gains = [[1.0, 1.0] for _ in ends]
         for j in range(len(ends) - 1):
             meet = float(np.sqrt(ends[j][1] * ends[j + 1][0]))
@@ -847,7 +842,7 @@ class DecoBrush(Brush):
 
 def ornament_places(
     ink: np.ndarray,
-    spine: np.ndarray,
+    depth: np.ndarray,
     grid: tuple[np.ndarray, np.ndarray],
     sigma: np.ndarray,
     distance: np.ndarray,
@@ -866,8 +861,8 @@ def ornament_places(
     ----------
     ink
         Level-0 ink mask of the exemplar.
-    spine
-        ``(m, 2)`` spine samples (x, y).
+    depth
+        ``(m,)`` each spine sample's distance to paper (:func:`spine_depth`).
     grid
         ``(rows, cols)`` of the mesh vertices.
     sigma, distance
@@ -881,10 +876,7 @@ def ornament_places(
         ornament's own, which only goes with the ornament).
     """
     rows, cols = grid
-    h, w = ink.shape
-    ends = np.round(spine).astype(np.int64)
-    depth = ndimage.distance_transform_edt(ink)
-    half = float(np.median(depth[np.clip(ends[:, 1], 0, h - 1), np.clip(ends[:, 0], 0, w - 1)]))
+    half = float(np.median(depth))
     on = ink[rows, cols]
     band = ORNAMENT_BAND * max(half, GRID)
     labels, count = ndimage.label(on & (distance > band), np.ones((3, 3)))
@@ -904,21 +896,26 @@ def ornament_places(
     return place, labels > 0, (labels > 0) & (distance > band)
 
 
-def line_half_width(ink: np.ndarray, spine: np.ndarray) -> np.ndarray:
-    """The main line's half-width (px) at each spine sample: the distance from the sample
-    to paper, its lower quartile over :data:`LINE_WINDOW` samples (a leaf or a ring
-    joining the line widens the distance there, not the line). The last
-    :data:`LINE_WINDOW` // 2 samples at either end take the value inside them: a spine
-    ends on its line's rounded tip, whose narrowing is the end's, not the line's weight.
-
-    >>> ink = np.zeros((20, 40), bool); ink[8:13, :] = True
-    >>> line_half_width(ink, np.array([[5.0, 10.0], [20.0, 10.0], [35.0, 10.0]])).tolist()
-    [3.0, 3.0, 3.0]
-    """
+def spine_depth(ink: np.ndarray, spine: np.ndarray) -> np.ndarray:
+    """Each spine sample's distance (px) to paper in ``ink``, beyond the image counting as
+    paper; ``spine`` ``(m, 2)`` is (x, y), rounded to its pixel."""
     distance = ndimage.distance_transform_edt(np.pad(ink, 1))[1:-1, 1:-1]
     rows = np.clip(np.round(spine[:, 1]).astype(int), 0, ink.shape[0] - 1)
     cols = np.clip(np.round(spine[:, 0]).astype(int), 0, ink.shape[1] - 1)
-    raw = np.maximum(distance[rows, cols], 0.5)
+    return distance[rows, cols]
+
+
+def line_half_width(depth: np.ndarray) -> np.ndarray:
+    """The main line's half-width (px) at each spine sample from its :func:`spine_depth`:
+    the lower quartile over :data:`LINE_WINDOW` samples (a leaf or a ring joining the line
+    deepens it there, not the line). The last :data:`LINE_WINDOW` // 2 samples at either
+    end take the value inside them: a spine ends on its line's rounded tip, whose
+    narrowing is the end's, not the line's weight.
+
+    >>> line_half_width(np.array([1.0, 3, 3, 3, 9, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 1])).tolist()
+    [3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0]
+    """
+    raw = np.maximum(depth, 0.5)
     end = min(LINE_WINDOW // 2, (len(raw) - 1) // 2)
     raw[:end], raw[len(raw) - end :] = raw[end], raw[len(raw) - end - 1]
     return ndimage.percentile_filter(raw, 25, size=LINE_WINDOW, mode="nearest")

@@ -17,6 +17,7 @@ from pipeline.runtime.deco import (
     _arap,
     _graph_cut,
     ornament_places,
+    spine_depth,
     without_specks,
 )
 from pipeline.runtime.matching import Match
@@ -142,7 +143,9 @@ def test_a_leaf_and_a_ring_go_whole_with_one_segment():
     )
     distance, nearest = cKDTree(dense).query(np.stack([gc.ravel(), gr.ravel()], 1))
     sigma, distance = along[nearest].reshape(gr.shape), distance.reshape(gr.shape)
-    place, ornament, off_stem = ornament_places(ink, spine, (gr, gc), sigma, distance)
+    place, ornament, off_stem = ornament_places(
+        ink, spine_depth(ink, spine), (gr, gc), sigma, distance
+    )
     on = ink[gr, gc]
     leaf_v = leaf[gr, gc] & (gr < 24)
     assert ornament[leaf_v].all() and off_stem[leaf_v].all()

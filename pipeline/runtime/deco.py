@@ -375,7 +375,8 @@ class DecoBrush(Brush):
         ends = []
         for a, b in match.segments:
             d = self.data[int(match.exemplar[a])]
-            ends.append([float(d.half_width[int(match.sample[t])]) for t in (a, b)])
+            at = np.clip(match.sample[[a, b]], 0, len(d.half_width) - 1)
+            ends.append([float(v) for v in d.half_width[at]])
         gains = [[1.0, 1.0] for _ in ends]
         for j in range(len(ends) - 1):
             meet = float(np.sqrt(ends[j][1] * ends[j + 1][0]))

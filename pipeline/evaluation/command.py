@@ -54,8 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--offsets",
         type=float,
         nargs="+",
-        default=[0.0],
-        help="deco: shifts (px) of the long queries, each shift another stroke (default 0)",
+        help="deco: shifts (px) of the long queries, each shift another stroke "
+        "(default 0 0.25 0.5 0.75 1.1 1.6)",
     )
     p.add_argument("--json", action="store_true")
 
@@ -186,12 +186,12 @@ def _runtime(args: argparse.Namespace) -> int:
 
 
 def _deco(args: argparse.Namespace) -> int:
-    from pipeline.evaluation.deco_eval import deco_report, evaluate_deco
+    from pipeline.evaluation.deco_eval import SHIFTS, deco_report, evaluate_deco
 
     libraries = _runtime_libraries(args.library, ("decorative",))
     results = []
     for library in libraries:
-        results.append(evaluate_deco(library, offsets=tuple(args.offsets)))
+        results.append(evaluate_deco(library, offsets=tuple(args.offsets or SHIFTS)))
         if not args.json:
             print(deco_report(results[-1]), flush=True)
     if args.json:

@@ -15,7 +15,9 @@ spine (the library without it), for DecoBrush and for the warp-only path
   or an end branch that turns by more than 270° (a curl, a spiral); branches shorter than
   the line's width are spurs, not ornaments.
 - ``broken_ends_per_1000px_ratio``: spurs (skeleton ends of branches shorter than the
-  line's width: notches, nubs) and the ends of fragments, per 1000 px, ÷ the exemplars',
+  line's width that end within a line width of paper: notches, nubs; not the short
+  branch a round leaf's skeleton ends in at its centre) and the ends of fragments, per
+  1000 px, ÷ the exemplars',
   both counts plus one half (so a ratio exists where the exemplars have none).
 - ``detached_hairlines``: components apart from the largest whose mean width is under
   half the exemplars' thinnest line; the exemplars' own count is reported beside it.
@@ -47,6 +49,10 @@ SAMPLES_PER_STROKE = 4000
 CURL_TURN = 1.5 * np.pi
 LONG = ("line", "sine", "zigzag_sparse")
 """The long queries (:func:`pipeline.runtime.preview.long_queries`) measured."""
+SHIFTS = (0.0, 0.25, 0.5, 0.75, 1.1, 1.6)
+"""Shifts (px along x and y) at which ``eval deco`` paints each long query by default: a
+fraction of a pixel moves the work grid under the path, and with it where a seam leaves a
+nub; over three strokes one nub moves the broken-end ratio by 0.5, over 18 by 0.09."""
 
 
 def long_queries() -> dict[str, np.ndarray]:
@@ -110,6 +116,7 @@ def shape_stats(ink: np.ndarray, line_width: float) -> dict:
     main = int(np.argmax(sizes)) + 1
     skeleton = skeletonize(ink)
     degree = _neighbour_count(skeleton)
+    depth = ndimage.distance_transform_edt(ink)
     ends = np.argwhere(skeleton & (degree == 1))
     spur_length = max(round(line_width), 3)
     ornaments = broken = 0
@@ -118,7 +125,10 @@ def shape_stats(ink: np.ndarray, line_width: float) -> dict:
         path, how = _trace(skeleton, degree, (int(r), int(c)), 4000)
         label = int(labels[r, c])
         if how == "junction" and len(path) < spur_length:
-            broken += 1  # a nub on an outline
+            # A nub on an outline ends within a line width of paper; a short branch ending
+            # deeper is the medial axis of a broad blade (a round leaf), neither a nub nor
+            # an ornament of its own.
+            broken += depth[r, c] <= line_width
             continue
         if label != main and skeleton[labels == label].sum() < 3 * spur_length:
             broken += 1  # a fragment
@@ -247,8 +257,7 @@ def evaluate_deco(
 ) -> dict:
     """Every measure of the module docstring for one decorative library (``hold_out``: how
     many exemplars to hold out in turn, default all; ``offsets``: shifts, px along x and
-    y, of the long queries, each another stroke: a fraction of a pixel moves the work
-    grid under the path, and with it where seams leave their nubs)."""
+    y, of the long queries, each another stroke, ``eval deco`` giving :data:`SHIFTS`)."""
     rng = np.random.default_rng(seed)
     hoods = _library_hoods(library)
     tree = cKDTree(np.concatenate(hoods))

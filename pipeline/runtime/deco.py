@@ -21,8 +21,10 @@
    coordinate by the centre of the best-matching oriented 5×5 exemplar neighbourhood —
    the best of the coherent candidates, or the approximate nearest neighbour over all
    exemplars where the coherent one is 5× worse (in overlaps) — and the coordinates are
-   upsampled through the Jacobians ``J_eᵀ J_q``; on the SDF where the library has one,
-   thresholded at the end;
+   upsampled through the Jacobians ``J_eᵀ J_q``; the layout's solid ink (its whole 5×5
+   neighbourhood ink) and the ink under the spine are left as laid; on the SDF where the
+   library has one, low-passed (more where synthesis moved coordinates) and thresholded
+   at the end;
 5. :meth:`DecoBrush.refine` (§4.5.5): re-synthesis inside dilated add / erase scribbles,
    every pixel outside locked.
 
@@ -90,6 +92,10 @@ SDF_SMOOTHING = 1.0
 thresholded (§4.5.4): neighbouring pixels take their distances from different exemplar
 coordinates, and a patchwork of distances is no distance field — its one-pixel
 disagreements are nubs on the outline (docs/deco.md)."""
+SEAM_SMOOTHING = 2.0
+"""Gaussian σ (work px) of that low-pass within 2 px of where synthesis moved the layout's
+coordinates: there the patches meet, and a σ of 1 leaves their disagreements as barbs and
+teeth on a stem's outline (docs/deco.md)."""
 RADIUS = 2
 ANN_DIMS, ANN_POOL = 6, 8
 _A, _B = (g.ravel() for g in np.meshgrid(*(np.arange(-RADIUS, RADIUS + 1.0),) * 2, indexing="ij"))
@@ -338,14 +344,8 @@ class DecoBrush(Brush):
         lo = np.floor(np.min([m.min(axis=0) for m, _ in layers], axis=0)) - 3
         hi = np.ceil(np.max([m.max(axis=0) for m, _ in layers], axis=0)) + 3
         shape = (int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1)
-        field = self._cut([self._raster(mesh, tri, shape, lo) for mesh, tri in layers])
-        # Correction leaves the ink under the query's spine as the layout lays it: where
-        # a thin line meets a bold one no exemplar neighbourhood fits, and the nearest
-        # one could be paper across the whole line.
-        spine = _polyline_mask(query.x - lo, shape)
-        field = self._synthesise(
-            field, levels=LEVELS, hold=spine & (self._values(field, 0) < self.level)
-        )
+        layout = self._cut([self._raster(mesh, tri, shape, lo) for mesh, tri in layers])
+        field = self._synthesise(layout, levels=LEVELS, hold=self._held(layout, query.x - lo))
         segments = tuple(
             {
                 "query_samples": [a, b],
@@ -362,8 +362,27 @@ class DecoBrush(Brush):
             query.features,
         )
         return self._painted(
-            field, (float(lo[0]), float(lo[1])), scale, colour, segments, match, canvas_query
+            field,
+            (float(lo[0]), float(lo[1])),
+            scale,
+            colour,
+            segments,
+            match,
+            canvas_query,
+            _moved(layout, field),
         )
+
+    def _held(self, field: Field, spine: np.ndarray) -> np.ndarray:
+        """The layout's ink that correction leaves as it is (§4.5.4 repairs seams'
+        outlines): ink under the query's spine (``spine``, work px) — where a thin line
+        meets a bold one no exemplar neighbourhood fits, and the nearest one could be
+        paper across the whole line — and ink whose whole 5×5 neighbourhood is ink, which
+        holds no outline to repair; where two ornaments cross (interlocking rings) or a
+        path turns a corner no exemplar has, the nearest neighbourhoods would crack a ring
+        or punch a hole there."""
+        ink = self._values(field, 0) < self.level
+        solid = ndimage.distance_transform_edt(ink) > RADIUS * np.sqrt(2)
+        return solid | (ink & _polyline_mask(spine, field.shape))
 
     def _line_gains(self, match) -> list[tuple[float, float]]:
         """Per segment, the factor its main line's width is scaled by at its first and
@@ -483,6 +502,15 @@ class DecoBrush(Brush):
         w0, w1, w2 = l0[t_idx, k_idx], l1[t_idx, k_idx], l2[t_idx, k_idx]
         src = w0[:, None] * R[t_idx, 0] + w1[:, None] * R[t_idx, 1] + w2[:, None] * R[t_idx, 2]
         rows, cols = py[t_idx, k_idx], px[t_idx, k_idx]
+        # Where a sharp turn folds the mesh over itself, a pixel takes the inkiest of the
+        # points folded onto it: the margin's paper laid over a ring would crack it.
+        cov = ndimage.map_coordinates(
+            self.data[e].coverage, [src[:, 1], src[:, 0]], order=1, mode="constant"
+        )
+        pixel = rows * shape[1] + cols
+        order = np.lexsort((-cov, pixel))
+        first = order[np.r_[True, pixel[order][1:] != pixel[order][:-1]]]
+        t_idx, src, rows, cols = t_idx[first], src[first], rows[first], cols[first]
         ex[rows, cols] = e
         X[rows, cols], Y[rows, cols] = src[:, 0], src[:, 1]
         # ω^q: the exemplar's orientation at the source carried by the triangle's rotation.
@@ -618,8 +646,8 @@ class DecoBrush(Brush):
                 r, c = rows[ok], cols[ok]
                 ex[r, c], X[r, c], Y[r, c] = e_new[ok], x_new[ok], y_new[ok]
                 values[r, c] = self._point_values(e_new[ok], x_new[ok], y_new[ok], level)
-        moved = (ex != field.exemplar) | (np.hypot(X - field.x, Y - field.y) > 0.5)
-        return Field(ex, X, Y, omega, field.seam), moved
+        out = Field(ex, X, Y, omega, field.seam)
+        return out, _moved(field, out)
 
     def _upsample(self, coarse: Field, fine: Field, level: int) -> Field:
         """Level ``level − 1`` from ``level`` (§4.5.4): each child inherits its parent's
@@ -720,18 +748,24 @@ class DecoBrush(Brush):
     # -- output ----------------------------------------------------------------------
 
     def _painted(
-        self, field, work_origin, scale, colour, segments, match, query, refinement=None
+        self, field, work_origin, scale, colour, segments, match, query, moved, refinement=None
     ) -> DecoStroke:
-        """The stroke a field paints. ``refinement`` (work px): ``(add, erase, locked,
-        before)`` bool masks and the values painted before it — paper where erased
-        whatever the field holds, ``before`` where locked, and no piece of ink the
-        scribble asked for or that reaches locked ink taken for a speck."""
+        """The stroke a field paints. ``moved`` (work px): where synthesis changed the
+        coordinates it started from (:data:`SEAM_SMOOTHING`). ``refinement`` (work px):
+        ``(add, erase, locked, before)`` bool masks and the values painted before it —
+        paper where erased whatever the field holds, ``before`` where locked, and no piece
+        of ink the scribble asked for or that reaches locked ink taken for a speck."""
         level = self.level
         values = self._values(field, 0)
         # The pieces the query's spine runs through are the stroke's own, never specks.
         keep = _polyline_mask(query.x / scale - np.array(work_origin), field.shape)
         if self.sdf:
-            values = ndimage.gaussian_filter(values, SDF_SMOOTHING, mode="nearest")
+            seams = ndimage.binary_dilation(moved, iterations=2)
+            values = np.where(
+                seams,
+                ndimage.gaussian_filter(values, SEAM_SMOOTHING, mode="nearest"),
+                ndimage.gaussian_filter(values, SDF_SMOOTHING, mode="nearest"),
+            )
         if refinement is not None:
             add, erase, locked, before = refinement
             if erase.any():  # the pattern less the erased region: an SDF's max with its own
@@ -837,6 +871,7 @@ class DecoBrush(Brush):
             stroke.segments,
             stroke.match,
             stroke.query,
+            _moved(start, refined),
             refinement=(add_w, erase_w, ~active, stroke.values),
         )
 
@@ -1074,6 +1109,13 @@ def _arap(rest: np.ndarray, triangles: np.ndarray, start: np.ndarray, fixed: dic
         rhs += anchor[:, None] * targets
         p = np.stack([solve.solve(rhs[:, 0]), solve.solve(rhs[:, 1])], axis=1)
     return p
+
+
+def _moved(before: Field, after: Field) -> np.ndarray:
+    """Pixels whose coordinate synthesis changed: another exemplar, or more than ½ px."""
+    return (after.exemplar != before.exemplar) | (
+        np.hypot(after.x - before.x, after.y - before.y) > 0.5
+    )
 
 
 def _graph_cut(IA, IB, only_a, only_b) -> np.ndarray:

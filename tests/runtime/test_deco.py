@@ -9,7 +9,14 @@ import pytest
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from pipeline.evaluation.deco_eval import evaluate_deco, shape_stats
+from pipeline.evaluation.deco_eval import (
+    SHIFTS,
+    _exemplar_shapes,
+    _sdf_of,
+    evaluate_deco,
+    shape_stats,
+)
+from pipeline.evaluation.deco_eval import long_queries as measured_queries
 from pipeline.library import load
 from pipeline.runtime.deco import (
     GRID,
@@ -107,6 +114,18 @@ def test_shape_stats_count_leaves_rings_and_curls():
     r = np.hypot(rows - 30, cols - 100)
     ring = bar | ((r > 12) & (r < 17))
     assert shape_stats(ring, 5)["ornaments"] == 2  # the bar cuts the ring into two loops
+
+
+def test_shape_stats_tell_a_nub_from_a_round_leaf():
+    """A bump on a bar's outline is a broken end; a round leaf on a stalk is not, though
+    its skeleton ends in a short branch at its centre (16 px deep in the ink)."""
+    rows, cols = np.mgrid[0:120, 0:200]
+    bar = (np.abs(rows - 40) <= 5) & (cols >= 10) & (cols <= 190)
+    bump = bar | ((np.abs(cols - 60) <= 2) & (rows >= 44) & (rows <= 49))
+    assert shape_stats(bump, 8)["broken_ends"] == 1
+    stalk = (np.abs(cols - 100) <= 6) & (rows >= 40) & (rows <= 52)
+    leaf = bar | stalk | (np.hypot(rows - 52, cols - 100) <= 18)
+    assert shape_stats(leaf, 8)["broken_ends"] == 0
 
 
 def test_specks_go_and_asked_for_ink_stays():
@@ -262,6 +281,57 @@ def test_an_exemplars_ends_come_with_the_querys_ends(vine):
 
 
 @pytest.mark.xdist_group("builds")
+def test_a_fold_of_the_mesh_keeps_its_ink(vine):
+    """Where a sharp turn folds a segment's mesh over itself, the output pixel takes the
+    inkiest of the exemplar points folded onto it, whichever triangle comes first (the
+    rasteriser before kept the last one written: paper over a ring cracked it)."""
+    brush = DecoBrush(vine)
+    coverage = brush.data[0].coverage
+    ink = np.argwhere(ndimage.binary_erosion(coverage >= 0.99, iterations=6))[0]
+    paper = np.argwhere(ndimage.binary_erosion(coverage <= 0.0, iterations=6))[0]
+    square = np.array([[0.0, 0.0], [6.0, 0.0], [6.0, 6.0], [0.0, 6.0]])
+    for first, second in ((ink, paper), (paper, ink)):
+        rest = np.concatenate([square + first[::-1] - 3, square + second[::-1] - 3])
+        mesh = np.concatenate([square + 10, square + 10])  # both laid on one place
+        triangles = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+        ex, X, Y, _ = brush._raster(mesh, (triangles, rest, 0), (30, 30), np.zeros(2))
+        inside = ex[11:16, 11:16] == 0
+        laid = ndimage.map_coordinates(coverage, [Y[11:16, 11:16], X[11:16, 11:16]], order=1)
+        assert inside.all() and (laid > 0.99).all()
+
+
+@pytest.mark.xdist_group("builds")
+def test_synthesis_leaves_the_layouts_solid_ink(vine):
+    """§4.5.4 repairs seams' outlines: along the measured long queries, no pixel of the
+    layout's ink whose whole 5×5 neighbourhood is ink gets another coordinate (before, the
+    correction moved such pixels in the seams, and the nearest neighbourhoods of a corner
+    no exemplar has could crack a ring or punch a hole), and synthesis does move pixels."""
+    brush = DecoBrush(vine)
+    runs = []
+    synthesise = brush._synthesise
+
+    def recorded(field, **kwargs):
+        out = synthesise(field, **kwargs)
+        runs.append((field, out))
+        return out
+
+    brush._synthesise = recorded
+    width = brush.median_thickness
+    moved = 0
+    for path in measured_queries().values():
+        brush.stroke(path + 2 * width, width=width)
+        layout, out = runs[-1]
+        ink = brush._values(layout, 0) < brush.level
+        solid = ndimage.distance_transform_edt(ink) > 2 * np.sqrt(2)
+        changed = (out.exemplar != layout.exemplar) | (
+            np.hypot(out.x - layout.x, out.y - layout.y) > 0.5
+        )
+        assert not (changed & solid).any()
+        moved += int(changed.sum())
+    assert moved > 100
+
+
+@pytest.mark.xdist_group("builds")
 def test_refine_smooths_a_scribble_and_locks_the_rest(vine):
     """§4.5.5: jagged scribbles added above and below the stem, at three places along it,
     come out with smoother outlines (lower spread of the outline's turning) in the median,
@@ -375,3 +445,25 @@ def test_a_pattern_along_a_long_query_is_one_piece(vine):
         stroke = brush.stroke(path + 2 * width + 0.5, width=factor * width)
         pieces = ndimage.label(stroke.coverage >= 0.5, np.ones((3, 3)))[1]
         assert pieces == 1, f"{name} at {factor} ×: {pieces} pieces"
+
+
+@pytest.mark.xdist_group("builds")
+def test_long_patterns_break_hardly_more_than_the_exemplars(vine):
+    """§4.5.4 repairs seams, and breaks nothing the layout laid whole: over the measured
+    long queries at ``eval deco``'s six shifts (18 strokes), the vine's broken ends (nubs,
+    fragments) per 1000 px of query are within the issue's 1.5 × the exemplars' (ratio
+    (ours + ½) / (exemplars' + ½)). The runtime before (correction free to turn the
+    layout's solid ink to paper, its seams' patchwork of distances low-passed as lightly
+    as the rest, a folded mesh's paper laid over its ink) left 6 here (ratio 1.55) and 10
+    on the demo's vine (1.91); now 4 and 4 (1.36)."""
+    brush = DecoBrush(vine)
+    width = brush.median_thickness
+    _, exemplars, line_width, _ = _exemplar_shapes(vine)
+    broken, length = 0, 0.0
+    for path, shift in itertools.product(measured_queries().values(), SHIFTS):
+        stroke = brush.stroke(path + 2 * width + shift, width=width)
+        broken += shape_stats(_sdf_of(stroke) < 0, line_width)["broken_ends"]
+        length += float(np.linalg.norm(np.diff(stroke.query.x, axis=0), axis=1).sum())
+    ratio = (1000 * broken / length + 0.5) / (exemplars + 0.5)
+    print(f"\nvine, 18 long strokes: {broken} broken ends, ratio {ratio:.2f}")
+    assert ratio <= 1.5

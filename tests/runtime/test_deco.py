@@ -301,37 +301,6 @@ def test_a_fold_of_the_mesh_keeps_its_ink(vine):
 
 
 @pytest.mark.xdist_group("builds")
-def test_synthesis_leaves_the_layouts_solid_ink(vine):
-    """§4.5.4 repairs seams' outlines: along the measured long queries, no pixel of the
-    layout's ink whose whole 5×5 neighbourhood is ink gets another coordinate (before, the
-    correction moved such pixels in the seams, and the nearest neighbourhoods of a corner
-    no exemplar has could crack a ring or punch a hole), and synthesis does move pixels."""
-    brush = DecoBrush(vine)
-    runs = []
-    synthesise = brush._synthesise
-
-    def recorded(field, **kwargs):
-        out = synthesise(field, **kwargs)
-        runs.append((field, out))
-        return out
-
-    brush._synthesise = recorded
-    width = brush.median_thickness
-    moved = 0
-    for path in measured_queries().values():
-        brush.stroke(path + 2 * width, width=width)
-        layout, out = runs[-1]
-        ink = brush._values(layout, 0) < brush.level
-        solid = ndimage.distance_transform_edt(ink) > 2 * np.sqrt(2)
-        changed = (out.exemplar != layout.exemplar) | (
-            np.hypot(out.x - layout.x, out.y - layout.y) > 0.5
-        )
-        assert not (changed & solid).any()
-        moved += int(changed.sum())
-    assert moved > 100
-
-
-@pytest.mark.xdist_group("builds")
 def test_refine_smooths_a_scribble_and_locks_the_rest(vine):
     """§4.5.5: jagged scribbles added above and below the stem, at three places along it,
     come out with smoother outlines (lower spread of the outline's turning) in the median,
@@ -449,21 +418,41 @@ def test_a_pattern_along_a_long_query_is_one_piece(vine):
 
 @pytest.mark.xdist_group("builds")
 def test_long_patterns_break_hardly_more_than_the_exemplars(vine):
-    """§4.5.4 repairs seams, and breaks nothing the layout laid whole: over the measured
-    long queries at ``eval deco``'s six shifts (18 strokes), the vine's broken ends (nubs,
-    fragments) per 1000 px of query are within the issue's 1.5 × the exemplars' (ratio
-    (ours + ½) / (exemplars' + ½)). The runtime before (correction free to turn the
-    layout's solid ink to paper, its seams' patchwork of distances low-passed as lightly
-    as the rest, a folded mesh's paper laid over its ink) left 6 here (ratio 1.55) and 10
-    on the demo's vine (1.91); now 4 and 4 (1.36)."""
+    """§4.5.4 repairs seams and breaks nothing the layout laid whole. Over the measured
+    long queries at ``eval deco``'s six shifts (18 strokes): no pixel of the layout's ink
+    whose whole 5×5 neighbourhood is ink gets another coordinate (the nearest
+    neighbourhoods of a corner no exemplar has could crack a ring or punch a hole), though
+    synthesis moves others; and the vine's broken ends (nubs, fragments) per 1000 px of
+    query are within the issue's 1.5 × the exemplars' (ratio (ours + ½) / (exemplars' +
+    ½)). The runtime before (correction free to turn the layout's solid ink to paper, its
+    seams' patchwork of distances low-passed as lightly as the rest, a folded mesh's
+    paper laid over its ink) left 6 here (ratio 1.55) and 10 on the demo's vine (1.91);
+    now 4 and 4 (1.36)."""
     brush = DecoBrush(vine)
+    runs = []
+    synthesise = brush._synthesise
+
+    def recorded(field, **kwargs):
+        out = synthesise(field, **kwargs)
+        runs.append((field, out))
+        return out
+
+    brush._synthesise = recorded
     width = brush.median_thickness
     _, exemplars, line_width, _ = _exemplar_shapes(vine)
-    broken, length = 0, 0.0
+    broken, length, moved = 0, 0.0, 0
     for path, shift in itertools.product(measured_queries().values(), SHIFTS):
         stroke = brush.stroke(path + 2 * width + shift, width=width)
         broken += shape_stats(_sdf_of(stroke) < 0, line_width)["broken_ends"]
         length += float(np.linalg.norm(np.diff(stroke.query.x, axis=0), axis=1).sum())
+        layout, out = runs[-1]
+        solid = ndimage.distance_transform_edt(brush._values(layout, 0) < brush.level)
+        changed = (out.exemplar != layout.exemplar) | (
+            np.hypot(out.x - layout.x, out.y - layout.y) > 0.5
+        )
+        assert not (changed & (solid > 2 * np.sqrt(2))).any()
+        moved += int(changed.sum())
     ratio = (1000 * broken / length + 0.5) / (exemplars + 0.5)
-    print(f"\nvine, 18 long strokes: {broken} broken ends, ratio {ratio:.2f}")
+    print(f"\nvine, 18 long strokes: {broken} broken ends, ratio {ratio:.2f}; {moved} px moved")
+    assert moved > 1000
     assert ratio <= 1.5

@@ -50,7 +50,7 @@ CURL_TURN = 1.5 * np.pi
 LONG = ("line", "sine", "zigzag_sparse")
 """The long queries (:func:`pipeline.runtime.preview.long_queries`) measured."""
 SHIFTS = (0.0, 0.25, 0.5, 0.75, 1.1, 1.6)
-"""Shifts (px along x and y) at which ``eval deco`` paints each long query by default: a
+"""Shifts (px along x and y) at which each long query is painted by default: a
 fraction of a pixel moves the work grid under the path, and with it where a seam leaves a
 nub; over three strokes one nub moves the broken-end ratio by 0.5, over 18 by 0.09."""
 
@@ -253,11 +253,11 @@ def evaluate_deco(
     library: Library,
     hold_out: int | None = None,
     seed: int = 0,
-    offsets: tuple[float, ...] = (0.0,),
+    offsets: tuple[float, ...] = SHIFTS,
 ) -> dict:
     """Every measure of the module docstring for one decorative library (``hold_out``: how
     many exemplars to hold out in turn, default all; ``offsets``: shifts, px along x and
-    y, of the long queries, each another stroke, ``eval deco`` giving :data:`SHIFTS`)."""
+    y, of the long queries, each another stroke)."""
     rng = np.random.default_rng(seed)
     hoods = _library_hoods(library)
     tree = cKDTree(np.concatenate(hoods))

@@ -23,6 +23,7 @@ from pipeline.runtime.deco import (
     DecoBrush,
     _arap,
     _graph_cut,
+    _moved,
     ornament_places,
     spine_depth,
     without_specks,
@@ -186,7 +187,7 @@ def test_deco_patterns_match_the_exemplars(vine):
     """Long queries and two held-out spines: DecoBrush's neighbourhoods are as near the
     exemplars' as the exemplars are to each other (≤ 1.5×), nearer than the warp's, and its
     patterns carry the exemplars' ornaments (0.6-1.5× per 1000 px), no detached hairline."""
-    result = evaluate_deco(vine, hold_out=2)
+    result = evaluate_deco(vine, hold_out=2, offsets=(0.0,))
     s = result["summary"]
     print(
         f"\nvine: energy deco {s['deco_all']['neighbourhood_energy_ratio']:.2f} "
@@ -447,9 +448,7 @@ def test_long_patterns_break_hardly_more_than_the_exemplars(vine):
         length += float(np.linalg.norm(np.diff(stroke.query.x, axis=0), axis=1).sum())
         layout, out = runs[-1]
         solid = ndimage.distance_transform_edt(brush._values(layout, 0) < brush.level)
-        changed = (out.exemplar != layout.exemplar) | (
-            np.hypot(out.x - layout.x, out.y - layout.y) > 0.5
-        )
+        changed = _moved(layout, out)
         assert not (changed & (solid > 2 * np.sqrt(2))).any()
         moved += int(changed.sum())
     ratio = (1000 * broken / length + 0.5) / (exemplars + 0.5)

@@ -215,7 +215,9 @@ def fresh_clone(target: Path) -> Path:
     """The repo's tracked and unignored files in a new git repo, with a small sample session.
 
     Two shape-like libraries (charcoal, the decorative vine), two pairs per smear and smudge
-    sheet and one pen library of one page keep the build short; every stage still runs.
+    sheet, one pen library of one page and a fixed K = 3 for the pigment library's KM model
+    keep the build short; every stage still runs. (The choice of K costs a release 10 s
+    more; tests/charts/test_stage.py releases with it, twice, and compares the bytes.)
     """
 
     def smaller_sample(params: dict) -> None:
@@ -229,6 +231,7 @@ def fresh_clone(target: Path) -> Path:
             for library in params[section].values():  # tests name the first release 0.1.0
                 library["version"] = "0.1.0"
         params["sessions"] = {"sample": params["sessions"]["sample"]}
+        params["charts"]["k"] = 3
 
     return clone_checkout(REPO, target, smaller_sample)
 

@@ -472,14 +472,16 @@ class DecoBrush(Brush):
         return mesh, (triangles, rest, e)
 
     def _raster(self, mesh, tri, shape, origin) -> tuple[np.ndarray, ...]:
-        """The deformed mesh on the work grid: exemplar, x, y, ω^q per pixel (-1: none)."""
+        """The deformed mesh on the work grid: exemplar, x, y, ω^q per pixel (-1: none),
+        and the intensity the graph cut compares (1 paper, 0 ink; :meth:`_cut`)."""
         triangles, rest, e = tri
         ex = np.full(shape, -1, np.int64)
         X = np.zeros(shape)
         Y = np.zeros(shape)
         omega = np.zeros((*shape, 2))
+        intensity = np.ones(shape)
         if len(mesh) == 0:
-            return ex, X, Y, omega
+            return ex, X, Y, omega, intensity
         P = mesh[triangles] - origin  # (T, 3, 2) output positions
         R = rest[triangles]
         lo = np.floor(P.min(axis=1)).astype(np.int64)
@@ -513,6 +515,7 @@ class DecoBrush(Brush):
         t_idx, src, rows, cols = t_idx[first], src[first], rows[first], cols[first]
         ex[rows, cols] = e
         X[rows, cols], Y[rows, cols] = src[:, 0], src[:, 1]
+        intensity[rows, cols] = 1.0 - cov[first]
         # ω^q: the exemplar's orientation at the source carried by the triangle's rotation.
         rot = _triangle_rotation(R, P)[t_idx]
         o = self.data[e].orientation
@@ -521,24 +524,13 @@ class DecoBrush(Brush):
             np.clip(np.round(src[:, 0]).astype(int), 0, o.shape[1] - 1),
         ].astype(np.float64)
         omega[rows, cols] = _rotation(rot[:, 0], rot[:, 1], oe)
-        return ex, X, Y, omega
-
-    def _intensity(self, ex, X, Y) -> np.ndarray:
-        """Lightness-like intensity (1 paper, 0 ink) of a layout's pixels."""
-        out = np.ones(ex.shape)
-        for e in _present(ex):
-            m = ex == e
-            cov = ndimage.map_coordinates(
-                self.data[e].coverage, [Y[m], X[m]], order=1, mode="constant", cval=0.0
-            )
-            out[m] = 1.0 - cov
-        return out
+        return ex, X, Y, omega, intensity
 
     def _cut(self, layers) -> Field:
         """Composite the segments' layers in order, each overlap by a graph cut (§4.5.3)."""
-        ex, X, Y, omega = (np.array(v) for v in layers[0])
+        ex, X, Y, omega, intensity = (np.array(v) for v in layers[0])
         seam = np.zeros(ex.shape, bool)
-        for b_ex, b_X, b_Y, b_omega in layers[1:]:
+        for b_ex, b_X, b_Y, b_omega, b_intensity in layers[1:]:
             a_ok, b_ok = ex >= 0, b_ex >= 0
             both = a_ok & b_ok
             take_b = b_ok & ~a_ok
@@ -546,14 +538,15 @@ class DecoBrush(Brush):
                 rows, cols = np.nonzero(ndimage.binary_dilation(both, iterations=2))
                 r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
                 win = (slice(r0, r1), slice(c0, c1))
-                IA = self._intensity(ex[win], X[win], Y[win])
-                IB = self._intensity(b_ex[win], b_X[win], b_Y[win])
-                label_b = _graph_cut(IA, IB, a_ok[win] & ~b_ok[win], b_ok[win] & ~a_ok[win])
+                label_b = _graph_cut(
+                    intensity[win], b_intensity[win], a_ok[win] & ~b_ok[win], b_ok[win] & ~a_ok[win]
+                )
                 take_b[win] |= label_b & b_ok[win]
                 seam[win] |= both[win]
             ex = np.where(take_b, b_ex, ex)
             X, Y = np.where(take_b, b_X, X), np.where(take_b, b_Y, Y)
             omega = np.where(take_b[..., None], b_omega, omega)
+            intensity = np.where(take_b, b_intensity, intensity)
         return Field(ex, X, Y, omega, ndimage.binary_dilation(seam, iterations=2))
 
     # -- coordinate synthesis (§4.5.4) -------------------------------------------------

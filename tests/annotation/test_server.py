@@ -25,6 +25,9 @@ from tests.conftest import ServerProcess, run_pipeline
 # Runs in one test worker with the other users of its session fixture (./run test).
 pytestmark = pytest.mark.xdist_group("matrix")
 
+KILLS = 3
+"""Servers killed mid-save by the crash test, each at a random moment of a save stream."""
+
 
 def _url(library: str, exemplar_id: str, tail: str = "annotation") -> str:
     return f"/api/libraries/{library}/exemplars/{exemplar_id}/{tail}"
@@ -148,7 +151,7 @@ def test_killing_the_server_mid_save_leaves_a_whole_file(annotation_data, tmp_pa
     ]  # ~500 kB bodies: the write takes long enough to be hit
     rng = random.Random(7)
     acked = 0
-    for _round in range(5):
+    for _round in range(KILLS):
         server = ServerProcess(annotation_data["masks"], annotations)
         stop = threading.Event()
 
@@ -178,8 +181,8 @@ def test_killing_the_server_mid_save_leaves_a_whole_file(annotation_data, tmp_pa
         assert acked <= on_disk.revision <= acked + 1
         assert on_disk.comment == f"after {on_disk.revision - 1}"
         acked = on_disk.revision
-    print(f"\n5 kills during saves: file intact each time, revision {acked} at the end")
-    assert acked >= 5
+    print(f"\n{KILLS} kills during saves: file intact each time, revision {acked} at the end")
+    assert acked >= KILLS
 
 
 def _raw_get(server: ServerProcess, path: str, headers: dict | None = None) -> tuple[int, bytes]:

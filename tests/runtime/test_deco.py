@@ -295,7 +295,7 @@ def test_a_fold_of_the_mesh_keeps_its_ink(vine):
         rest = np.concatenate([square + first[::-1] - 3, square + second[::-1] - 3])
         mesh = np.concatenate([square + 10, square + 10])  # both laid on one place
         triangles = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
-        ex, X, Y, _ = brush._raster(mesh, (triangles, rest, 0), (30, 30), np.zeros(2))
+        ex, X, Y, _, _ = brush._raster(mesh, (triangles, rest, 0), (30, 30), np.zeros(2))
         inside = ex[11:16, 11:16] == 0
         laid = ndimage.map_coordinates(coverage, [Y[11:16, 11:16], X[11:16, 11:16]], order=1)
         assert inside.all() and (laid > 0.99).all()

@@ -20,6 +20,7 @@ from pipeline.evaluation.deco_eval import long_queries as measured_queries
 from pipeline.library import load
 from pipeline.runtime.deco import (
     GRID,
+    RADIUS,
     DecoBrush,
     _arap,
     _graph_cut,
@@ -449,7 +450,7 @@ def test_long_patterns_break_hardly_more_than_the_exemplars(vine):
         layout, out = runs[-1]
         solid = ndimage.distance_transform_edt(brush._values(layout, 0) < brush.level)
         changed = _moved(layout, out)
-        assert not (changed & (solid > 2 * np.sqrt(2))).any()
+        assert not (changed & (solid > RADIUS * np.sqrt(2))).any()
         moved += int(changed.sum())
     ratio = (1000 * broken / length + 0.5) / (exemplars + 0.5)
     print(f"\nvine, 18 long strokes: {broken} broken ends, ratio {ratio:.2f}; {moved} px moved")

@@ -6,7 +6,10 @@ exemplars' own, each measured the same way on lightness L* where coverage exceed
 
 - ``hf``: standard deviation of the high-pass residual ``L − G_σ=2 px * L``;
 - ``anisotropy``: gradient energy along the stroke over gradient energy across it (a rib
-  stretched along the path has almost none along);
+  stretched along the path has almost none along), with derivative filters whose energy
+  does not depend on how the stroke lies on the pixel grid (``gradient``); and the same
+  ``RIM`` px or more inside the measured pixels (``interior_anisotropy``: the texture
+  without the outline, whose slope against the spine is the stroke's shape);
 - ``correlation_length``: the lag (px, along the stroke) at which the autocorrelation of
   the residual falls below 0.5;
 - ``longest_repeat_run`` / ``max_uses_of_one_sample``: how often the matching reused one
@@ -24,7 +27,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import gaussian_filter, map_coordinates
+from scipy.ndimage import binary_erosion, correlate1d, gaussian_filter, map_coordinates
 from scipy.spatial import cKDTree
 
 from pipeline.geometry import resample_polyline, unit_tangents
@@ -46,6 +49,12 @@ TANGENT_DENSITY = 8
 """Points per path sample where the nearest point on the path is looked up."""
 MASK_THRESHOLD = 0.4
 """Coverage that counts as painted for the hold-one-out IoU (the mask stage's threshold)."""
+RIM = 3
+"""Depth (px) of the outline's band left out of ``interior_anisotropy``."""
+FARID_PREFILTER = np.array([0.037659, 0.249153, 0.426375, 0.249153, 0.037659])
+FARID_DERIVATIVE = np.array([0.109604, 0.276691, 0.0, -0.276691, -0.109604])
+"""Farid and Simoncelli's 5-tap interpolator and derivative (2004, Table I): the pair whose
+gradient direction least depends on the direction of an image's structure."""
 
 
 @dataclass(frozen=True)
@@ -55,12 +64,30 @@ class Texture:
     hf: float
     hf_thirds: tuple[float, float, float]
     anisotropy: float
+    interior_anisotropy: float
     correlation_length: float
 
 
 def measured_pixels(coverage: np.ndarray, s: np.ndarray) -> np.ndarray:
     """The pixels whose texture is measured: covered more than ``COVERED``, on the stroke."""
     return (coverage > COVERED) & np.isfinite(s)
+
+
+def gradient(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(d/dy, d/dx)`` of an image by the separable 5-tap filters of Farid and Simoncelli.
+
+    Central differences (``np.gradient``) weigh the grain's finest detail by its direction
+    on the grid: the same watercolour stroke painted along 0° and 45° reads an along/across
+    energy of 0.040 and 0.030, and exemplars lie on their sheets at any angle.
+
+    >>> y, x = np.mgrid[0:9, 0:9].astype(float)
+    >>> [round(float(g[4, 4]), 3) for g in gradient(2 * x + y)]
+    [1.0, 2.0]
+    """
+    derivative = FARID_DERIVATIVE[::-1] / np.abs(FARID_DERIVATIVE @ np.arange(-2, 3))
+    dy = correlate1d(correlate1d(image, derivative, axis=0), FARID_PREFILTER, axis=1)
+    dx = correlate1d(correlate1d(image, derivative, axis=1), FARID_PREFILTER, axis=0)
+    return dy, dx
 
 
 def texture(L: np.ndarray, coverage: np.ndarray, s: np.ndarray, tangent: np.ndarray) -> Texture:
@@ -86,12 +113,17 @@ def texture(L: np.ndarray, coverage: np.ndarray, s: np.ndarray, tangent: np.ndar
     for lo, hi in ((0.0, 1 / 3), (1 / 3, 2 / 3), (2 / 3, 1.0 + 1e-9)):
         part = mask & (s >= lo) & (s < hi)
         thirds.append(float(residual[part].std()) if part.sum() >= 20 else float("nan"))
-    gy, gx = np.gradient(L)
-    tx, ty = tangent[..., 0][mask], tangent[..., 1][mask]
-    along = gx[mask] * tx + gy[mask] * ty
-    across = -gx[mask] * ty + gy[mask] * tx
-    anisotropy = float((along**2).sum() / max((across**2).sum(), 1e-12))
-    return Texture(hf, tuple(thirds), anisotropy, _correlation_length(residual, mask, tangent))
+    gy, gx = gradient(L)
+    along = gx * tangent[..., 0] + gy * tangent[..., 1]
+    across = -gx * tangent[..., 1] + gy * tangent[..., 0]
+    inside = binary_erosion(mask, iterations=RIM)
+
+    def ratio(where: np.ndarray) -> float:
+        return float((along[where] ** 2).sum() / max((across[where] ** 2).sum(), 1e-12))
+
+    interior = ratio(inside) if inside.sum() >= 20 else float("nan")
+    correlation = _correlation_length(residual, mask, tangent)
+    return Texture(hf, tuple(thirds), ratio(mask), interior, correlation)
 
 
 def _correlation_length(residual: np.ndarray, mask: np.ndarray, tangent: np.ndarray) -> float:
@@ -194,6 +226,9 @@ def _query_row(name: str, factor: float, tapered: bool, stroke: Stroke, ref: Tex
         "max_uses_of_one_sample": uses,
         "hf_ratio": [t / ref.hf for t in measured.hf_thirds],
         "anisotropy_log_ratio": abs(float(np.log(measured.anisotropy / ref.anisotropy))),
+        "interior_anisotropy_log_ratio": abs(
+            float(np.log(measured.interior_anisotropy / ref.interior_anisotropy))
+        ),
         "correlation_length_ratio": measured.correlation_length / ref.correlation_length,
     }
 
@@ -208,6 +243,7 @@ def evaluate_library(library: Library, progress: bool = False) -> dict:
         float(np.median([t.hf for t in textures])),
         (np.nan, np.nan, np.nan),
         float(np.median([t.anisotropy for t in textures])),
+        float(np.nanmedian([t.interior_anisotropy for t in textures])),
         float(np.median([t.correlation_length for t in textures])),
     )
     brush = Brush(library)
@@ -234,12 +270,16 @@ def evaluate_library(library: Library, progress: bool = False) -> dict:
         "max_uses_of_one_sample": max(r["max_uses_of_one_sample"] for r in rows),
         "hf_ratio": {part: float(np.nanmedian(thirds[:, k])) for k, part in enumerate(PARTS)},
         "anisotropy_log_ratio": float(np.median([r["anisotropy_log_ratio"] for r in rows])),
+        "interior_anisotropy_log_ratio": float(
+            np.nanmedian([r["interior_anisotropy_log_ratio"] for r in rows])
+        ),
         "correlation_length_ratio": float(np.median([r["correlation_length_ratio"] for r in rows])),
         "hold_one_out_iou_median": float(np.median(ious)),
         "hold_one_out_iou_min": float(np.min(ious)),
         "exemplars": {
             "hf": ref.hf,
             "anisotropy": ref.anisotropy,
+            "interior_anisotropy": ref.interior_anisotropy,
             "correlation_length_px": ref.correlation_length,
         },
         "queries": rows,
@@ -254,6 +294,7 @@ def report_line(result: dict) -> str:
         f"  uses {result['max_uses_of_one_sample']}"
         f"  hf {hf['first']:.2f}/{hf['middle']:.2f}/{hf['last']:.2f}"
         f"  anisotropy |log| {result['anisotropy_log_ratio']:.2f}"
+        f" (interior {result['interior_anisotropy_log_ratio']:.2f})"
         f"  correlation length {result['correlation_length_ratio']:.2f}"
         f"  hold-one-out IoU {result['hold_one_out_iou_median']:.3f}"
     )

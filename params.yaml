@@ -61,7 +61,7 @@ pigments:
 smears:
   smear: {session: sample, captures: smear-red-blue, version: 0.1.2}
 smudges:
-  smudge: {session: sample, captures: smudge-blue, version: 0.1.2}
+  smudge: {session: sample, captures: smudge-blue, version: 0.1.3}
 
 # Pen libraries (kind pen, HelpingHand §2): each from a folder of recordings
 # (raw/pen/<artist>/ for an artist's own pages, drawn on the annotation server's /pen page or

@@ -60,6 +60,9 @@ V_BINS = 8
 """Bins across the stroke (over |v| ≤ 0.8) of the seam profiles."""
 TV_BINS = 16
 """Bins along and across Ψ of a smudge's pigment for its anisotropy."""
+MIN_BIN_PIXELS = 3
+"""Pixels a bin of the anisotropy or of a fall-off profile needs to count (fewer: a few
+pixels at Ψ's edges, or the photo's noise)."""
 FALLOFF_BINS = 20
 """Bins of a smudge's pigment profiles across the tool and along Ψ."""
 END_T = 2.5
@@ -185,7 +188,11 @@ def smear_scene(brush: Brush, smear: Interaction, library: Library, angle_deg: f
 def tv_anisotropy(density: np.ndarray, t: np.ndarray, v: np.ndarray) -> float:
     """Along-motion ÷ across-motion gradient energy of ``density`` binned on (t, v) of Ψ
     (:data:`TV_BINS` square bins over t ∈ [1, 2], |v| ≤ :data:`CORE_V`): the deposit's
-    structure in the stroke's own coordinates, whatever the scene's scale and angle."""
+    structure in the stroke's own coordinates, whatever the scene's scale and angle.
+
+    Only the rows of bins past the densest (in Ψ's first half) are measured: the pigment's
+    fade along the motion and its streaks, not its rise from the bar's edge, which a painted
+    bar's sharp edge shows on the paper and a photographed bar's blurred edge hides."""
     it = np.floor((t - 1.0) * TV_BINS).astype(int)
     iv = np.floor((v + CORE_V) / (2 * CORE_V) * TV_BINS).astype(int)
     keep = (it >= 0) & (it < TV_BINS) & (iv >= 0) & (iv < TV_BINS)
@@ -193,7 +200,9 @@ def tv_anisotropy(density: np.ndarray, t: np.ndarray, v: np.ndarray) -> float:
     count = np.bincount(flat, minlength=TV_BINS**2).reshape(TV_BINS, TV_BINS)
     mean = np.bincount(flat, density[keep], TV_BINS**2).reshape(TV_BINS, TV_BINS)
     mean = mean / np.maximum(count, 1)
-    ok = count > 0
+    ok = count >= MIN_BIN_PIXELS
+    rows = np.where(ok.any(axis=1), (mean * ok).sum(axis=1) / np.maximum(ok.sum(axis=1), 1), -1)
+    ok[: min(int(np.argmax(rows)) + 1, TV_BINS // 2)] = False
     along = np.diff(mean, axis=0)[ok[1:] & ok[:-1]]
     across = np.diff(mean, axis=1)[ok[:, 1:] & ok[:, :-1]]
     if len(along) < TV_BINS or len(across) < TV_BINS:
@@ -213,9 +222,9 @@ def falloff(position: np.ndarray, density: np.ndarray, lo: float, hi: float) -> 
     centres = (edges[:-1] + edges[1:]) / 2
     # Past the last bin with pixels (the trace ends: nothing was laid there) the profile
     # is 0; empty bins before it are gaps, left out.
-    ok = count >= 3
+    ok = count >= MIN_BIN_PIXELS
     ok[np.arange(FALLOFF_BINS) > np.flatnonzero(ok).max(initial=-1)] = True
-    centres, profile = centres[ok], np.where(count[ok] >= 3, profile[ok], 0.0)
+    centres, profile = centres[ok], np.where(count[ok] >= MIN_BIN_PIXELS, profile[ok], 0.0)
     if len(profile) < 4 or profile.max() <= 0:
         raise ValueError("too few pixels with pigment for a fall-off profile")
     crossed = []

@@ -11,9 +11,10 @@ are dropped. Per region:
   the background under F (channel 1) and around it (channel 2);
 - **warping** (§3.7.3): Ω of the exemplar and of the region each have an entry and an
   exit edge, the polylines p1–p5–p2 and p3–p6–p4 — oblique or curved wherever F does not
-  cross B square. Both are sampled per v bin; the exemplar's operator is resampled on
-  (t, v) of its Π, t running 0 → 1 across Ω from its entry to its exit at that v and
-  1 → 2 across Ψ from there to u(p7), and mapped so onto the region, whose Ψ ends
+  cross B square. Both are sampled per v bin; each (t, v) of the exemplar's Π, t running
+  0 → 1 across Ω from its entry to its exit at that v and 1 → 2 across Ψ from there to
+  u(p7), is mapped to the exemplar pixels there, and the region's (t, v) so onto the
+  exemplar's operator, read at its own pixels; the region's Ψ ends
   ``L_Ψ = L_Ω · L_Ψ,e / L_Ω,e`` past its Ω (u spans between p5, p6, p7); v onto v;
 - **colour integration** (§3.7.4): ``C_b`` at (u, v) is the mean of the region's painted
   canvas colours at the same v and smaller u, weighted ``1 / (du + ε)``, ε = 0.06;
@@ -44,7 +45,7 @@ from pipeline.morphology import fill_holes
 from pipeline.runtime.query import REACH
 
 GRID_U, GRID_V = 64, 16
-"""Resolution of an exemplar's operator resampled on (u, v) of its Π."""
+"""Resolution of the map from (t, v) of an exemplar's Π to its pixels."""
 QUERY_V_BINS = 16
 """Bins across a query stroke for overlap occupancy and colour integration."""
 QUERY_BIN_PX = 2.0
@@ -149,20 +150,22 @@ def across_omega(
 
 @dataclass(frozen=True)
 class InteractionOperator:
-    """One exemplar ready to warp: its operator on a ``(GRID_U, GRID_V)`` grid over Π.
+    """One exemplar ready to warp: its operator image and where in it each (t, v) of Π lies.
 
     ``u_spans`` = (u(p5), u(p6), u(p7)) of the exemplar's foreground; ``entry`` and ``exit``
-    Ω's edges per v bin (:func:`omega_edges`); ``grid[i, j]`` is the mean operator at
-    ``t = 2 (i + ½) / GRID_U`` (:func:`across_omega`) and
-    ``v = −1 + (j + ½) · 2 / GRID_V``; ``attenuation`` likewise (ones for smears);
-    ``feature`` the §3.7.2 matching feature.
+    Ω's edges per v bin (:func:`omega_edges`); ``where[:, i, j]`` is the mean (row, column)
+    of the exemplar's pixels at ``t = 2 (i + ½) / GRID_U`` (:func:`across_omega`) and
+    ``v = −1 + (j + ½) · 2 / GRID_V``: a smooth map, so the operator and the attenuation
+    mask (ones for smears) are read at the photo's own pixels, streaks and all, instead of
+    averaged into bins; ``feature`` the §3.7.2 matching feature.
     """
 
     id: str
     u_spans: tuple[float, float, float]
     entry: np.ndarray
     exit: np.ndarray
-    grid: np.ndarray
+    where: np.ndarray
+    operator: np.ndarray
     attenuation: np.ndarray
     feature: np.ndarray
 
@@ -201,11 +204,12 @@ def operator_of(exemplar: Exemplar) -> InteractionOperator:
     entry, exit_ = omega_edges(u[omega], v[omega], spans[:2], GRID_V)
     at_u = across_omega(u[pi], v[pi], entry, exit_, spans[2]) / 2
     at_v = (v[pi] + 1) / 2
-    grid = _binned_mean(at_u, at_v, exemplar.operator[pi].astype(np.float64))
+    where = np.stack([_binned_mean(at_u, at_v, k.astype(np.float64)) for k in np.nonzero(pi)])
+    operator = exemplar.operator.astype(np.float32)
     try:
-        attenuation = _binned_mean(at_u, at_v, exemplar.array("attenuation")[pi].astype(float))
+        attenuation = exemplar.array("attenuation").astype(np.float32)
     except KeyError:
-        attenuation = np.ones((GRID_U, GRID_V))
+        attenuation = np.ones_like(operator)
     fg = details["foreground"]
     direction = _spine_direction(np.asarray(fg["spine"]), np.asarray(fg["u"]), *spans[:2])
     background = exemplar.array("background").astype(bool)
@@ -215,7 +219,9 @@ def operator_of(exemplar: Exemplar) -> InteractionOperator:
     feature = square_feature(
         background & foreground, background & ~foreground & near, omega, direction
     )
-    return InteractionOperator(exemplar.id, tuple(spans), entry, exit_, grid, attenuation, feature)
+    return InteractionOperator(
+        exemplar.id, tuple(spans), entry, exit_, where, operator, attenuation, feature
+    )
 
 
 @dataclass(frozen=True)
@@ -357,14 +363,15 @@ def tool_fade(u: np.ndarray, v: np.ndarray, op: InteractionOperator, crossing: C
 
 def warp_operator(
     op: InteractionOperator,
-    grids: tuple[np.ndarray, ...],
+    images: tuple[np.ndarray, ...],
     u: np.ndarray,
     v: np.ndarray,
     crossing: Crossing,
     beyond: float = 0.0,
 ) -> list[np.ndarray]:
-    """Exemplar grids sampled at query (u, v) through Ω's edges (0 outside Π_q), and up to
-    ``beyond`` of Ψ's length past Ψ's end, where they hold their values at Ψ's end."""
+    """Exemplar images (the operator, the attenuation mask) read at the exemplar pixel of
+    each query (u, v) through Ω's edges (0 outside Π_q), and up to ``beyond`` of Ψ's length
+    past Ψ's end, where they hold their values at Ψ's end."""
     end = trailing_end(op, crossing)
     known = np.nan_to_num(u, nan=-1.0)
     near = (np.abs(np.nan_to_num(v, nan=2.0)) <= 1.0) & (known >= crossing.entry.min())
@@ -374,10 +381,11 @@ def warp_operator(
     inside = (t >= 0.0) & (t <= 2.0 + beyond)
     where = np.flatnonzero(near)[inside]
     at = [t[inside] / 2 * GRID_U - 0.5, (v[near][inside] + 1) / 2 * GRID_V - 0.5]
+    pixels = [ndimage.map_coordinates(k, at, order=1, mode="nearest") for k in op.where]
     out = []
-    for grid in grids:
+    for image in images:
         values = np.zeros(u.shape)
-        values.flat[where] = ndimage.map_coordinates(grid, at, order=1, mode="nearest")
+        values.flat[where] = ndimage.map_coordinates(image, pixels, order=1, mode="nearest")
         out.append(values)
     return out
 
@@ -431,14 +439,14 @@ class Interaction:
             op = self.choose(crossing)
             taken = None
             if self.kind == "smudge":
-                grids = (op.grid, op.attenuation)
-                moved, fade = warp_operator(op, grids, u, v, crossing, beyond=END_FADE)
+                images = (op.operator, op.attenuation)
+                moved, fade = warp_operator(op, images, u, v, crossing, beyond=END_FADE)
                 inside = fade > 0  # Π_q's pixels: warp_operator leaves 0 elsewhere
                 fade[inside] *= tool_fade(u[inside], v[inside], op, crossing)
                 alpha = np.clip(moved, 0.0, 1.0) * fade
                 taken = np.clip(-moved, 0.0, 1.0) * fade
             else:
-                (alpha,) = warp_operator(op, (op.grid,), u, v, crossing)
+                (alpha,) = warp_operator(op, (op.operator,), u, v, crossing)
             colour = np.zeros((*u.shape, 3))
             colour[bins.on] = crossing.background_Lab[bins.iu[bins.on], bins.iv[bins.on]]
             out.append(Region(crossing, op.id, np.clip(alpha, 0.0, 1.0), colour, taken))

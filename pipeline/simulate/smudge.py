@@ -7,10 +7,14 @@ A share ``m`` of the pigment is picked up and set down progressively further alo
 the carried paint thins out exponentially over ``δ`` (weights ``w_k ∝ exp(−t_k / δ)``),
 and the finger is clean before it touched down (no source behind the path's start). ``m``
 follows the finger's pressure: full on its centre line, a fifth at its soft-edged sides,
-ramping in and out over its first and last millimetres, so a smudge has soft sides and a
-fading tail. The sheet is photographed *before* and *after* the smudge, the camera moved
-in between (another pose and exposure). The truth holds the density before and after and
-the moved pigment ``D1 − D0`` per pixel (cell px at the truth resolution).
+ramping in and out over its first and last millimetres, and uneven across the finger (its
+ridges and the paint's grip: ``ridges``, fixed across the footprint for the whole pass),
+so a smudge lifts and lays its paint in streaks along the motion; the finger's contact
+narrows as it lifts off (``LIFT_SHARE``), so the wipe tapers towards its fading tail. The sheet
+is photographed *before* and *after* the smudge, the camera moved in between (another
+pose and exposure). The truth holds the density before and after and the moved pigment
+``D1 − D0`` per pixel (cell px at the truth resolution), and each pair's ridge waves and
+contact at touch-down and lift-off.
 """
 
 from __future__ import annotations
@@ -37,6 +41,15 @@ TOUCH_MM = 2.0
 """Length over which the finger's pressure ramps up after touch-down and down before lift-off."""
 FINGER_EDGE_MM = 0.6
 """The finger's footprint fades out over twice this at its sides."""
+LIFT_SHARE, LIFT_CONTACT = 0.55, 0.55
+"""The finger's contact narrows over the last ``LIFT_SHARE`` of its path to ``LIFT_CONTACT``
+of its width as it lifts off."""
+RIDGE_WAVES = 5
+"""Sinusoids across the finger whose sum is its uneven pressure (``SmudgePair.ridges``)."""
+RIDGE_CYCLES = (1.0, 4.0)
+"""Their frequencies, cycles per unit of v (streaks 0.75–5 mm apart on a 6–10 mm finger)."""
+RIDGE_AMPLITUDE = 0.25
+"""Each wave's amplitude, relative to the finger's mean pressure."""
 
 
 @dataclass(frozen=True)
@@ -50,6 +63,14 @@ class SmudgePair:
     strength: float
     drag_mm: float
     paint: str
+    ridge_waves: tuple[tuple[float, float, float], ...] = ()
+    """Frequency (cycles per unit v), phase and amplitude of each wave of :meth:`ridges`."""
+
+    def ridges(self, v: np.ndarray) -> np.ndarray:
+        """The finger's relative pressure across its footprint (mean 1, at least 0.15)."""
+        f, phase, a = np.asarray(self.ridge_waves, dtype=float).reshape(-1, 3).T
+        waves = a[None] * np.sin(2 * np.pi * f[None] * v[:, None] + phase[None])
+        return np.clip(1.0 + waves.sum(axis=1), 0.15, 1.8)
 
     def density(self, points_mm: np.ndarray, after: bool) -> np.ndarray:
         """Pigment density (0 paper … 1 the full stroke) at points, before or after."""
@@ -75,7 +96,7 @@ class SmudgePair:
             carried += w_k * source * (s >= t_k)
         ramp = np.clip(np.minimum(s, length - s) / TOUCH_MM, 0.0, 1.0)
         pressure = (1.0 - 0.8 * np.clip(v, -1.0, 1.0) ** 2) * (3 - 2 * ramp) * ramp * ramp
-        m = self.strength * tool[under] * pressure
+        m = self.strength * tool[under] * pressure * self.ridges(v)
         after = d0.copy()
         after[under] = (1.0 - m) * d0[under] + m * carried
         return after
@@ -124,18 +145,19 @@ def smudge_pairs(cells: tuple[Rect, ...], rng: np.random.Generator, paint: str =
         c, s = np.cos(angle), np.sin(angle)
         d = np.array([c * tangent[0] - s * tangent[1], s * tangent[0] + c * tangent[1]])
         t = np.arange(-10.0, 10.0 + SPINE_STEP_MM / 2, SPINE_STEP_MM)
-        tool = StrokeGeometry(mid + t[:, None] * d, np.ones(len(t)), float(rng.uniform(6.0, 10.0)))
-        pairs.append(
-            SmudgePair(
-                k + 1,
-                cell,
-                background,
-                tool,
-                float(rng.uniform(0.4, 0.8)),
-                float(rng.uniform(3.0, 7.0)),
-                paint,
+        lifting = np.clip((t - t[0]) / (t[-1] - t[0]) - 1.0 + LIFT_SHARE, 0.0, None) / LIFT_SHARE
+        contact = 1.0 - (1.0 - LIFT_CONTACT) * (3 - 2 * lifting) * lifting * lifting
+        tool = StrokeGeometry(mid + t[:, None] * d, contact, float(rng.uniform(6.0, 10.0)))
+        strength, drag = float(rng.uniform(0.4, 0.8)), float(rng.uniform(3.0, 7.0))
+        ridge_waves = tuple(
+            (float(f), float(phase), RIDGE_AMPLITUDE)
+            for f, phase in zip(
+                rng.uniform(*RIDGE_CYCLES, RIDGE_WAVES),
+                rng.uniform(0.0, 2 * np.pi, RIDGE_WAVES),
+                strict=True,
             )
         )
+        pairs.append(SmudgePair(k + 1, cell, background, tool, strength, drag, paint, ridge_waves))
     return pairs
 
 
@@ -161,5 +183,7 @@ def pair_truth(pair: SmudgePair, truth_dir, stem: str, px_per_mm: float, write_p
         "moved_encoding": "png value v: moved = 2 v - 1",
         "strength": round(pair.strength, 6),
         "drag_mm": round(pair.drag_mm, 6),
+        "ridge_waves": [[round(x, 6) for x in wave] for wave in pair.ridge_waves],
+        "contact": [round(float(c), 6) for c in pair.tool.pressure[[0, -1]]],
         "paint": pair.paint,
     }

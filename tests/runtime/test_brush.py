@@ -316,17 +316,20 @@ def test_smear_across_two_bars_composites_them_in_u_order(libraries):
     assert shares[1] > shares[0] and shares[1] > 0.05
 
 
-def _steepest(Lab: np.ndarray) -> np.ndarray:
-    """ΔE76 per px of the steepest change at each pixel."""
-    gy, gx = np.gradient(Lab, axis=(0, 1))
-    return np.sqrt((gy**2).sum(axis=-1) + (gx**2).sum(axis=-1))
+def _steepest_fall(distance_px: np.ndarray, values: np.ndarray) -> float:
+    """The steepest fall per px of the mean of ``values`` in 1-px bins of ``distance_px``:
+    an edge's sharpness, whatever streaks run across the bins."""
+    bins = np.floor(distance_px - distance_px.min()).astype(int)
+    profile = np.bincount(bins, values) / np.maximum(np.bincount(bins), 1)
+    return float(max(-np.diff(profile).min(), 0.0))
 
 
 def test_smudge_lays_the_crossed_paint_beyond_it(libraries):
     """A clean tool across a blue bar (§3.7.6): the paper before the bar untouched; the bar
     wiped under the tool by the share its exemplar's photos lost; blue pigment laid beyond
     it, faded at the tool's edges by the attenuation mask and out to nothing at its sides
-    and far end (no step where the exemplar's trace was cut)."""
+    and far end (no step where the exemplar's trace was cut; the streaks the finger drew
+    along the motion are the exemplar's, and the profiles average along them)."""
     brush, smudge = Brush(libraries["charcoal"]), Interaction(libraries["smudge"])
     canvas = bar_canvas(brush)
     paper = canvas.Lab[0, 0].copy()
@@ -346,9 +349,10 @@ def test_smudge_lays_the_crossed_paint_beyond_it(libraries):
     laid = canvas.Lab[beyond & (across < 15)]
     centre = changed[beyond & (across < 15)].mean()
     edge = changed[beyond & (across > 26)].mean()
-    steepest = _steepest(canvas.Lab)
-    sides = steepest[(cols > 305) & (cols < 420) & (across > 18) & (across < 40)].max()
-    far_end = steepest[(cols > 340) & (across < 15)].max()
+    side = (cols > 305) & (cols < 420) & (across > 18) & (across < 40)
+    sides = _steepest_fall(across[side], changed[side])
+    end = (cols > 340) & (across < 15)
+    far_end = _steepest_fall(along[end] * np.hypot(*d), changed[end])
     # The wipe: the share of the bar's paint lifted off in the tool's core, from L*.
     core = solid & (np.abs(cols - 250) < 30) & (across < 15)
     lifted = (canvas.Lab[core, 0] - before[core, 0]) / (paper[0] - before[core, 0])
@@ -361,9 +365,9 @@ def test_smudge_lays_the_crossed_paint_beyond_it(libraries):
         f"\nsmudge across a blue bar with {used[0]}: max change ahead {changed[ahead].max():.2e}, "
         f"off the tool {changed[~tool & (before[..., 0] > 99)].max():.2e}; beyond the bar b* "
         f"{laid[:, 2].mean():.1f} (paper {paper[2]:.1f}); ΔE at the tool's centre "
-        f"{centre:.2f}, at its edges {edge:.2f}; steepest ΔE/px at its sides {sides:.2f}, at "
-        f"its far end {far_end:.2f}; share of the bar lifted {lifted.mean():.3f} (the "
-        f"exemplar's photos: {photographed:.3f})"
+        f"{centre:.2f}, at its edges {edge:.2f}; steepest fall of the mean ΔE per px at its "
+        f"sides {sides:.2f}, at its far end {far_end:.2f}; share of the bar lifted "
+        f"{lifted.mean():.3f} (the exemplar's photos: {photographed:.3f})"
     )
     assert changed[ahead].max() < 1e-6
     assert changed[~tool & (np.abs(cols - 250) > 45)].max() < 1e-6  # nothing off the tool

@@ -50,3 +50,23 @@ def test_share_towards_projects_between_two_colours():
     start, target = np.array([50.0, 60.0, 40.0]), np.array([30.0, 20.0, -60.0])
     mixed = np.stack([start + s * (target - start) for s in (0.0, 0.25, 1.0)])
     assert np.allclose(share_towards(mixed, start, target), [0.0, 0.25, 1.0])
+
+
+def test_tv_anisotropy_reads_a_sharp_and_a_blurred_bar_edge_alike():
+    """The same streaked deposit, fading along the motion past a bar: the bar's edge sharp
+    (a painted scene) or blurred over a few px (a photo, whose pixels of bar paint are left
+    out, d0 ≥ 0.05): its rise from the edge is not measured, so both read alike however
+    short Ψ is (counting the rise, the sharp edge read 0.68 against the photo's 0.23 on a
+    40-px Ψ)."""
+    y, x = np.mgrid[0:120, 0:220].astype(float)
+    v = (y - 60) / 60
+    blurred = 1 / (1 + np.exp((x - 40.5) / 0.8))
+    for length in (20.0, 40.0, 160.0):
+        t = 1 + (x - 40) / length
+        fading = np.clip((x - 40) / 5, 0, 1) * np.exp(-(x - 40) / (length / 2))
+        deposit = np.where(x >= 40, fading * (1 + 0.3 * np.sin(2 * np.pi * y / 15)), 0.0)
+        readings = []
+        for paint, density in ((x < 40, deposit), (blurred >= 0.05, deposit + blurred)):
+            core = ~paint & (t > 1) & (np.abs(v) < 0.6)
+            readings.append(tv_anisotropy(density[core], t[core], v[core]))
+        assert readings[0] == pytest.approx(readings[1], rel=0.05), (length, readings)

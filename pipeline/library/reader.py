@@ -59,6 +59,11 @@ class Exemplar:
     def _npz(self) -> np.lib.npyio.NpzFile:
         return np.load(io.BytesIO(_verified_bytes(self.path, self.sha256)), allow_pickle=False)
 
+    @property
+    def array_names(self) -> tuple[str, ...]:
+        """The names of the arrays in the exemplar's ``.npz``."""
+        return tuple(self._npz.files)
+
     def array(self, name: str) -> np.ndarray:
         """Any array of the exemplar's ``.npz`` by name (``lightness_1``, ``sdf_0``, …)."""
         if name not in self._arrays:

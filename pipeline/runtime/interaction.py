@@ -69,6 +69,9 @@ MIN_EDGE_PX = 4
 SIDE_FADE = 0.2
 """Share of a smudging tool's half-width over which what it moves fades to nothing at its
 sides."""
+IMAGES = ("u", "v", "omega", "psi", "operator", "background", "foreground")
+"""The images every smear and smudge exemplar holds, all of one shape (smudges also hold
+``attenuation``)."""
 END_FADE = 0.1
 """Share of a smudging tool's Ψ over which what it moves fades to nothing at Ψ's far end
 (or the path's end, if that comes first)."""
@@ -180,14 +183,22 @@ def _spine_direction(samples: np.ndarray, u: np.ndarray, u_in: float, u_out: flo
 
 
 def operator_of(exemplar: Exemplar) -> InteractionOperator:
-    """Resample a smear or smudge exemplar's operator on (u, v) of its Π (§3.7.3).
+    """Map (t, v) of a smear or smudge exemplar's Π to its pixels (§3.7.3).
 
     Raises
     ------
     LibraryError
-        The exemplar's key points fall outside its foreground's parameterisation.
+        The exemplar's key points fall outside its foreground's parameterisation, or it
+        lacks one of :data:`IMAGES`, or its images are not all of one shape.
     """
     details = exemplar.details
+    missing = [n for n in IMAGES if n not in exemplar.array_names]
+    if missing:
+        raise LibraryError(exemplar.path, f"no {', '.join(missing)} image", "re-release")
+    names = [n for n in (*IMAGES, "attenuation") if n in exemplar.array_names]
+    shapes = {n: exemplar.array(n).shape for n in names}
+    if len(set(shapes.values())) != 1:
+        raise LibraryError(exemplar.path, f"images of different shapes {shapes}", "re-release")
     u, v = exemplar.array("u").astype(np.float64), exemplar.array("v").astype(np.float64)
     spans = []
     for name in ("p5", "p6", "p7"):
@@ -206,9 +217,9 @@ def operator_of(exemplar: Exemplar) -> InteractionOperator:
     at_v = (v[pi] + 1) / 2
     where = np.stack([_binned_mean(at_u, at_v, k.astype(np.float64)) for k in np.nonzero(pi)])
     operator = exemplar.operator.astype(np.float32)
-    try:
+    if "attenuation" in exemplar.array_names:
         attenuation = exemplar.array("attenuation").astype(np.float32)
-    except KeyError:
+    else:
         attenuation = np.ones_like(operator)
     fg = details["foreground"]
     direction = _spine_direction(np.asarray(fg["spine"]), np.asarray(fg["u"]), *spans[:2])

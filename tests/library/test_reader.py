@@ -17,6 +17,7 @@ from pipeline.atomic import dumps_json
 from pipeline.hashing import sha256_bytes
 from pipeline.library import LibraryError, load
 from pipeline.release.folder import ReleaseFolder
+from pipeline.runtime.interaction import IMAGES, Interaction
 
 
 def _npz(**arrays: np.ndarray) -> bytes:
@@ -119,3 +120,14 @@ def test_a_file_changed_after_loading_is_caught_when_read(tmp_path):
     os.utime(path)
     with pytest.raises(LibraryError, match="tampered"):
         _ = library.exemplars[0].operator
+
+
+def test_a_smudge_exemplar_short_of_an_image_or_with_mismatched_ones_is_refused(tmp_path):
+    """The runtime reads a smudge's operator at the pixels its u, v and Ω give (§3.7.3):
+    images that do not all cover the same pixels are a library error, not a wrong picture."""
+    with pytest.raises(LibraryError, match="no u, v, omega, psi, background, foreground image"):
+        Interaction(load(_release(tmp_path / "short")))
+    images = {name: np.zeros((4, 4), np.float32) for name in IMAGES}
+    images["attenuation"] = np.ones((5, 4), np.float32)
+    with pytest.raises(LibraryError, match="images of different shapes"):
+        Interaction(load(_release(tmp_path / "mismatched", _npz(**images))))

@@ -53,8 +53,8 @@ RIM = 3
 """Depth (px) of the outline's band left out of ``interior_anisotropy``."""
 FARID_PREFILTER = np.array([0.037659, 0.249153, 0.426375, 0.249153, 0.037659])
 FARID_DERIVATIVE = np.array([0.109604, 0.276691, 0.0, -0.276691, -0.109604])
-"""Farid and Simoncelli's 5-tap interpolator and derivative (2004, Table I): the pair whose
-gradient direction least depends on the direction of an image's structure."""
+"""Farid and Simoncelli's 5-tap interpolator and derivative (2004, docs/references.md): the
+pair whose gradient direction least depends on the direction of an image's structure."""
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ from pipeline.evaluation.runtime_eval import texture
 def _streaks(angle: float, size: int = 160) -> tuple[np.ndarray, np.ndarray]:
     """Lightness of fine streaks along ``angle`` (radians; sums of plane waves, long along
     and down to 2.2 px across, so rotating the streaks is exact; standard deviation about
-    3 L*) and the stroke's tangent."""
+    3.5 L*) and the stroke's tangent."""
     rng = np.random.default_rng(3)
     n = 1500
     along, across = rng.normal(0, 0.04, n), rng.uniform(-0.45, 0.45, n)
@@ -28,7 +28,7 @@ def _streaks(angle: float, size: int = 160) -> tuple[np.ndarray, np.ndarray]:
 def test_anisotropy_does_not_depend_on_how_the_streaks_lie_on_the_grid():
     """Exemplars lie on their sheets at any angle and the queries run along any direction:
     the same streaks at 0°, 22.5° and 45° must read the same along/across energy (central
-    differences read 0.107, 0.121 and 0.021 here)."""
+    differences read 0.093, 0.119 and 0.019 here)."""
     readings = []
     for degrees in (0.0, 22.5, 45.0):
         L, tangent = _streaks(np.radians(degrees))

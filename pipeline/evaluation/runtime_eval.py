@@ -55,6 +55,8 @@ FARID_PREFILTER = np.array([0.037659, 0.249153, 0.426375, 0.249153, 0.037659])
 FARID_DERIVATIVE = np.array([0.109604, 0.276691, 0.0, -0.276691, -0.109604])
 """Farid and Simoncelli's 5-tap interpolator and derivative (2004, docs/references.md): the
 pair whose gradient direction least depends on the direction of an image's structure."""
+_DERIVATIVE = FARID_DERIVATIVE[::-1] / np.abs(FARID_DERIVATIVE @ np.arange(-2, 3))
+"""The derivative taps as :func:`scipy.ndimage.correlate1d` weights, scaled to unit slope."""
 
 
 @dataclass(frozen=True)
@@ -84,9 +86,8 @@ def gradient(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     >>> [round(float(g[4, 4]), 3) for g in gradient(2 * x + y)]
     [1.0, 2.0]
     """
-    derivative = FARID_DERIVATIVE[::-1] / np.abs(FARID_DERIVATIVE @ np.arange(-2, 3))
-    dy = correlate1d(correlate1d(image, derivative, axis=0), FARID_PREFILTER, axis=1)
-    dx = correlate1d(correlate1d(image, derivative, axis=1), FARID_PREFILTER, axis=0)
+    dy = correlate1d(correlate1d(image, _DERIVATIVE, axis=0), FARID_PREFILTER, axis=1)
+    dx = correlate1d(correlate1d(image, _DERIVATIVE, axis=1), FARID_PREFILTER, axis=0)
     return dy, dx
 
 

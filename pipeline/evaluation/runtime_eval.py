@@ -15,6 +15,13 @@ exemplars' own, each measured the same way on lightness L* where coverage exceed
 - ``longest_repeat_run`` / ``max_uses_of_one_sample``: how often the matching reused one
   exemplar sample in a row and in all (§2.5.2 allows one repeat).
 
+- ``thin_stroke_error``: for strokes 0.25, 0.5 and 1 × the library's median thickness
+  (a 500-px line and sine wave), the RMS difference of lightness L* from the same stroke
+  painted 4 × as large and averaged over 4 × 4 pixels (what the stroke looks like when
+  nothing is lost between the exemplar's pixels and the canvas's); at 1 × it is the
+  resampling's own floor, and thinner strokes that read the exemplar sparser than its
+  pixels without filtering it (aliasing) miss by several times more.
+
 Painted strokes follow long queries (a 1000-px line, sine wave, sparse and dense zigzags, a
 400-px curve; widths 0.8, 1.0, 1.2 × the library's median thickness; with and without a
 pressure taper), and each exemplar is re-painted from the others along its own spine
@@ -51,6 +58,10 @@ MASK_THRESHOLD = 0.4
 """Coverage that counts as painted for the hold-one-out IoU (the mask stage's threshold)."""
 RIM = 3
 """Depth (px) of the outline's band left out of ``interior_anisotropy``."""
+THIN_WIDTHS = (0.25, 0.5, 1.0)
+"""Widths (× the median thickness) of ``thin_stroke_error``'s strokes."""
+SUPERSAMPLING = 4
+"""How much larger ``thin_stroke_error``'s reference strokes are painted."""
 FARID_PREFILTER = np.array([0.037659, 0.249153, 0.426375, 0.249153, 0.037659])
 FARID_DERIVATIVE = np.array([0.109604, 0.276691, 0.0, -0.276691, -0.109604])
 """Farid and Simoncelli's 5-tap interpolator and derivative (2004, docs/references.md): the
@@ -214,6 +225,42 @@ def hold_one_out_iou(library: Library) -> list[float]:
     return ious
 
 
+def _on_paper(stroke: Stroke, shape: tuple[int, int]) -> np.ndarray:
+    """The stroke's lightness L* on white paper over a canvas of ``shape`` from (0, 0)."""
+    L = np.full(shape, 100.0)
+    x0, y0 = stroke.origin
+    h, w = stroke.shape
+    L[y0 : y0 + h, x0 : x0 + w] = stroke.Lab[..., 0]
+    return L
+
+
+def thin_stroke_error(brush: Brush, factor: float) -> float:
+    """RMS L* of strokes ``factor`` × the median thickness against themselves painted
+    :data:`SUPERSAMPLING` × as large and box-averaged (pixels either touches), over the
+    half-size line and sine wave whose two sizes were matched to the same exemplar
+    segments (NaN if none were)."""
+    k = SUPERSAMPLING
+    width = factor * brush.median_thickness
+    squares, count = 0.0, 0
+    for _, path in long_queries()[:2]:
+        path = 0.5 * path + width + 20
+        small = brush.stroke(path, None, width, "#000000")
+        # The large stroke's pixel centres over the small one's: x_small = (x_large + ½) / k − ½.
+        large = brush.stroke(k * path + (k - 1) / 2, None, k * width, "#000000")
+        if [s["exemplar"] for s in small.segments] != [s["exemplar"] for s in large.segments]:
+            continue
+        h, w = (
+            int(np.ceil(path[:, 1].max() + width + 20)),
+            int(np.ceil(path[:, 0].max() + width + 20)),
+        )
+        mine = _on_paper(small, (h, w))
+        truth = _on_paper(large, (k * h, k * w)).reshape(h, k, w, k).mean(axis=(1, 3))
+        touched = (mine < 99.5) | (truth < 99.5)
+        squares += float(np.sum((mine[touched] - truth[touched]) ** 2))
+        count += int(touched.sum())
+    return float(np.sqrt(squares / count)) if count else float("nan")
+
+
 def _query_row(name: str, factor: float, tapered: bool, stroke: Stroke, ref: Texture) -> dict:
     measured = stroke_texture(stroke)
     longest, uses = repeat_stats(stroke.match.flat)
@@ -264,6 +311,7 @@ def evaluate_library(library: Library, progress: bool = False) -> dict:
         rows.append(_query_row(name, factor, tapered, stroke, ref))
     thirds = np.array([r["hf_ratio"] for r in rows])
     ious = hold_one_out_iou(library)
+    thin = {f"{factor:g}": thin_stroke_error(brush, factor) for factor in THIN_WIDTHS}
     return {
         "library": library.name,
         "version": library.version,
@@ -277,6 +325,7 @@ def evaluate_library(library: Library, progress: bool = False) -> dict:
         "correlation_length_ratio": float(np.median([r["correlation_length_ratio"] for r in rows])),
         "hold_one_out_iou_median": float(np.median(ious)),
         "hold_one_out_iou_min": float(np.min(ious)),
+        "thin_stroke_error": thin,
         "exemplars": {
             "hf": ref.hf,
             "anisotropy": ref.anisotropy,
@@ -298,4 +347,5 @@ def report_line(result: dict) -> str:
         f" (interior {result['interior_anisotropy_log_ratio']:.2f})"
         f"  correlation length {result['correlation_length_ratio']:.2f}"
         f"  hold-one-out IoU {result['hold_one_out_iou_median']:.3f}"
+        f"  thin-stroke ΔL* {' / '.join(f'{e:.1f}' for e in result['thin_stroke_error'].values())}"
     )

@@ -28,9 +28,10 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.ndimage import map_coordinates, median_filter, spline_filter
+from scipy.ndimage import map_coordinates, median_filter
 
 from pipeline.library.reader import Library, LibraryError
+from pipeline.runtime import mipmap
 from pipeline.runtime.colour import parse_colour
 from pipeline.runtime.matching import (
     DEFAULT_WEIGHTS,
@@ -64,8 +65,6 @@ STREAK_CELLS = 1000
 SEAM_FEATHER = 0.35
 """Query samples over which a seam between two segments fades (half of it each side)."""
 SHADINGS = ("exemplar", "flat")
-SPLINE_ORDER = 3
-"""Exemplar images are sampled by cubic B-splines (§3.6.2's warp)."""
 PAPER_LAB = np.array([100.0, 0.0, 0.0])
 RIB_MEDIAN = 5
 """Exemplar samples over which the warp's rib lengths are median-filtered (:func:`warp_ribs`)."""
@@ -219,14 +218,12 @@ class Brush:
         self.exemplars = [e for e in library.exemplars if e.id not in set(exclude)]
         if not self.exemplars:
             raise LibraryError(library.path, "no exemplars left to paint with", "exclude fewer")
-        # Cubic B-spline coefficients of every exemplar's lightness and alpha: the warp
+        # Cubic B-spline coefficients of every exemplar's lightness and alpha, by mipmap
+        # level (level 0 now, the coarser ones when a stroke first needs them): the warp
         # samples them at fractional positions, where bilinear sampling would blur the
         # medium's grain (up to half its contrast between pixels).
-        self.images = [
-            tuple(
-                spline_filter(a, SPLINE_ORDER, np.float32, "nearest")
-                for a in (e.lightness, e.alpha)
-            )
+        self._levels = [
+            {0: tuple(mipmap.level_image(a, 0) for a in (e.lightness, e.alpha))}
             for e in self.exemplars
         ]
         features, thickness, profiles, steps = [], [], [], []
@@ -244,6 +241,10 @@ class Brush:
             )
             steps.append(np.linalg.norm(np.diff(s.x, axis=0), axis=1))
         self.ribs = [warp_ribs(e.samples) for e in self.exemplars]
+        # Exemplar px per sample along each spine, at every sample.
+        self.sample_steps = [
+            np.linalg.norm(np.gradient(e.samples.x, axis=0), axis=1) for e in self.exemplars
+        ]
         self.index = build_index(features, thickness, profiles, weights)
         self.spacing = float(np.median(np.concatenate(steps)))
         self.median_thickness = float(np.median(np.concatenate(thickness)))
@@ -342,6 +343,35 @@ class Brush:
         scale = max(typical_thickness(points, pressure, width), 1.0) / self.median_thickness
         return points, pressure, width, scale
 
+    def _level(self, e: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Exemplar ``e``'s lightness and alpha at mipmap level ``k``
+        (:func:`pipeline.runtime.mipmap.level_image`), made on first use."""
+        levels = self._levels[e]
+        if k not in levels:
+            exemplar = self.exemplars[e]
+            levels[k] = tuple(
+                mipmap.level_image(a, k) for a in (exemplar.lightness, exemplar.alpha)
+            )
+        return levels[k]
+
+    def _mip_level(self, e, idx, beta, per_px, query, s_use, v_use) -> np.ndarray | None:
+        """The mipmap level at which a segment's pixels read exemplar ``e`` (None: level 0
+        throughout). A pixel's rate is the fewer of the exemplar px per query px along the
+        stroke (``per_px``: exemplar samples per query px, times the exemplar's step) and
+        across it (its side's rib over the query's half-thickness), interpolated between
+        the query samples ``idx`` matched to the exemplar samples ``beta``."""
+        along = per_px * np.interp(beta, np.arange(len(self.sample_steps[e])), self.sample_steps[e])
+        half = np.maximum(0.5 * query.thickness[idx], 1e-6)
+        x = interp_rows(self.exemplars[e].samples.x, beta)
+        rates = [
+            np.minimum(along, np.linalg.norm(interp_rows(rib, beta) - x, axis=1) / half)
+            for rib in self.ribs[e]
+        ]
+        if max(r.max() for r in rates) <= mipmap.UNFILTERED_RATE:
+            return None
+        rate = np.where(v_use >= 0, *(np.interp(s_use, idx, r) for r in rates))
+        return mipmap.level_of_rate(rate)
+
     def _stretched(self, n: int) -> Match:
         """The longest exemplar's samples spread evenly over ``n`` query samples."""
         longest = int(np.argmax([len(e.samples.x) for e in self.exemplars]))
@@ -409,16 +439,16 @@ class Brush:
                 tangent = interp_rows(np.gradient(samples.x, axis=0), at)
                 tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
                 pos += (beyond * np.interp(s_use, np.arange(n), half_px))[:, None] * tangent
-            coords = [pos[:, 1], pos[:, 0]]
+            level = self._mip_level(e, idx, beta, rate / step, query, s_use, v_use)
             lightness, alpha = (
                 np.clip(
-                    map_coordinates(
-                        image, coords, order=SPLINE_ORDER, mode="nearest", prefilter=False
+                    mipmap.sample(
+                        lambda k, i=i, e=e: self._level(e, k)[i], pos[:, 1], pos[:, 0], level
                     ),
                     0.0,
                     1.0,
                 )
-                for image in self.images[e]
+                for i in (0, 1)
             )
             # Past the cross-fade, where this segment's seam reaches, its paint keeps its
             # own lightness.

@@ -121,7 +121,10 @@ def test_long_strokes_keep_the_medium_along_their_whole_length(libraries):
     (0.8–1.25 of theirs), their balance of along- and across-stroke gradients (|log| of
     the ratio ≤ 0.4) and their grain's length along the stroke (0.75–1.35 of theirs). A
     stroke made of one rib stretched along the path has a tenth of the energy in its
-    middle and no gradient along it.
+    middle and no gradient along it. A stroke a quarter of the median thickness looks
+    like itself painted four times larger and shrunk to within 3 × the resampling's own
+    difference at the median thickness (the demo's charcoal: 1.35 against 0.74 ΔL*; read
+    unfiltered, 4.5).
     """
     result = evaluate_library(libraries["charcoal"])
     print("\n" + report_line(result))
@@ -131,6 +134,8 @@ def test_long_strokes_keep_the_medium_along_their_whole_length(libraries):
     assert result["anisotropy_log_ratio"] <= 0.4
     assert 0.75 <= result["correlation_length_ratio"] <= 1.35
     assert result["hold_one_out_iou_median"] >= 0.83
+    thin = result["thin_stroke_error"]
+    assert thin["0.25"] <= 3 * thin["1"], thin
     manifest = json.loads((libraries["charcoal"].path / "library.json").read_text())
     assert "preview_strokes.png" in manifest["files"]
     smear_manifest = json.loads((libraries["smear"].path / "library.json").read_text())
@@ -723,3 +728,45 @@ def test_a_dry_stretch_meets_a_solid_one_streak_by_streak():
     assert len(streak_ends) >= 10
     assert q3 - q1 >= 3.0 and apart >= 1.5
     assert boundary - 9 <= min(ends) and max(ends) <= boundary + 9
+
+
+def _striped_library(period_px: float):
+    """One straight exemplar 40 px thick, 300 px long, its lightness striped across the
+    stroke every ``period_px`` along it (two thirds of each period 0.3, the rest 0.7)."""
+    from types import SimpleNamespace
+
+    from pipeline.library.features import matching_features
+    from pipeline.library.reader import Samples
+
+    xs = np.linspace(20.0, 320.0, 51)
+    x = np.stack([xs, np.full_like(xs, 60.0)], axis=1)
+    across = np.array([0.0, 20.0])
+    rows, cols = np.mgrid[0:120, 0:340]
+    inside = (np.abs(rows - 60) <= 20) & (cols >= 20) & (cols <= 320)
+    stripes = np.where((cols / period_px) % 1.0 < 0.5, 0.3, 0.7)
+    exemplar = SimpleNamespace(
+        id="striped",
+        lightness=np.where(inside, stripes, 1.0).astype(np.float32),
+        alpha=inside.astype(np.float32),
+        samples=Samples(x, x - across, x + across, np.linspace(0, 1, len(xs))),
+        features=matching_features(x, x - across, x + across),
+    )
+    return SimpleNamespace(kind="shape", exemplars=[exemplar], path=Path("synthetic"))
+
+
+def test_a_thin_stroke_reads_the_grain_filtered_not_aliased():
+    """Stripes 3 exemplar px apart painted a quarter of the exemplar's thickness: four
+    exemplar px fall in each query pixel, finer than a pixel can hold, so the stroke
+    shows their mean (0.43), not a false pattern. Read at one point per pixel (no
+    mipmap), the same stroke's lightness spread 0.187 (std; 0.019 filtered) in beats of
+    the stripes against the pixel grid. At the exemplar's own thickness nothing is
+    filtered: the stripes keep their contrast (0.189)."""
+    brush = Brush(_striped_library(3.0))
+    spread = {}
+    for width in (10.0, 40.0):
+        stroke = brush.stroke(np.array([[50.0, 100.0], [650.0, 100.0]]), None, width, "#000000")
+        L = stroke.Lab[..., 0][stroke.coverage > 0.95] / 100.0
+        spread[width] = float(L.std())
+        print(f"width {width:.0f}: lightness mean {L.mean():.3f}, std {L.std():.3f}")
+    assert spread[10.0] < 0.05
+    assert spread[40.0] > 0.15

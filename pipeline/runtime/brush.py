@@ -222,10 +222,9 @@ class Brush:
         # level (level 0 now, the coarser ones when a stroke first needs them): the warp
         # samples them at fractional positions, where bilinear sampling would blur the
         # medium's grain (up to half its contrast between pixels).
-        self._levels = [
-            {0: tuple(mipmap.level_image(a, 0) for a in (e.lightness, e.alpha))}
-            for e in self.exemplars
-        ]
+        self._levels: list[dict[int, tuple[np.ndarray, np.ndarray]]] = [{} for _ in self.exemplars]
+        for e in range(len(self.exemplars)):
+            self._level(e, 0)
         features, thickness, profiles, steps = [], [], [], []
         for e in self.exemplars:
             lightness = e.lightness
@@ -354,7 +353,16 @@ class Brush:
             )
         return levels[k]
 
-    def _mip_level(self, e, idx, beta, per_px, query, s_use, v_use) -> np.ndarray | None:
+    def _mip_level(
+        self,
+        e: int,
+        idx: np.ndarray,
+        beta: np.ndarray,
+        per_px: float,
+        query: Query,
+        s_use: np.ndarray,
+        v_use: np.ndarray,
+    ) -> np.ndarray | None:
         """The mipmap level at which a segment's pixels read exemplar ``e`` (None: level 0
         throughout). A pixel's rate is the fewer of the exemplar px per query px along the
         stroke (``per_px``: exemplar samples per query px, times the exemplar's step) and

@@ -43,13 +43,13 @@ sessions:
 # for it: ink patterns have crisp edges (no bristle gaps to close, no pores to fill) and
 # lines thinner than a brush stroke.
 libraries:
-  dry_brush: {session: sample, captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.2.7, sdf: false}
-  watercolour: {session: sample, captures: shape-watercolour, matte: glaze, kind: shape, version: 0.2.7, sdf: false}
-  charcoal: {session: sample, captures: shape-charcoal, matte: opaque, kind: shape, version: 0.2.7, sdf: false}
+  dry_brush: {session: sample, captures: shape-dry_brush, matte: opaque, kind: shape, version: 0.2.8, sdf: false}
+  watercolour: {session: sample, captures: shape-watercolour, matte: glaze, kind: shape, version: 0.2.8, sdf: false}
+  charcoal: {session: sample, captures: shape-charcoal, matte: opaque, kind: shape, version: 0.2.8, sdf: false}
   vine: {session: sample, captures: decorative-vine, matte: opaque, kind: decorative, version: 0.3.5, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}, vectorize: {region_closing_px: 0, curl_radius: 8}}
   scroll: {session: sample, captures: decorative-scroll, matte: opaque, kind: decorative, version: 0.3.5, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}, vectorize: {region_closing_px: 0, curl_radius: 8}}
   chain: {session: sample, captures: decorative-chain, matte: opaque, kind: decorative, version: 0.3.6, sdf: true, mask: {closing_mm: 0.1, max_hole_mm2: 0.3, min_half_width_mm: 0.3}, vectorize: {region_closing_px: 0, curl_radius: 8}}
-  real_dry_brush: {session: real_scan, captures: brushstroke, matte: opaque, kind: shape, version: 0.2.7, sdf: false}
+  real_dry_brush: {session: real_scan, captures: brushstroke, matte: opaque, kind: shape, version: 0.2.8, sdf: false}
 
 # Pigment libraries (kind pigment): the chart capture (session, file-name prefix) they are
 # fitted on.

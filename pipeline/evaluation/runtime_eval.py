@@ -20,7 +20,8 @@ exemplars' own, each measured the same way on lightness L* where coverage exceed
   painted 4 × as large and averaged over 4 × 4 pixels (what the stroke looks like when
   nothing is lost between the exemplar's pixels and the canvas's); at 1 × it is the
   resampling's own floor, and thinner strokes that read the exemplar sparser than its
-  pixels without filtering it (aliasing) miss by several times more.
+  pixels without filtering it (aliasing) miss by several times more. ``1_tapered_tips``:
+  the same at 1 × with the pressure taper, over the tips only.
 
 Painted strokes follow long queries (a 1000-px line, sine wave, sparse and dense zigzags, a
 400-px curve; widths 0.8, 1.0, 1.2 × the library's median thickness; with and without a
@@ -62,6 +63,9 @@ THIN_WIDTHS = (0.25, 0.5, 1.0)
 """Widths (× the median thickness) of ``thin_stroke_error``'s strokes."""
 SUPERSAMPLING = 4
 """How much larger ``thin_stroke_error``'s reference strokes are painted."""
+TIP_SHARE = 0.12
+"""The share of a tapered stroke's length at either end that ``thin_stroke_error``'s
+``tips`` compare."""
 FARID_PREFILTER = np.array([0.037659, 0.249153, 0.426375, 0.249153, 0.037659])
 FARID_DERIVATIVE = np.array([0.109604, 0.276691, 0.0, -0.276691, -0.109604])
 """Farid and Simoncelli's 5-tap interpolator and derivative (2004, docs/references.md): the
@@ -234,19 +238,22 @@ def _on_paper(stroke: Stroke, shape: tuple[int, int]) -> np.ndarray:
     return L
 
 
-def thin_stroke_error(brush: Brush, factor: float) -> float:
+def thin_stroke_error(brush: Brush, factor: float, tips: bool = False) -> float:
     """RMS L* of strokes ``factor`` × the median thickness against themselves painted
     :data:`SUPERSAMPLING` × as large and box-averaged (pixels either touches), over the
     half-size line and sine wave whose two sizes were matched to the same exemplar
-    segments (NaN if none were)."""
+    segments (NaN if none were). With ``tips``, the strokes carry the preview's pressure
+    taper and only their first and last :data:`TIP_SHARE` (by x) are compared: where the
+    taper narrows the stroke across but not along."""
     k = SUPERSAMPLING
     width = factor * brush.median_thickness
     squares, count = 0.0, 0
     for _, path in long_queries()[:2]:
         path = 0.5 * path + width + 20
-        small = brush.stroke(path, None, width, "#000000")
+        pressure = taper(len(path)) if tips else None
+        small = brush.stroke(path, pressure, width, "#000000")
         # The large stroke's pixel centres over the small one's: x_small = (x_large + ½) / k − ½.
-        large = brush.stroke(k * path + (k - 1) / 2, None, k * width, "#000000")
+        large = brush.stroke(k * path + (k - 1) / 2, pressure, k * width, "#000000")
         if [s["exemplar"] for s in small.segments] != [s["exemplar"] for s in large.segments]:
             continue
         h, w = (
@@ -256,6 +263,10 @@ def thin_stroke_error(brush: Brush, factor: float) -> float:
         mine = _on_paper(small, (h, w))
         truth = _on_paper(large, (k * h, k * w)).reshape(h, k, w, k).mean(axis=(1, 3))
         touched = (mine < 99.5) | (truth < 99.5)
+        if tips:
+            x, (x0, x1) = np.arange(w), (path[0, 0], path[-1, 0])
+            near_end = (x < x0 + TIP_SHARE * (x1 - x0)) | (x > x1 - TIP_SHARE * (x1 - x0))
+            touched &= near_end[None, :]
         squares += float(np.sum((mine[touched] - truth[touched]) ** 2))
         count += int(touched.sum())
     return float(np.sqrt(squares / count)) if count else float("nan")
@@ -312,6 +323,7 @@ def evaluate_library(library: Library, progress: bool = False) -> dict:
     thirds = np.array([r["hf_ratio"] for r in rows])
     ious = hold_one_out_iou(library)
     thin = {f"{factor:g}": thin_stroke_error(brush, factor) for factor in THIN_WIDTHS}
+    thin["1_tapered_tips"] = thin_stroke_error(brush, 1.0, tips=True)
     return {
         "library": library.name,
         "version": library.version,
@@ -338,7 +350,7 @@ def evaluate_library(library: Library, progress: bool = False) -> dict:
 
 def report_line(result: dict) -> str:
     """One line of ``eval runtime``'s table."""
-    hf = result["hf_ratio"]
+    hf, thin = result["hf_ratio"], result["thin_stroke_error"]
     return (
         f"{result['library']:16s} {result['version']:8s} repeat run {result['longest_repeat_run']}"
         f"  uses {result['max_uses_of_one_sample']}"
@@ -347,5 +359,6 @@ def report_line(result: dict) -> str:
         f" (interior {result['interior_anisotropy_log_ratio']:.2f})"
         f"  correlation length {result['correlation_length_ratio']:.2f}"
         f"  hold-one-out IoU {result['hold_one_out_iou_median']:.3f}"
-        f"  thin-stroke ΔL* {' / '.join(f'{e:.1f}' for e in result['thin_stroke_error'].values())}"
+        f"  thin-stroke ΔL* 0.25/0.5/1 × {thin['0.25']:.1f}/{thin['0.5']:.1f}/{thin['1']:.1f},"
+        f" tapered tips {thin['1_tapered_tips']:.1f}"
     )

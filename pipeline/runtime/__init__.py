@@ -7,7 +7,7 @@ evaluated by :class:`pipeline.pigment.prediction.PigmentModel`, which is numpy a
 
 >>> from pipeline.library import load
 >>> from pipeline.runtime import Brush, Canvas
->>> brush = Brush(load("processed/libraries/dry_brush/0.2.7"))  # doctest: +SKIP
+>>> brush = Brush(load("processed/libraries/dry_brush/0.2.8"))  # doctest: +SKIP
 >>> canvas = Canvas(800, 600)  # doctest: +SKIP
 >>> stroke = brush.stroke([[100, 300], [400, 250], [700, 320]], color="#b02020")  # doctest: +SKIP
 >>> canvas.paint(stroke)  # doctest: +SKIP

@@ -353,32 +353,44 @@ class Brush:
             )
         return levels[k]
 
-    def _mip_level(
+    def _footprint(
         self,
         e: int,
         idx: np.ndarray,
         beta: np.ndarray,
         per_px: float,
         query: Query,
-        s_use: np.ndarray,
-        v_use: np.ndarray,
-    ) -> np.ndarray | None:
-        """The mipmap level at which a segment's pixels read exemplar ``e`` (None: level 0
-        throughout). A pixel's rate is the fewer of the exemplar px per query px along the
-        stroke (``per_px``: exemplar samples per query px, times the exemplar's step) and
-        across it (its side's rib over the query's half-thickness), interpolated between
-        the query samples ``idx`` matched to the exemplar samples ``beta``."""
-        along = per_px * np.interp(beta, np.arange(len(self.sample_steps[e])), self.sample_steps[e])
+        pixel: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    ) -> mipmap.Footprint | None:
+        """Where a segment's pixels read exemplar ``e`` (None: once each at level 0, where
+        no pixel spans more than :data:`pipeline.runtime.mipmap.UNFILTERED_RATE` exemplar
+        px either way). Exemplar px per query px along the stroke: ``per_px`` (exemplar
+        samples per query px) times the exemplar's step; across it: the pixel's side's rib
+        over the query's half-thickness; both per query sample ``idx`` (matched to the
+        exemplar samples ``beta``) and interpolated to the pixels, ``pixel`` being each
+        one's ``s``, ``v``, exemplar sample ``at`` and rib vector."""
+        s_use, v_use, at, rib = pixel
+        steps = self.sample_steps[e]
+        along = per_px * np.interp(beta, np.arange(len(steps)), steps)
         half = np.maximum(0.5 * query.thickness[idx], 1e-6)
         x = interp_rows(self.exemplars[e].samples.x, beta)
-        rates = [
-            np.minimum(along, np.linalg.norm(interp_rows(rib, beta) - x, axis=1) / half)
-            for rib in self.ribs[e]
-        ]
-        if max(r.max() for r in rates) <= mipmap.UNFILTERED_RATE:
+        across = [np.linalg.norm(interp_rows(r, beta) - x, axis=1) / half for r in self.ribs[e]]
+        if max(along.max(), *(a.max() for a in across)) <= mipmap.UNFILTERED_RATE:
             return None
-        rate = np.where(v_use >= 0, *(np.interp(s_use, idx, r) for r in rates))
-        return mipmap.level_of_rate(rate)
+        along_px = np.interp(s_use, idx, along)
+        across_px = np.where(v_use >= 0, *(np.interp(s_use, idx, a) for a in across))
+        short, long = np.minimum(along_px, across_px), np.maximum(along_px, across_px)
+        level = mipmap.level_of_rate(short)
+        taps = mipmap.taps(short, long)
+        tapped = np.flatnonzero(taps > 1)
+        # The long axis of the tapped pixels: across along their rib, or along the spine.
+        tangent = interp_rows(np.gradient(self.exemplars[e].samples.x, axis=0), at[tapped])
+        across_wins = (across_px[tapped] >= along_px[tapped])[:, None]
+        direction = np.where(across_wins, rib[tapped], tangent)
+        direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-9)
+        return mipmap.Footprint(
+            level if level.any() else None, tapped, taps[tapped], direction * long[tapped, None]
+        )
 
     def _stretched(self, n: int) -> Match:
         """The longest exemplar's samples spread evenly over ``n`` query samples."""
@@ -441,17 +453,18 @@ class Brush:
             x = interp_rows(samples.x, at)
             v = v_use[:, None]
             left, right = interp_rows(rib_l, at) - x, interp_rows(rib_r, at) - x
-            pos = x + np.abs(v) * np.where(v >= 0, left, right)
+            side_rib = np.where(v >= 0, left, right)
+            pos = x + np.abs(v) * side_rib
             beyond = pixels.beyond[use]
             if beyond.any():  # end caps continue past the exemplar sample along its spine
                 tangent = interp_rows(np.gradient(samples.x, axis=0), at)
                 tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
                 pos += (beyond * np.interp(s_use, np.arange(n), half_px))[:, None] * tangent
-            level = self._mip_level(e, idx, beta, rate / step, query, s_use, v_use)
+            where = self._footprint(e, idx, beta, rate / step, query, (s_use, v_use, at, side_rib))
             lightness, alpha = (
                 np.clip(
                     mipmap.sample(
-                        lambda k, i=i, e=e: self._level(e, k)[i], pos[:, 1], pos[:, 0], level
+                        lambda k, i=i, e=e: self._level(e, k)[i], pos[:, 1], pos[:, 0], where
                     ),
                     0.0,
                     1.0,

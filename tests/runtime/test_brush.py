@@ -730,9 +730,10 @@ def test_a_dry_stretch_meets_a_solid_one_streak_by_streak():
     assert boundary - 9 <= min(ends) and max(ends) <= boundary + 9
 
 
-def _striped_library(period_px: float):
+def _striped_library(period_px: float, along: bool = False):
     """One straight exemplar 40 px thick, 300 px long, its lightness striped across the
-    stroke every ``period_px`` along it (two thirds of each period 0.3, the rest 0.7)."""
+    stroke every ``period_px`` along it (two thirds of each period 0.3, the rest 0.7), or
+    with ``along`` streaked along it every ``period_px`` across."""
     from types import SimpleNamespace
 
     from pipeline.library.features import matching_features
@@ -743,7 +744,7 @@ def _striped_library(period_px: float):
     across = np.array([0.0, 20.0])
     rows, cols = np.mgrid[0:120, 0:340]
     inside = (np.abs(rows - 60) <= 20) & (cols >= 20) & (cols <= 320)
-    stripes = np.where((cols / period_px) % 1.0 < 0.5, 0.3, 0.7)
+    stripes = np.where(((rows if along else cols) / period_px) % 1.0 < 0.5, 0.3, 0.7)
     exemplar = SimpleNamespace(
         id="striped",
         lightness=np.where(inside, stripes, 1.0).astype(np.float32),
@@ -770,3 +771,24 @@ def test_a_thin_stroke_reads_the_grain_filtered_not_aliased():
         print(f"width {width:.0f}: lightness mean {L.mean():.3f}, std {L.std():.3f}")
     assert spread[10.0] < 0.05
     assert spread[40.0] > 0.15
+
+
+def test_a_tapered_tip_reads_the_streaks_filtered_across():
+    """Streaks 3 exemplar px apart along a stroke whose pressure falls to 0.2 at its ends:
+    near a tip (pressure 0.26–0.39) the exemplar is read 2.6–3.8 px across per px but
+    about one along, and the reads averaged across its footprint give the streaks' mean
+    (lightness std 0.027) where one read per pixel beat them against the pixel grid
+    (0.170). In the body (pressure 1) they keep their contrast (0.190)."""
+    brush = Brush(_striped_library(3.0, along=True))
+    t = np.linspace(0.0, 1.0, 200)
+    path = np.stack([50 + 600 * t, np.full_like(t, 100.0)], axis=1)
+    pressure = 0.2 + 0.8 * np.clip(np.minimum(t, 1 - t) / 0.25, 0, 1)
+    stroke = brush.stroke(path, pressure, 40.0, "#000000")
+    x = np.arange(stroke.shape[1]) + stroke.origin[0]
+    columns = {"tip": (x >= 62) & (x <= 86), "body": (x >= 300) & (x <= 400)}
+    spread = {}
+    for part, keep in columns.items():
+        inside = (stroke.coverage > 0.95) & keep[None, :]
+        spread[part] = float(stroke.Lab[..., 0][inside].std() / 100.0)
+    print(f"lightness std, tip {spread['tip']:.3f}, body {spread['body']:.3f}")
+    assert spread["tip"] < 0.5 * spread["body"]

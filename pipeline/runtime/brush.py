@@ -353,6 +353,11 @@ class Brush:
             )
         return levels[k]
 
+    def _tangents(self, e: int, at: np.ndarray) -> np.ndarray:
+        """Unit tangents of exemplar ``e``'s spine at the fractional samples ``at``."""
+        tangent = interp_rows(np.gradient(self.exemplars[e].samples.x, axis=0), at)
+        return tangent / np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
+
     def _footprint(
         self,
         e: int,
@@ -384,10 +389,9 @@ class Brush:
         taps = mipmap.taps(short, long)
         tapped = np.flatnonzero(taps > 1)
         # The long axis of the tapped pixels: across along their rib, or along the spine.
-        tangent = interp_rows(np.gradient(self.exemplars[e].samples.x, axis=0), at[tapped])
+        ribs = rib[tapped] / np.maximum(np.linalg.norm(rib[tapped], axis=1, keepdims=True), 1e-9)
         across_wins = (across_px[tapped] >= along_px[tapped])[:, None]
-        direction = np.where(across_wins, rib[tapped], tangent)
-        direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-9)
+        direction = np.where(across_wins, ribs, self._tangents(e, at[tapped]))
         return mipmap.Footprint(
             level if level.any() else None, tapped, taps[tapped], direction * long[tapped, None]
         )
@@ -457,8 +461,7 @@ class Brush:
             pos = x + np.abs(v) * side_rib
             beyond = pixels.beyond[use]
             if beyond.any():  # end caps continue past the exemplar sample along its spine
-                tangent = interp_rows(np.gradient(samples.x, axis=0), at)
-                tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
+                tangent = self._tangents(e, at)
                 pos += (beyond * np.interp(s_use, np.arange(n), half_px))[:, None] * tangent
             where = self._footprint(e, idx, beta, rate / step, query, (s_use, v_use, at, side_rib))
             lightness, alpha = (

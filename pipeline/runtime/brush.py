@@ -240,10 +240,9 @@ class Brush:
             )
             steps.append(np.linalg.norm(np.diff(s.x, axis=0), axis=1))
         self.ribs = [warp_ribs(e.samples) for e in self.exemplars]
-        # Exemplar px per sample along each spine, at every sample.
-        self.sample_steps = [
-            np.linalg.norm(np.gradient(e.samples.x, axis=0), axis=1) for e in self.exemplars
-        ]
+        # Each spine's derivative per sample: its direction, and the exemplar px per sample.
+        self._spine_gradients = [np.gradient(e.samples.x, axis=0) for e in self.exemplars]
+        self.sample_steps = [np.linalg.norm(g, axis=1) for g in self._spine_gradients]
         self.index = build_index(features, thickness, profiles, weights)
         self.spacing = float(np.median(np.concatenate(steps)))
         self.median_thickness = float(np.median(np.concatenate(thickness)))
@@ -355,7 +354,7 @@ class Brush:
 
     def _tangents(self, e: int, at: np.ndarray) -> np.ndarray:
         """Unit tangents of exemplar ``e``'s spine at the fractional samples ``at``."""
-        tangent = interp_rows(np.gradient(self.exemplars[e].samples.x, axis=0), at)
+        tangent = interp_rows(self._spine_gradients[e], at)
         return tangent / np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
 
     def _footprint(

@@ -101,21 +101,26 @@ def sample(level: Callable[[int], np.ndarray], rows, cols, where: Footprint | No
     """An image read at (``rows``, ``cols``) of level 0's grid over each point's
     footprint (None: one read at level 0). ``level(k)`` gives level ``k``'s coefficients
     (:func:`level_image`)."""
-    if where is None or where.level is None:
-        out = _read(level(0), rows, cols, 0)
-    else:
-        out = _blended(level, rows, cols, where.level)
-    for n in np.unique(where.taps) if where is not None else ():
+    if where is None:
+        return _read(level(0), rows, cols, 0)
+    out = _at(level, rows, cols, where.level)
+    for n in np.unique(where.taps):
         group = where.taps == n
         sel, axis = where.tapped[group], where.axis[group]
         at = None if where.level is None else where.level[sel]
         total = np.zeros(len(sel))
         for j in range(n):
             offset = (j + 0.5) / n - 0.5
-            ys, xs = rows[sel] + offset * axis[:, 1], cols[sel] + offset * axis[:, 0]
-            total += _read(level(0), ys, xs, 0) if at is None else _blended(level, ys, xs, at)
+            total += _at(
+                level, rows[sel] + offset * axis[:, 1], cols[sel] + offset * axis[:, 0], at
+            )
         out[sel] = total / n
     return out
+
+
+def _at(level: Callable[[int], np.ndarray], rows, cols, at: np.ndarray | None) -> np.ndarray:
+    """Each point read at its level ``at`` (None: all at level 0)."""
+    return _read(level(0), rows, cols, 0) if at is None else _blended(level, rows, cols, at)
 
 
 def _blended(level: Callable[[int], np.ndarray], rows, cols, at: np.ndarray) -> np.ndarray:

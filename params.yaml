@@ -54,7 +54,7 @@ libraries:
 # Pigment libraries (kind pigment): the chart capture (session, file-name prefix) they are
 # fitted on.
 pigments:
-  acrylic_thin: {session: sample, captures: chart-thin, version: 0.2.0}
+  acrylic_thin: {session: sample, captures: chart-thin, version: 0.2.1}
 
 # Interaction libraries (§3.5.2): smear (kind smear) and smudge (kind smudge) pairs, by
 # the session and file-name prefix of their captures.

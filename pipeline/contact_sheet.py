@@ -22,6 +22,20 @@ def thumbnail(image: np.ndarray, size: int) -> np.ndarray:
     return cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
 
 
+ASCII_FOR = {"Δ": "d", "×": "x", "≤": "<=", "≥": ">=", "–": "-", "—": "-", "°": " deg", "²": "^2"}
+"""What a label's non-ASCII characters are drawn as: OpenCV's Hershey font has glyphs for
+ASCII alone and draws every other character as ``?``."""
+
+
+def ascii_label(line: str) -> str:
+    """A label as the Hershey font can draw it.
+
+    >>> ascii_label("km: training ΔE76 0.61, 3 × 3")
+    'km: training dE76 0.61, 3 x 3'
+    """
+    return "".join(ASCII_FOR.get(c, c) if ord(c) > 127 else c for c in line)
+
+
 def contact_sheet(
     tiles: list[tuple[np.ndarray, list[str]]], columns: int = 4, label_px: int = 18
 ) -> np.ndarray:
@@ -50,7 +64,7 @@ def contact_sheet(
         for j, line in enumerate(lines):
             cv2.putText(
                 sheet,
-                line,
+                ascii_label(line),
                 (x, y + rgb.shape[0] + (j + 1) * label_px - 4),
                 cv2.FONT_HERSHEY_SIMPLEX,
                 0.45,

@@ -68,7 +68,28 @@ KM_WEIGHTS = {
     "w_query": 3.0,
 }
 """§5.5.3's weights, except w_p: on log coefficients the dissertation's 60 over-smooths
-(measured on the thin N = 8 chart: training ΔE76 1.60 with 60, 0.57 with 1)."""
+(measured on the thin N = 8 chart: training ΔE76 1.60 with 60, 0.57 with 1). With four or
+more primaries w_sum is :data:`W_SUM_HARD` (:func:`sum_weight`)."""
+
+W_SUM_HARD = 1e4
+"""Eq. 5.15's weight with K ≥ 4 primaries: a base pigment's proportions sum to one within
+about 10⁻³ (:func:`sum_weight`)."""
+
+
+def sum_weight(k: int, w: dict = KM_WEIGHTS) -> float:
+    """Weight of Eq. 5.15, the proportions' sum to one, in a fit with K primaries.
+
+    Softly held (the dissertation's 1.5), the sum is a scale the fit trades against the
+    primaries' coefficients (proportions × c with coefficients ÷ c paint the same chart):
+    with K ≥ 4 the fitted sums drifted to 0.81–1.10, and a held-out paint's proportions,
+    inverted from its one colour under a prior as weak (:func:`inversion_sum_weight`),
+    took another scale. Held to one, fit and inversion share the scale the chart was
+    mixed with (docs/stages/charts.md: K = 4 hold-one-out thin 1.06 → 0.45, thick 2.73 →
+    2.42 ΔE76). With K ≤ 3 the colour fixes a paint's proportions, the inversion has no
+    prior, and the soft weight stays: held hard, a three-primary fit took five times as
+    long for no better hold-one-out.
+    """
+    return W_SUM_HARD if k > 3 else w["w_sum"]
 
 
 @dataclass(frozen=True)
@@ -121,7 +142,7 @@ def km_residuals(
         (chart.B - b).reshape(*batch, -1),
         np.sqrt(w["w_composite"] / n) * (chart.C - c).reshape(*batch, -1),
         np.sqrt(w["w_xi"]) * (chart.S - bands.Lab(xi)).reshape(*batch, -1),
-        np.sqrt(w["w_sum"] / layout.k) * (1 - m.sum(-1)),
+        np.sqrt(sum_weight(layout.k, w) / layout.k) * (1 - m.sum(-1)),
         np.sqrt(w["w_p"] * n / ((layout.L - 1) * layout.k))
         * np.concatenate([np.diff(log_s, axis=-1), np.diff(log_a, axis=-1)], -1).reshape(
             *batch, -1
@@ -174,8 +195,9 @@ def inversion_sum_weight(k: int) -> float:
     ones far from the chart's (sums near 2 where the fit's were near 1: a K = 4 model that
     reproduced its thick training chart within 0.66 ΔE76 with its fitted proportions
     predicted it 7.4 off). The sum-to-one regulariser the chart's own proportions were
-    fitted with (Eq. 5.13, ``w_sum / K``) picks those painted as the chart was. With K ≤ 3
-    the colour fixes the proportions, and the prior is left out: there it only biased them
-    (and the bulk table's interpolation drifted twice as far from the per-query solve).
+    fitted with (Eq. 5.13, :func:`sum_weight` / K) picks those painted as the chart was.
+    With K ≤ 3 the colour fixes the proportions, and the prior is left out: there it only
+    biased them (and the bulk table's interpolation drifted twice as far from the per-query
+    solve).
     """
-    return KM_WEIGHTS["w_sum"] / k if k > 3 else 0.0
+    return sum_weight(k) / k if k > 3 else 0.0

@@ -104,6 +104,30 @@ def test_km_with_four_primaries_finds_its_own_proportions(paints):
     assert error <= 2.5
 
 
+def test_km_with_four_primaries_predicts_a_held_out_white(paints):
+    """Thin chart seed 1's pigment 6 is 63 % titanium white: inside the other seven's
+    colour gamut, far from their scattering. Held out, its one colour must be inverted to
+    proportions of the scale the chart was fitted with. With the sum to one held softly
+    (w_sum = 1.5) the seven's fitted sums drifted to 0.81–1.10, the inversion took another
+    scale and its 15 composites missed by 15.2 ΔE76 on average (max 23.1); held to one,
+    0.73 (max 3.5)."""
+    from pipeline.pigment.paints import THICKNESS, synthetic_chart
+
+    measured, weights = paints
+    thin = synthetic_chart(measured, 8, THICKNESS["thin"], 1, weights)
+    chart, white = Chart(thin.B, thin.C, thin.S), 6
+    model = fit(chart.without(white), "km", weights=weights, k=4)
+    others = [i for i in range(8) if i != white]
+    pairs = [(white, i) for i in others] + [(i, white) for i in others] + [(white, white)]
+    bg, fg = (np.array([thin.B[p[side]] for p in pairs]) for side in (0, 1))
+    truth = np.array([thin.C[a, b] for a, b in pairs])
+    error = np.linalg.norm(predict(model, fg, bg) - truth, axis=1)
+    sums = np.array(model["m"]).sum(axis=1)
+    print(f"\nheld-out white, K = 4: mean ΔE76 {error.mean():.2f}, max {error.max():.2f}")
+    assert np.abs(sums - 1).max() < 0.01
+    assert error.mean() < 2.0
+
+
 def test_km_bulk_table_follows_the_per_query_solve(paints, monkeypatch):
     """Above BULK_QUERIES pairs, KM proportions come from a Lab table and the spectra are
     composited in float32: measured against the per-query solve on the same pairs."""

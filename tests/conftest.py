@@ -110,7 +110,6 @@ LONGEST_FIRST = {
             "tests_test_session",
             "tests_interactions_test_smudge",
             "tests_pigment_test_fitting",
-            "table_5_1",
             "tests_interactions_test_stage",
             "tests_charts_test_stage",
             "tests_e2e_test_real_scan",

@@ -33,7 +33,6 @@ def test_kubelka_munk_limits():
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("table_5_1")  # a minute alone: scheduled apart from its module
 def test_hold_one_out_against_table_5_1(monkeypatch):
     """N = 8, chart seeds 1–3 (mean ΔE76), K = 3 (the choice of K per chart is
     ``eval charts``' matter, ~10 min: here its honesty is tested on a small chart), printed

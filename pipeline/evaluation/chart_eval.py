@@ -59,17 +59,13 @@ def hold_one_out(chart: Chart, method: str, **fit_kwargs) -> dict:
         train = chart.without(i)
         model = fit(train, method, **fit_kwargs)
         primaries.append(model.get("k"))
-        others = [j for j in range(n) if j != i]
-        pairs = [(i, j) for j in others] + [(j, i) for j in others] + [(i, i)]  # (bg, fg)
-        bg = np.array([chart.B[a] for a, _ in pairs])
-        fg = np.array([chart.B[b] for _, b in pairs])
-        truth = np.array([chart.C[a, b] for a, b in pairs])
+        bg, fg, truth = chart.held_out(i)
         predicted = predict(model, fg, bg)
         m = len(train.B)
         points = np.concatenate([np.repeat(train.B, m, axis=0), np.tile(train.B, (m, 1))], axis=1)
         de76 = np.linalg.norm(predicted - truth, axis=1)
         de00 = np.asarray(colour.delta_E(predicted, truth, method="CIE 2000"))
-        for k in range(len(pairs)):
+        for k in range(len(truth)):
             where = "near" if inside_hull(points, np.concatenate([bg[k], fg[k]])) else "outside"
             errors["de76"][where].append(float(de76[k]))
             errors["de2000"][where].append(float(de00[k]))

@@ -227,11 +227,7 @@ def _validation_fold(job: tuple[Chart, dict, int]) -> np.ndarray:
     x0 = np.clip(x0, *km_bounds(layout))
     result = _km_restart(x0, train, layout, bands, VALIDATION_NFEV)
     inner = _km_record(result, train, layout, bands)
-    others = [i for i in range(n) if i != j]
-    pairs = [(j, i) for i in others] + [(i, j) for i in others] + [(j, j)]  # (bg, fg)
-    bg = np.array([chart.B[a] for a, _ in pairs])
-    fg = np.array([chart.B[b] for _, b in pairs])
-    truth = np.array([chart.C[a, b] for a, b in pairs])
+    bg, fg, truth = chart.held_out(j)
     return np.linalg.norm(predict(inner, fg, bg) - truth, axis=1)
 
 

@@ -29,6 +29,15 @@ class Chart:
         keep = [k for k in range(len(self.B)) if k != i]
         return Chart(self.B[keep], self.C[np.ix_(keep, keep)], self.S)
 
+    def held_out(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pigment i's composites as queries (§5.6.1): background and foreground colours
+        and the true composite of i over every other base, every other base over i, and i
+        over i, in that order."""
+        others = [j for j in range(len(self.B)) if j != i]
+        pairs = [(i, j) for j in others] + [(j, i) for j in others] + [(i, i)]  # (bg, fg)
+        bg, fg = (self.B[[p[side] for p in pairs]] for side in (0, 1))
+        return bg, fg, np.array([self.C[a, b] for a, b in pairs])
+
     def to_json(self) -> dict:
         """The chart as a model record holds it (plain lists)."""
         return {"B": self.B.tolist(), "C": self.C.tolist(), "S": self.S.tolist()}

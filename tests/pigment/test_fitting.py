@@ -117,10 +117,7 @@ def test_km_with_four_primaries_predicts_a_held_out_white(paints):
     thin = synthetic_chart(measured, 8, THICKNESS["thin"], 1, weights)
     chart, white = Chart(thin.B, thin.C, thin.S), 6
     model = fit(chart.without(white), "km", weights=weights, k=4)
-    others = [i for i in range(8) if i != white]
-    pairs = [(white, i) for i in others] + [(i, white) for i in others] + [(white, white)]
-    bg, fg = (np.array([thin.B[p[side]] for p in pairs]) for side in (0, 1))
-    truth = np.array([thin.C[a, b] for a, b in pairs])
+    bg, fg, truth = chart.held_out(white)
     error = np.linalg.norm(predict(model, fg, bg) - truth, axis=1)
     sums = np.array(model["m"]).sum(axis=1)
     print(f"\nheld-out white, K = 4: mean ΔE76 {error.mean():.2f}, max {error.max():.2f}")
